@@ -1,0 +1,455 @@
+"""Result figures for bookrl (each written as PNG and PDF).
+
+Conventions:
+- success rates passed in are fractions in [0, 1] (as in ``summary.json`` and
+  the training logs); figures show percent.
+- paper reference values (``paper=`` arguments) are in percent, as printed in
+  the paper / SPEC.md.
+
+Figures are built on ``matplotlib.figure.Figure`` directly (no pyplot), so no
+GUI backend is touched and no global figure state leaks; PNGs are rendered by
+Agg and PDFs by matplotlib's PDF backend.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import re
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+__all__ = [
+    "save_figure",
+    "controller_bars",
+    "robustness_curves",
+    "training_dynamics",
+    "load_csv_scalars",
+    "load_csv_scalar_runs",
+    "qualitative_sequence",
+]
+
+# Display names and colours for the controller variants of SPEC.md.
+_LABELS = {"nominal": "Nominal-only", "ppo_only": "PPO-only", "residual": "Residual PPO"}
+_COLORS = {"nominal": "#7f7f7f", "ppo_only": "#d62728", "residual": "#1f77b4"}
+_FALLBACK_COLORS = ["#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
+
+Scalars = Mapping[str, tuple[np.ndarray, np.ndarray]]
+
+
+def _label(name: str) -> str:
+    return _LABELS.get(name, name)
+
+
+def _color(name: str, i: int) -> str:
+    return _COLORS.get(name, _FALLBACK_COLORS[i % len(_FALLBACK_COLORS)])
+
+
+def _check_fractions(values, what: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    finite = arr[np.isfinite(arr)]
+    if finite.size and (finite.min() < 0.0 or finite.max() > 1.0):
+        raise ValueError(f"{what}: success rates must be fractions in [0, 1], got {finite.tolist()}")
+    return arr
+
+
+def _mean_sd(values) -> tuple[float, float]:
+    arr = np.asarray(list(values), dtype=float)
+    if arr.size == 0:
+        return float("nan"), float("nan")
+    return float(arr.mean()), float(arr.std(ddof=1)) if arr.size > 1 else 0.0
+
+
+def save_figure(fig: Figure, out_dir, stem: str) -> tuple[Path, Path]:
+    """Write ``fig`` to ``out_dir/stem.png`` and ``out_dir/stem.pdf``; return both paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    png, pdf = out / f"{stem}.png", out / f"{stem}.pdf"
+    fig.savefig(png, dpi=200, bbox_inches="tight")
+    fig.savefig(pdf, bbox_inches="tight")
+    return png, pdf
+
+
+def controller_bars(
+    results: Mapping[str, Sequence[float]],
+    out_dir,
+    stem: str = "controller_comparison",
+    title: str = "Controller comparison (3 mm clearance)",
+    paper: Mapping[str, float] | None = None,
+) -> tuple[Path, Path]:
+    """Bar chart of success rate (%) per controller: mean +- sample SD over seeds.
+
+    ``results[name]`` is the list of per-seed success fractions (one entry for a
+    deterministic controller). ``paper[name]`` (percent) adds a reference marker.
+    """
+    if not results:
+        raise ValueError("controller_bars: results is empty")
+    names = list(results)
+    stats = []
+    for name in names:
+        vals = _check_fractions(results[name], f"controller_bars[{name}]")
+        stats.append(_mean_sd(vals * 100.0) + (len(vals),))
+
+    fig = Figure(figsize=(max(3.5, 1.3 * len(names) + 1.5), 3.6))
+    ax = fig.add_subplot()
+    x = np.arange(len(names))
+    means = np.array([s[0] for s in stats])
+    sds = np.array([s[1] for s in stats])
+    colors = [_color(n, i) for i, n in enumerate(names)]
+    ax.bar(x, np.nan_to_num(means), yerr=sds, capsize=4, color=colors, edgecolor="black", linewidth=0.6,
+           error_kw={"elinewidth": 1.0})
+    for xi, (m, s, k) in zip(x, stats):
+        if math.isnan(m):
+            continue
+        txt = f"{m:.1f}" if k < 2 else f"{m:.1f}±{s:.1f}"
+        ax.text(xi, min(m + s, 100.0) + 2.0, txt, ha="center", va="bottom", fontsize=8)
+    if paper:
+        px = [xi for xi, n in zip(x, names) if paper.get(n) is not None]
+        py = [paper[n] for n in names if paper.get(n) is not None]
+        if px:
+            ax.scatter(px, py, marker="D", s=28, color="black", facecolor="white", zorder=5, label="paper")
+            ax.legend(loc="upper left", fontsize=8, frameon=False)
+    ax.set_xticks(x)
+    ax.set_xticklabels([_label(n) for n in names])
+    ax.set_ylabel("Success rate (%)")
+    ax.set_ylim(0, 112)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_axisbelow(True)
+    return save_figure(fig, out_dir, stem)
+
+
+def _paper_points(ref, x: Sequence[float]) -> tuple[list[float], list[float]]:
+    """Paper reference as (xs, ys): a list aligned with x (None = absent) or a {x: value} dict."""
+    if isinstance(ref, Mapping):
+        pts = [(float(k), float(v)) for k, v in ref.items() if v is not None]
+    else:
+        ref = list(ref)
+        if len(ref) != len(x):
+            raise ValueError(f"paper reference has {len(ref)} values for {len(x)} sweep points")
+        pts = [(float(xi), float(v)) for xi, v in zip(x, ref) if v is not None]
+    pts.sort()
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+def robustness_curves(
+    x: Sequence[float],
+    series: Mapping[str, Sequence[Sequence[float]]],
+    xlabel: str,
+    out_dir,
+    stem: str,
+    paper: Mapping[str, object] | None = None,
+    title: str | None = None,
+) -> tuple[Path, Path]:
+    """Success (%) vs sweep value, one line per controller, mean +- sample SD over seeds.
+
+    ``series[name][i]`` is the list of per-seed success fractions at ``x[i]``
+    (empty list = not evaluated there). SD is drawn as a shaded band and error
+    bars where a point has two or more seeds. ``paper[name]`` (percent) is either
+    a list aligned with ``x`` (``None`` where the paper gives no value) or a
+    ``{x_value: percent}`` dict; drawn as open markers.
+    """
+    xs = np.asarray(list(x), dtype=float)
+    if xs.size == 0:
+        raise ValueError("robustness_curves: x is empty")
+    if not series:
+        raise ValueError("robustness_curves: series is empty")
+    fig = Figure(figsize=(4.4, 3.4))
+    ax = fig.add_subplot()
+    for i, (name, per_x) in enumerate(series.items()):
+        per_x = list(per_x)
+        if len(per_x) != xs.size:
+            raise ValueError(f"robustness_curves[{name}]: {len(per_x)} points for {xs.size} x values")
+        ms, ss, multi = [], [], False
+        for vals in per_x:
+            arr = _check_fractions(list(vals), f"robustness_curves[{name}]") * 100.0
+            m, s = _mean_sd(arr)
+            ms.append(m)
+            ss.append(s)
+            multi |= arr.size > 1
+        ms, ss = np.array(ms), np.array(ss)
+        c = _color(name, i)
+        ax.errorbar(xs, ms, yerr=ss if multi else None, marker="o", ms=4, capsize=3, color=c,
+                    label=_label(name) + (" (mean ± SD)" if multi else ""))
+        if multi:
+            ax.fill_between(xs, ms - ss, ms + ss, color=c, alpha=0.18, linewidth=0)
+        if paper and paper.get(name) is not None:
+            px, py = _paper_points(paper[name], list(xs))
+            ax.plot(px, py, linestyle="none", marker="D", ms=5, mfc="white", mec=c,
+                    label=f"{_label(name)} (paper)")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("Success rate (%)")
+    ax.set_ylim(-2, 102)
+    ax.set_xticks(xs)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, frameon=False, loc="best")
+    if title:
+        ax.set_title(title, fontsize=10)
+    return save_figure(fig, out_dir, stem)
+
+
+# ---------------------------------------------------------------- training logs
+
+def _read_scalar_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    steps, vals = [], []
+    with open(path, newline="") as fh:
+        for row in csv.reader(fh):
+            if len(row) < 2:
+                continue
+            try:
+                s, v = float(row[0]), float(row[1])
+            except ValueError:  # a header line or a partially written last row
+                continue
+            steps.append(s)
+            vals.append(v)
+    if not steps:
+        return np.zeros(0), np.zeros(0)
+    steps_a, vals_a = np.asarray(steps), np.asarray(vals)
+    # CSVLogger appends; a resumed run can rewrite a step: keep its last value.
+    order = np.argsort(steps_a, kind="stable")
+    steps_a, vals_a = steps_a[order], vals_a[order]
+    keep = np.append(steps_a[1:] != steps_a[:-1], True)
+    steps_a, vals_a = steps_a[keep], vals_a[keep]
+    if np.all(steps_a == np.round(steps_a)):
+        steps_a = steps_a.astype(np.int64)
+    return steps_a, vals_a
+
+
+def _scalars_dirs(root: Path) -> list[Path]:
+    """Top-most directories named ``scalars`` under root (root itself included)."""
+    if root.name == "scalars":
+        return [root]
+    found = []
+    for dirpath, dirnames, _ in os.walk(root):
+        if "scalars" in dirnames:
+            found.append(Path(dirpath) / "scalars")
+        # never descend into a scalars dir (its subfolders are parts of names)
+        dirnames[:] = sorted(d for d in dirnames if d != "scalars")
+    return sorted(found)
+
+
+def load_csv_scalar_runs(log_dir) -> dict[Path, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """All TorchRL CSVLogger experiments under ``log_dir``, keyed by experiment dir."""
+    root = Path(log_dir)
+    if not root.is_dir():
+        raise FileNotFoundError(f"log directory not found: {root}")
+    runs = {}
+    for sdir in _scalars_dirs(root):
+        scalars = {}
+        for f in sorted(sdir.rglob("*.csv")):
+            name = f.relative_to(sdir).with_suffix("").as_posix()
+            scalars[name] = _read_scalar_csv(f)
+        if scalars:
+            runs[sdir.parent] = scalars
+    return runs
+
+
+def load_csv_scalars(log_dir) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Read TorchRL ``CSVLogger`` scalars into ``{name: (steps, values)}``.
+
+    TorchRL 0.14 writes ``<log_dir>/<exp_name>/scalars/<name>.csv`` with
+    headerless rows ``step,value``; a ``/`` in a scalar name becomes
+    subfolders (``rollout/success_trailing`` ->
+    ``scalars/rollout/success_trailing.csv``). ``log_dir`` is searched
+    recursively, so a Hydra run dir, the logger dir or the experiment dir all
+    work. Steps are whatever the trainer passed as ``step`` (frames in bookrl).
+
+    If several experiments are found and they log the same scalar name, this
+    raises ``ValueError`` (use :func:`load_csv_scalar_runs` for multi-seed
+    directories) instead of silently mixing runs.
+    """
+    runs = load_csv_scalar_runs(log_dir)
+    if not runs:
+        raise FileNotFoundError(f"no CSVLogger scalars (a 'scalars' folder with .csv files) under {log_dir}")
+    merged: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    origin: dict[str, Path] = {}
+    for run_dir, scalars in runs.items():
+        for name, val in scalars.items():
+            if name in merged:
+                raise ValueError(
+                    f"scalar {name!r} is logged by several runs under {log_dir} "
+                    f"({origin[name]} and {run_dir}); pass one run dir or use load_csv_scalar_runs"
+                )
+            merged[name], origin[name] = val, run_dir
+    return merged
+
+
+def _aggregate_runs(curves: list[tuple[np.ndarray, np.ndarray]]):
+    """Mean and sample SD of several (x, y) curves on the first run's x grid within the common range."""
+    curves = [(np.asarray(x, float), np.asarray(y, float)) for x, y in curves if len(x)]
+    if not curves:
+        return None
+    if len(curves) == 1:
+        x, y = curves[0]
+        return x, y, None
+    lo = max(c[0][0] for c in curves)
+    hi = min(c[0][-1] for c in curves)
+    grid = curves[0][0]
+    grid = grid[(grid >= lo) & (grid <= hi)]
+    if grid.size == 0:
+        x, y = curves[0]
+        return x, y, None
+    ys = np.stack([np.interp(grid, x, y) for x, y in curves])
+    return grid, ys.mean(axis=0), ys.std(axis=0, ddof=1)
+
+
+def _frames_formatter(v, _pos):
+    if abs(v) >= 1e6:
+        return f"{v / 1e6:g}M"
+    if abs(v) >= 1e3:
+        return f"{v / 1e3:g}k"
+    return f"{v:g}"
+
+
+def _no_data(ax, title: str) -> None:
+    ax.set_title(title, fontsize=9)
+    ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes, fontsize=10, color="0.4")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _loc_index(key: str) -> tuple[int, str]:
+    tail = key.rsplit("/", 1)[-1]
+    return (int(tail), tail) if re.fullmatch(r"\d+", tail) else (10**9, tail)
+
+
+def training_dynamics(
+    scalars: Scalars | Sequence[Scalars],
+    out_dir,
+    stem: str = "training_dynamics",
+) -> tuple[Path, Path]:
+    """The paper's four training-dynamics panels from training logs.
+
+    ``scalars`` maps names to ``(frames, values)`` (e.g. from
+    :func:`load_csv_scalars`); a list of such dicts (one per seed) draws the
+    mean with a sample-SD band. Keys used:
+    (a) ``rollout/success_trailing`` (fraction); (b) ``rollout/failure_frac/<mode>``
+    (fraction of failed episodes, one line per mode); (c)
+    ``rollout/success_loc/<i>`` (fraction, one line per shelf location);
+    (d) ``rollout/success_length`` (steps). A panel whose keys are absent says
+    "no data".
+    """
+    runs = [scalars] if isinstance(scalars, Mapping) else list(scalars)
+    keys = sorted({k for r in runs for k in r})
+
+    def curve(key):
+        return _aggregate_runs([r[key] for r in runs if key in r])
+
+    fig = Figure(figsize=(9.0, 6.4))
+    axes = fig.subplots(2, 2)
+    (ax_a, ax_b), (ax_c, ax_d) = axes
+
+    def draw(ax, key, label=None, color=None, scale=1.0):
+        res = curve(key)
+        if res is None:
+            return False
+        x, m, s = res
+        line, = ax.plot(x, m * scale, label=label, color=color, lw=1.4)
+        if s is not None:
+            ax.fill_between(x, (m - s) * scale, (m + s) * scale, color=line.get_color(), alpha=0.18, linewidth=0)
+        return True
+
+    title_a = "(a) Rollout success (trailing window)"
+    if not draw(ax_a, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0):
+        _no_data(ax_a, title_a)
+    else:
+        ax_a.set_title(title_a, fontsize=9)
+        ax_a.set_ylabel("Success (%)")
+
+    title_b = "(b) Failure composition (among failures)"
+    fail_keys = [k for k in keys if k.startswith("rollout/failure_frac/")]
+    drawn = [draw(ax_b, k, label=k[len("rollout/failure_frac/"):], scale=100.0) for k in fail_keys]
+    if not any(drawn):
+        _no_data(ax_b, title_b)
+    else:
+        ax_b.set_title(title_b, fontsize=9)
+        ax_b.set_ylabel("Share of failed episodes (%)")
+        ax_b.legend(fontsize=7, frameon=False, ncol=2)
+
+    title_c = "(c) Success per shelf location"
+    loc_keys = sorted((k for k in keys if k.startswith("rollout/success_loc/")), key=_loc_index)
+    cmap_colors = [f"C{i}" for i in range(10)]
+    drawn = [draw(ax_c, k, label=k.rsplit("/", 1)[-1], color=cmap_colors[i % 10], scale=100.0)
+             for i, k in enumerate(loc_keys)]
+    if not any(drawn):
+        _no_data(ax_c, title_c)
+    else:
+        ax_c.set_title(title_c, fontsize=9)
+        ax_c.set_ylabel("Success (%)")
+        ax_c.legend(title="location", fontsize=6, title_fontsize=7, frameon=False, ncol=5)
+
+    title_d = "(d) Mean successful-episode length"
+    if not draw(ax_d, "rollout/success_length", color="#2ca02c"):
+        _no_data(ax_d, title_d)
+    else:
+        ax_d.set_title(title_d, fontsize=9)
+        ax_d.set_ylabel("Steps")
+
+    for ax in axes.flat:
+        if ax.has_data():
+            ax.set_xlabel("Frames (transitions)")
+            ax.xaxis.set_major_formatter(FuncFormatter(_frames_formatter))
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, out_dir, stem)
+
+
+# ---------------------------------------------------------------- qualitative
+
+def _as_image(frame, where: str) -> np.ndarray:
+    img = np.asarray(frame)
+    if img.ndim == 2:
+        return img
+    if img.ndim != 3 or img.shape[2] not in (3, 4):
+        raise ValueError(f"{where}: expected an HxWx3 (or x4) RGB image, got shape {img.shape}")
+    return img
+
+
+def qualitative_sequence(
+    frames_a: Sequence[np.ndarray],
+    frames_b: Sequence[np.ndarray],
+    labels_a: Sequence[str],
+    labels_b: Sequence[str],
+    out_dir,
+    stem: str = "matched_sequence",
+    row_titles: tuple[str, str] = ("Nominal", "Residual PPO"),
+) -> tuple[Path, Path]:
+    """Two rows of key frames (RGB uint8 arrays) from matched rollouts, one row per controller."""
+    rows = [(list(frames_a), list(labels_a)), (list(frames_b), list(labels_b))]
+    for r, (frames, labels) in enumerate(rows):
+        if len(frames) != len(labels):
+            raise ValueError(f"row {r}: {len(frames)} frames but {len(labels)} labels")
+    ncols = max(len(frames_a), len(frames_b))
+    if ncols == 0:
+        raise ValueError("qualitative_sequence: no frames")
+    aspect = 1.0
+    for frames, _ in rows:
+        if frames:
+            h, w = np.asarray(frames[0]).shape[:2]
+            aspect = h / max(w, 1)
+            break
+    cell_w = 2.0
+    fig = Figure(figsize=(cell_w * ncols + 0.6, 2 * (cell_w * aspect + 0.35)))
+    axes = np.atleast_2d(fig.subplots(2, ncols, squeeze=False))
+    for r, (frames, labels) in enumerate(rows):
+        for c in range(ncols):
+            ax = axes[r, c]
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if c < len(frames):
+                ax.imshow(_as_image(frames[c], f"row {r}, frame {c}"))
+                ax.set_title(str(labels[c]), fontsize=8)
+            else:
+                ax.axis("off")
+        axes[r, 0].set_ylabel(row_titles[r], fontsize=10)
+        if not frames:
+            axes[r, 0].axis("on")
+            axes[r, 0].set_xticks([])
+            axes[r, 0].set_yticks([])
+    fig.tight_layout()
+    return save_figure(fig, out_dir, stem)

@@ -1,0 +1,1 @@
+"""Control: nominal geometric controller, residual fusion, TCP targets and the release script."""

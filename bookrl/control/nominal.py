@@ -1,0 +1,64 @@
+"""Nominal geometric controller (the paper's prior), in action units (one unit = one per-step limit).
+
+Phase 0 (grasped): proportional correction of lateral position, height, yaw and pitch toward the slot;
+forward motion only while aligned within the gates, with a forward step that shrinks with depth;
+release requested once the leading face is deep enough while aligned.
+Phase 1 (after release): push forward with the closed gripper toward the seated depth, keeping the
+tool centred on the book and square to the slot.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bookrl.task.slot_frame import TaskState, tool_yaw_pitch
+
+
+@dataclass(frozen=True)
+class NominalGains:
+    gain: float = 0.5                 # fraction of the error corrected per step
+    gate_lateral_m: float = 0.001     # forward motion only when |lateral| below this ...
+    gate_vertical_m: float = 0.002
+    gate_yaw_deg: float = 0.5
+    gate_pitch_deg: float = 1.0
+    forward_max: float = 1.0          # forward step (units) outside the slot
+    forward_min: float = 0.25         # forward step at the release depth
+    release_depth_m: float = 0.115    # leading face depth at which the nominal requests release
+    push_forward: float = 0.5         # post-release push step (units)
+    hover_m: float = 0.002            # book bottom above the board while grasped
+
+    @classmethod
+    def from_cfg(cls, cfg) -> "NominalGains":
+        return cls(**{k: float(v) for k, v in dict(cfg).items()}) if cfg else cls()
+
+
+def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains):
+    """Return (N,6) action in units: [x, y, z, yaw, pitch, a_g]; a_g = 1 requests release."""
+    n = phase.shape[0]
+    a = np.zeros((n, 6))
+    e_y, e_z = s.lateral, s.vertical - g.hover_m
+    aligned = ((np.abs(e_y) < g.gate_lateral_m) & (np.abs(e_z) < g.gate_vertical_m)
+               & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg)) & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg)))
+    frac = np.clip(s.lead_depth / g.release_depth_m, 0.0, 1.0)
+    forward = np.where(aligned, g.forward_max + (g.forward_min - g.forward_max) * frac, 0.0)
+    grasped = phase == 0.0
+    a[:, 0] = np.where(grasped, forward, 0.0)
+    a[:, 1] = -g.gain * e_y / unit[1]
+    a[:, 2] = -g.gain * e_z / unit[2]
+    a[:, 3] = -g.gain * s.yaw / unit[3]
+    a[:, 4] = -g.gain * s.pitch / unit[4]
+    a[:, 5] = (grasped & aligned & (s.lead_depth >= g.release_depth_m)).astype(np.float64)
+    # Post-release push: tool centred on the book (y, z), approach axis square to the slot.
+    post = phase >= 1.0
+    tool_yaw, tool_pitch = tool_yaw_pitch(s.tcp_rot)
+    d = s.book_pos - s.tcp_pos
+    remaining = seat_depth - s.lead_depth
+    push = np.clip(remaining / unit[0], 0.0, g.push_forward)
+    a[post, 0] = push[post]
+    a[post, 1] = (g.gain * d[:, 1] / unit[1])[post]
+    a[post, 2] = (g.gain * d[:, 2] / unit[2])[post]
+    a[post, 3] = (-g.gain * tool_yaw / unit[3])[post]
+    a[post, 4] = (-g.gain * tool_pitch / unit[4])[post]
+    a[:, :5] = np.clip(a[:, :5], -1.0, 1.0)
+    return a

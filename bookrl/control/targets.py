@@ -1,0 +1,29 @@
+"""Commanded TCP pose: accumulates task-space increments, never leads the measured pose too far."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from bookrl.kinematics import rotation_error
+
+
+def apply_increment(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch):
+    """Translate in the slot frame; rotate about slot z (yaw) then slot y (pitch), about the TCP."""
+    rz = Rotation.from_euler("z", np.asarray(d_yaw)[:, None]).as_matrix()
+    ry = Rotation.from_euler("y", np.asarray(d_pitch)[:, None]).as_matrix()
+    return tgt_pos + delta_m, ry @ rz @ tgt_rot
+
+
+def clamp_lead(tgt_pos, tgt_rot, meas_pos, meas_rot, max_lead_m, max_lead_rad):
+    """Anti wind-up: pull the target back onto a ball (and cone) around the measured pose."""
+    d = tgt_pos - meas_pos
+    dist = np.linalg.norm(d, axis=1, keepdims=True)
+    tgt_pos = meas_pos + d * np.minimum(1.0, max_lead_m / np.maximum(dist, 1e-12))
+    rv = rotation_error(meas_rot, tgt_rot)
+    ang = np.linalg.norm(rv, axis=1, keepdims=True)
+    over = ang[:, 0] > max_lead_rad
+    if np.any(over):
+        limited = rv[over] * (max_lead_rad / ang[over])
+        tgt_rot = tgt_rot.copy()
+        tgt_rot[over] = Rotation.from_rotvec(limited).as_matrix() @ meas_rot[over]
+    return tgt_pos, tgt_rot

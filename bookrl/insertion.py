@@ -1,0 +1,297 @@
+"""The batched insertion task: N scenes stepped together, numpy in and out.
+
+One control step: task state -> nominal + policy fusion (or the scripted release) -> commanded
+TCP pose -> ONE batched DLS IK call -> joint targets -> physics in the worker processes -> task
+state, reward terms, success counter, failure classification. The TorchRL env (`bookrl.env`) is
+a thin wrapper around this class.
+"""
+from __future__ import annotations
+
+import numpy as np
+from omegaconf import OmegaConf
+from scipy.spatial.transform import Rotation
+
+from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
+from bookrl.control.nominal import NominalGains, nominal_action
+from bookrl.control.targets import apply_increment, clamp_lead
+from bookrl.errors import require
+from bookrl.kinematics import Kinematics, set_single_thread
+from bookrl.robot import RobotSpec, tool_rotation
+from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take, validate
+from bookrl.sim.pool import ScenePool
+from bookrl.sim.scene import GRIP_CLOSE, GRIP_HOLD, GRIP_OPEN
+from bookrl.task.observation import observation
+from bookrl.task.reward import reward_terms
+from bookrl.task.slot_frame import quat_to_rot, rot_to_quat, task_state
+from bookrl.task.success import FAILURE_MODES, SuccessThresholds, classify, evaluate_success
+
+PHASE_GRASPED, PHASE_RELEASE, PHASE_POST = 0.0, 0.5, 1.0
+
+
+
+class InsertionTask:
+    def __init__(self, robot: RobotSpec, env_cfg, nominal_cfg, mode: str, seed: int = 0):
+        require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
+        n, w = int(env_cfg.num_envs), int(env_cfg.num_workers)
+        require(n > 0, f"env.num_envs={n} not allowed; must be a positive integer")
+        require(w >= 0, f"env.num_workers={w} not allowed; must be >= 0 (0 = in-process)")
+        phys, ctrl = int(env_cfg.physics_hz), int(env_cfg.control_hz)
+        require(phys > 0 and ctrl > 0 and phys % ctrl == 0,
+                f"env.physics_hz={phys} / env.control_hz={ctrl}: physics rate must be a positive multiple of the control rate")
+        validate(float(env_cfg.clearance_mm) / 1000.0, float(env_cfg.perturbation_scale), str(env_cfg.curriculum_stage))
+        set_single_thread()
+        self.robot, self.cfg, self.mode, self.n = robot, env_cfg, mode, n
+        self.seed = int(seed)
+        self.n_sub = phys // ctrl
+        self.control_hz = ctrl
+        self.max_steps = int(round(float(env_cfg.episode_s) * ctrl))
+        c = env_cfg.control
+        self.unit = np.array(list(c.unit_m) + list(np.radians(list(c.unit_deg))))
+        self.max_lead_m, self.max_lead_rad = float(c.max_lead_m), np.radians(float(c.max_lead_deg))
+        rel = c.release
+        self.rel_open = max(1, int(round(float(rel.open_s) * ctrl)))
+        self.rel_retreat = max(1, int(round(float(rel.retreat_s) * ctrl)))
+        self.rel_close = max(1, int(round(float(rel.close_s) * ctrl)))
+        self.retreat_step_m = float(rel.retreat_m) / self.rel_retreat
+        self.gains = NominalGains.from_cfg(nominal_cfg)
+        self.thresholds = SuccessThresholds.from_cfg(env_cfg.get("success"))
+        self.reward_w = dict(env_cfg.reward)
+        self.kin = Kinematics(robot, float(c.ik_damping))
+        # Book axes in the TCP frame for the nominal grasp (book upright, depth along the approach).
+        self.book_in_tcp = tool_rotation(robot).T
+        self.clearance_m = float(env_cfg.clearance_mm) / 1000.0
+        self.scale = float(env_cfg.perturbation_scale)
+        self.stage = str(env_cfg.curriculum_stage)
+        self.sample_counter = 0
+        self._ik_table()
+        self.pool = ScenePool(robot, OmegaConf.to_container(env_cfg, resolve=True), n, w)
+        self.L = self.pool.layout
+        self._alloc()
+
+    # ------------------------------------------------------------------ setup
+    def _alloc(self):
+        n = self.n
+        z = lambda *shape: np.zeros((n,) + shape)  # noqa: E731
+        self.phase, self.phase_timer, self.steps, self.hold = z(), np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
+        self.release_depth = z()
+        self.slot_origin, self.slot_width, self.slot_depth = z(3), z(), z()
+        self.seat_depth, self.book_size = z(), z(3)
+        self.grasp_offset = z(3)   # book centre in the TCP frame at the start (drop detection)
+        self.tgt_pos, self.tgt_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
+        self.state = np.zeros((n, self.L.size))
+        self.slot_index = np.zeros(n, int)
+        self.scenario: dict | None = None
+        self.max_neigh_disp = z()
+
+    def _ik_table(self):
+        """IK seeds for the nominal start pose across the row (start-pose IK then needs few iterations)."""
+        sh, book = self.cfg.shelf, self.cfg.book
+        self.table_y = np.linspace(-0.30, 0.30, 61)
+        m = len(self.table_y)
+        lead0 = -float(self.cfg.start.standoff_m)
+        bx = lead0 - float(book.depth_m) / 2
+        bz = float(book.height_m) / 2 + float(self.cfg.grasp.hover_m)
+        book_pos = np.stack([np.full(m, sh.mouth_x_m + bx), self.table_y, np.full(m, sh.board_top_z_m + bz)], 1)
+        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, np.tile(np.eye(3), (m, 1, 1)), np.zeros((m, 3)))
+        q, pos_err, rot_err = self.kin.solve(np.tile(self.robot.ready_q, (m, 1)), tcp_pos, tcp_rot, iterations=200)
+        require(float(pos_err.max()) < 1e-3 and float(rot_err.max()) < 1e-2,
+                f"robot '{self.robot.name}' cannot reach the pre-insertion pose (IK error {pos_err.max() * 1000:.1f} mm)")
+        self.table_q = q
+
+    def _book_in_tcp(self, grasp):
+        """grasp (k,3) = [depth offset, vertical offset, in-hand pitch] -> book position/rotation in the TCP frame."""
+        depth = float(self.cfg.book.depth_m)
+        a = depth / 2 - float(self.cfg.grasp.rear_face_behind_tcp_m) + grasp[:, 0]
+        up = self.book_in_tcp[:, 2]   # world up in the TCP frame (+-x)
+        pos = np.stack([up[0] * grasp[:, 1], np.zeros(len(grasp)), a], 1)
+        # In-hand pitch: rotation about the finger axis, same sense as a pitch of the book in the slot frame.
+        pitch = Rotation.from_euler("y", grasp[:, 2:3]).as_matrix()
+        rot = self.book_in_tcp @ pitch
+        return pos, rot
+
+    def _tcp_from_book(self, book_pos, book_rot, grasp):
+        p_tb, r_tb = self._book_in_tcp(grasp)
+        tcp_rot = book_rot @ np.transpose(r_tb, (0, 2, 1))
+        tcp_pos = book_pos - np.einsum("nij,nj->ni", tcp_rot, p_tb)
+        return tcp_pos, tcp_rot
+
+    # ------------------------------------------------------------------ scenarios
+    def sample(self, k: int) -> dict:
+        """Next k training conditions from this task's seeded stream (row i of the stream = (seed, i))."""
+        rows = sample_scenarios(self.cfg, self.seed, k, self.clearance_m, self.scale, self.stage, self.robot.dof,
+                                start=self.sample_counter)
+        self.sample_counter += k
+        return rows
+
+    def set_curriculum(self, stage: str | None = None, scale: float | None = None):
+        validate(self.clearance_m, self.scale if scale is None else scale, self.stage if stage is None else stage)
+        self.stage = self.stage if stage is None else stage
+        self.scale = self.scale if scale is None else float(scale)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
+        """Reset the masked scenes to `rows` (one scenario row per masked scene) or to sampled rows."""
+        mask = np.ones(self.n, bool) if mask is None else np.asarray(mask, bool)
+        idx = np.flatnonzero(mask)
+        if len(idx) == 0:
+            return self.observe()
+        rows = self.sample(len(idx)) if rows is None else rows
+        k = len(idx)
+        env = self.cfg
+        sh = env.shelf
+        layouts = [shelf_layout(take(rows, i), env) for i in range(k)]
+        slot_y = np.array([lay["slot_y"] for lay in layouts])
+        origin = np.stack([np.full(k, sh.mouth_x_m), slot_y, np.full(k, sh.board_top_z_m)], 1)
+        size = rows["book_size"]
+        # Start pose of the book in the slot frame, then the tool from the grasp.
+        bx = -float(env.start.standoff_m) - size[:, 0] / 2 + rows["p_depth"]
+        by = rows["p_lateral"]
+        bz = size[:, 2] / 2 + float(env.grasp.hover_m) + rows["p_vertical"]
+        book_rot = Rotation.from_euler("ZYX", np.stack([rows["p_yaw"], rows["p_pitch"], rows["p_roll"]], 1)).as_matrix()
+        grasp = np.stack([rows["g_depth"], rows["g_vertical"], rows["g_pitch"]], 1)
+        tcp_pos, tcp_rot = self._tcp_from_book(origin + np.stack([bx, by, bz], 1), book_rot, grasp)
+        seed_q = np.stack([np.interp(tcp_pos[:, 1], self.table_y, self.table_q[:, j]) for j in range(self.robot.dof)], 1)
+        q, _, _ = self.kin.solve(seed_q, tcp_pos, tcp_rot, iterations=4)
+        q = np.clip(q + rows["joint_noise"], self.robot.joint_lower, self.robot.joint_upper)
+        # Joint noise moves the tool; the book stays in the hand, so place it from the actual tool pose.
+        tcp_pos, tcp_rot = self.kin.fk(q)
+        p_tb, r_tb = self._book_in_tcp(grasp)
+        book_pos = tcp_pos + np.einsum("nij,nj->ni", tcp_rot, p_tb)
+        book_rot = tcp_rot @ r_tb
+        neigh = np.stack([self._neighbour_rows(take(rows, i), layouts[i]) for i in range(k)])
+        walls = np.array([lay["wall_y"] for lay in layouts])
+        state = self.pool.reset(mask, q, book_pos, rot_to_quat(book_rot), neigh, walls, size,
+                                rows["book_mass"], rows["book_friction"])
+        self.state[idx] = state[idx]
+        self.slot_origin[idx] = origin
+        self.slot_width[idx] = np.array([lay["slot_width"] for lay in layouts])
+        self.slot_depth[idx] = float(sh.slot_depth_m)
+        self.seat_depth[idx] = float(env.seat_depth_m)
+        self.book_size[idx] = size
+        self.grasp_offset[idx] = p_tb
+        self.slot_index[idx] = rows["slot_index"]
+        self.phase[idx] = PHASE_GRASPED
+        self.phase_timer[idx] = 0
+        self.steps[idx] = 0
+        self.hold[idx] = 0
+        self.release_depth[idx] = np.nan
+        self.max_neigh_disp[idx] = 0.0
+        if self.scenario is None:
+            self.scenario = {key: np.zeros((self.n,) + np.asarray(v).shape[1:], np.asarray(v).dtype) for key, v in rows.items()}
+        for key in self.scenario:
+            self.scenario[key][idx] = rows[key]
+        self._kinematics()
+        self.tgt_pos[idx] = self.tcp_pos[idx]
+        self.tgt_rot[idx] = self.tcp_rot[idx]
+        self.prev_depth = self.task.lead_depth.copy()
+        return self.observe()
+
+    def _neighbour_rows(self, row, layout):
+        """Per neighbour: [x_front, y of the slot-side face, side (-1 left of the slot, +1 right), thickness, height, z_bottom]."""
+        sh = self.cfg.shelf
+        k = int(row["slot_index"])
+        out = np.zeros((NUM_NEIGHBOURS, 6))
+        for j in range(NUM_NEIGHBOURS):
+            t = row["neigh_thickness"][j]
+            side = -1.0 if j <= k else 1.0
+            y_face = layout["neigh_y"][j] - side * t / 2
+            out[j] = [sh.mouth_x_m + row["neigh_recess"][j], y_face, side, t, row["neigh_height"][j], sh.board_top_z_m]
+        return out
+
+    # ------------------------------------------------------------------ state
+    def _kinematics(self):
+        q = self.state[:, self.L.q]
+        self.tcp_pos, self.tcp_rot, self.J = self.kin.fk_jacobian(q)
+        s = self.state
+        self.task = task_state(s[:, self.L.book_pos], s[:, self.L.book_quat], self.tcp_pos, self.tcp_rot,
+                               self.slot_origin, self.book_size)
+
+    def opening(self) -> np.ndarray:
+        return np.sum(self.state[:, self.L.fingers], axis=1) / (2.0 * self.robot.finger_max_m)
+
+    def observe(self) -> np.ndarray:
+        return observation(self.task, self.phase, self.opening(), self.seat_depth)
+
+    def nominal(self) -> np.ndarray:
+        return nominal_action(self.task, self.phase, self.seat_depth, self.unit, self.gains)
+
+    # ------------------------------------------------------------------ step
+    def step(self, policy_action: np.ndarray):
+        """policy_action (N,6) in [-1,1] (ignored in nominal mode). Returns obs, reward, terms, terminated, truncated, info."""
+        policy_action = np.clip(np.asarray(policy_action, dtype=np.float64), -1.0, 1.0)
+        nominal = self.nominal()
+        act = fuse(self.mode, nominal, policy_action)
+        delta = act[:, :5] * self.unit
+        grasped = self.phase == PHASE_GRASPED
+        release = grasped & (act[:, 5] > RELEASE_THRESHOLD)
+        self.phase[release] = PHASE_RELEASE
+        self.phase_timer[release] = 0
+        self.release_depth[release] = self.task.lead_depth[release]
+        # Scripted open -> retreat -> reclose (phase 0.5): the policy has no say.
+        in_rel = self.phase == PHASE_RELEASE
+        t = self.phase_timer
+        delta[in_rel] = 0.0
+        retreating = in_rel & (t >= self.rel_open) & (t < self.rel_open + self.rel_retreat)
+        delta[retreating, 0] = -self.retreat_step_m
+        grip = np.where(self.phase == PHASE_GRASPED, GRIP_HOLD, GRIP_CLOSE)
+        grip[in_rel & (t < self.rel_open + self.rel_retreat)] = GRIP_OPEN
+        tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, delta[:, :3], delta[:, 3], delta[:, 4])
+        self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot,
+                                                self.max_lead_m, self.max_lead_rad)
+        q = self.state[:, self.L.q]
+        q_cmd = self.kin.dls_step(q, self.tcp_pos, self.tcp_rot, self.J, self.tgt_pos, self.tgt_rot)
+        self.state = self.pool.step(q_cmd, grip, self.n_sub)
+        self.steps += 1
+        self.phase_timer += in_rel.astype(int)
+        done_rel = in_rel & (self.phase_timer >= self.rel_open + self.rel_retreat + self.rel_close)
+        self.phase[done_rel] = PHASE_POST
+        return self._evaluate(policy_action if self.mode != "nominal" else np.zeros_like(policy_action))
+
+    def _evaluate(self, residual):
+        self._kinematics()
+        s, th = self.task, self.thresholds
+        finite = np.all(np.isfinite(self.state), axis=1)
+        fault_cfg = self.cfg.fault
+        speed = np.linalg.norm(self.state[:, self.L.book_lin_vel], axis=1)
+        dist = np.linalg.norm(s.book_pos, axis=1)
+        fault = ~finite | (speed > fault_cfg.max_book_speed_mps) | (dist > fault_cfg.max_book_distance_m)
+        in_hand = np.einsum("nji,nj->ni", self.tcp_rot, s.tool_to_book)   # book centre in the TCP frame
+        slipped = (self.phase == PHASE_GRASPED) & (np.linalg.norm(in_hand - self.grasp_offset, axis=1) > fault_cfg.drop_slip_m)
+        fell = (s.vertical < -fault_cfg.drop_below_m) | (s.upright < 0.5)
+        dropped = (slipped | fell) & ~fault
+        flags = evaluate_success(s, self.phase >= PHASE_POST, self.slot_width, self.slot_depth, th)
+        self.hold = np.where(flags["all"], self.hold + 1, 0)
+        success = (self.hold >= th.hold_updates) & ~fault & ~dropped
+        terms = reward_terms(self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase,
+                             success, dropped, residual)
+        reward = np.sum(list(terms.values()), axis=0)
+        self.prev_depth = s.lead_depth.copy()
+        terminated = success | fault | dropped
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        self.max_neigh_disp = np.maximum(self.max_neigh_disp, self.state[:, self.L.neigh_disp])
+        mode = classify(success, fault, dropped, self.phase >= PHASE_POST,
+                        np.nan_to_num(self.release_depth, nan=-1.0), flags)
+        obs = self.observe()
+        if np.any(fault):   # a blown-up scene must not poison the batch (NaN observation / reward)
+            obs = np.where(fault[:, None], np.nan_to_num(obs, nan=0.0, posinf=1.0, neginf=-1.0), obs)
+            reward = np.where(np.isfinite(reward), reward, 0.0)
+        info = {"mode": mode, "success": success, "flags": flags, "steps": self.steps.copy()}
+        return obs, reward, terms, terminated, truncated, info
+
+    def final_errors(self) -> dict:
+        s = self.task
+        return {
+            "lead_depth_mm": s.lead_depth * 1000, "rear_depth_mm": s.rear_depth * 1000,
+            "lateral_mm": s.lateral * 1000, "vertical_mm": s.vertical * 1000,
+            "yaw_deg": np.degrees(s.yaw), "upright": s.upright,
+            "release_depth_mm": self.release_depth * 1000, "neighbour_disp_mm": self.max_neigh_disp * 1000,
+        }
+
+    def render(self, i: int, **kwargs) -> np.ndarray:
+        return self.pool.render(int(i), **kwargs)
+
+    def close(self):
+        self.pool.close()
+
+
+FAILURES = FAILURE_MODES

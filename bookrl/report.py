@@ -1,0 +1,363 @@
+"""Collect evaluation summaries into one markdown report next to the paper's numbers.
+
+Usage::
+
+    python -m bookrl.report DIR [DIR ...] [--out PATH]
+
+Each DIR is searched recursively for
+
+- ``summary.json``: one protocol result (keys: protocol, controller, robot, bank,
+  n, clearance_mm, perturbation_scale, success_rate in [0, 1], ci_low, ci_high;
+  optional seed, checkpoint, failures {mode: count}, wall_s);
+- ``protocol_summary.json``: a list of such dicts;
+- ``paired.json``: the paired protocol ({"protocol": "paired", "table": {...},
+  "marginal": {level: {controller: rate}}}, optional "controller_a" /
+  "controller_b" naming the table's A and B).
+
+Rows are grouped by (protocol, controller, clearance_mm, perturbation_scale);
+several seeds in a group are shown as mean +- sample SD, a single result as its
+rate with the Wilson 95 % interval. The report (default ``DIR/report.md`` of the
+first DIR) also links every ``*.png`` found under the DIRs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+from bookrl.analysis.stats import seed_aggregate, wilson_interval
+
+SUMMARY_NAMES = ("summary.json", "protocol_summary.json", "paired.json")
+REQUIRED = ("protocol", "controller", "n", "clearance_mm", "perturbation_scale", "success_rate")
+
+PROTOCOL_ORDER = [
+    "controller_comparison",
+    "robustness_clearance",
+    "robustness_perturbation",
+    "deployment_matched",
+    "paired",
+]
+CONTROLLER_ORDER = ["nominal", "ppo_only", "residual"]
+
+# The paper's numbers (SPEC.md, "The paper's numbers"), percent.
+# Keys: (protocol, controller, clearance_mm or None, perturbation_scale or None);
+# None matches any value. Residual values are mean +- sample SD over 3 seeds.
+PAPER: dict[tuple[str, str, float | None, float | None], str] = {
+    ("deployment_matched", "nominal", 3.84, None): "37.89",
+    ("deployment_matched", "residual", 3.84, None): "98.50 ± 0.23",
+    ("controller_comparison", "nominal", 3.0, None): "27.10",
+    ("controller_comparison", "ppo_only", 3.0, None): "0",
+    ("controller_comparison", "residual", 3.0, None): "93.28 ± 2.25",
+    ("robustness_clearance", "residual", 1.0, None): "9.38",
+    ("robustness_clearance", "residual", 2.0, None): "54.35",
+    ("robustness_clearance", "residual", 3.0, None): "93.28",
+    ("robustness_clearance", "residual", 4.0, None): "~98",
+    ("robustness_clearance", "residual", 5.0, None): "~98",
+    ("robustness_perturbation", "residual", None, 0.0): "96.37",
+    ("robustness_perturbation", "residual", None, 1.0): "91.37",
+    ("robustness_perturbation", "residual", None, 1.5): "87.17",
+}
+# Paired protocol (the paper's hardware study): marginal rates per level, percent.
+PAPER_PAIRED_RATES = {
+    ("overall", "nominal"): "26.7",
+    ("overall", "residual"): "63.3",
+    ("loose", "nominal"): "40",
+    ("loose", "residual"): "90",
+    ("medium", "nominal"): "30",
+    ("medium", "residual"): "70",
+    ("tight", "nominal"): "10",
+    ("tight", "residual"): "30",
+}
+PAPER_PAIRED_TABLE = "both 6, neither 9, nominal-only 2, residual-only 13; McNemar p = 0.0074 (n = 30)"
+PAPER_PAIRED_P = "0.0074"
+
+
+class ReportError(Exception):
+    """Bad input; reported as one line on stderr with exit code 2."""
+
+
+def paper_value(protocol: str, controller: str, clearance: float, scale: float) -> str:
+    for (p, c, cl, sc), val in PAPER.items():
+        if p != protocol or c != controller:
+            continue
+        if cl is not None and not math.isclose(cl, clearance, abs_tol=1e-6):
+            continue
+        if sc is not None and not math.isclose(sc, scale, abs_tol=1e-6):
+            continue
+        return val
+    return ""
+
+
+# ------------------------------------------------------------------ loading
+
+def _find_files(dirs: list[Path]) -> list[Path]:
+    seen, out = set(), []
+    for d in dirs:
+        for dirpath, dirnames, filenames in os.walk(d):
+            dirnames.sort()
+            for fn in sorted(filenames):
+                if fn in SUMMARY_NAMES:
+                    p = Path(dirpath) / fn
+                    key = p.resolve()
+                    if key not in seen:  # overlapping DIR arguments
+                        seen.add(key)
+                        out.append(p)
+    return out
+
+
+def _find_pngs(dirs: list[Path]) -> list[Path]:
+    seen, out = set(), []
+    for d in dirs:
+        for p in sorted(d.rglob("*.png")):
+            if p.resolve() not in seen:
+                seen.add(p.resolve())
+                out.append(p)
+    return out
+
+
+def _load_json(path: Path):
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise ReportError(f"invalid JSON in {path}: {exc.msg} (line {exc.lineno})") from None
+    except OSError as exc:
+        raise ReportError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def _number(d: dict, key: str, path: Path, where: str) -> float:
+    val = d.get(key)
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+        raise ReportError(f"{path}{where}: {key!r} must be a finite number, got {val!r}")
+    return float(val)
+
+
+def _validate_row(d, path: Path, where: str = "") -> dict:
+    if not isinstance(d, dict):
+        raise ReportError(f"{path}{where}: expected a JSON object, got {type(d).__name__}")
+    missing = [k for k in REQUIRED if k not in d]
+    if missing:
+        raise ReportError(f"{path}{where}: missing key(s) {', '.join(missing)}")
+    row = dict(d)
+    row["n"] = int(_number(d, "n", path, where))
+    if row["n"] <= 0:
+        raise ReportError(f"{path}{where}: 'n' must be positive, got {d['n']!r}")
+    for k in ("clearance_mm", "perturbation_scale", "success_rate"):
+        row[k] = _number(d, k, path, where)
+    if not 0.0 <= row["success_rate"] <= 1.0:
+        raise ReportError(f"{path}{where}: 'success_rate' must be a fraction in [0, 1], got {d['success_rate']!r}")
+    if "ci_low" in d and "ci_high" in d:
+        row["ci_low"] = _number(d, "ci_low", path, where)
+        row["ci_high"] = _number(d, "ci_high", path, where)
+    else:
+        k = round(row["success_rate"] * row["n"])
+        row["ci_low"], row["ci_high"] = wilson_interval(k, row["n"])
+    row["protocol"], row["controller"] = str(d["protocol"]), str(d["controller"])
+    row["_path"] = path
+    return row
+
+
+def _validate_paired(d, path: Path) -> dict:
+    if not isinstance(d, dict) or not isinstance(d.get("table"), dict):
+        raise ReportError(f"{path}: paired.json needs a 'table' object")
+    t = d["table"]
+    for k in ("both_succeed", "both_fail", "a_only", "b_only", "n"):
+        _number(t, k, path, ".table")
+    _number(t, "p_value", path, ".table")
+    marginal = d.get("marginal", {})
+    if not isinstance(marginal, dict) or not all(isinstance(v, dict) for v in marginal.values()):
+        raise ReportError(f"{path}: 'marginal' must map level -> {{controller: rate}}")
+    return {"table": t, "marginal": marginal, "a": str(d.get("controller_a", "A")),
+            "b": str(d.get("controller_b", "B")), "_path": path}
+
+
+def load_results(dirs: list[Path]) -> tuple[list[dict], list[dict]]:
+    rows, paired = [], []
+    for path in _find_files(dirs):
+        data = _load_json(path)
+        if path.name == "summary.json":
+            rows.append(_validate_row(data, path))
+        elif path.name == "protocol_summary.json":
+            if not isinstance(data, list):
+                raise ReportError(f"{path}: expected a JSON list of summaries")
+            rows.extend(_validate_row(d, path, f"[{i}]") for i, d in enumerate(data))
+        else:
+            paired.append(_validate_paired(data, path))
+    return rows, paired
+
+
+# ------------------------------------------------------------------ formatting
+
+def _pct(x: float, digits: int = 2) -> str:
+    return f"{100.0 * x:.{digits}f}"
+
+
+def _sort_key(key):
+    protocol, controller, clearance, scale = key
+    p = PROTOCOL_ORDER.index(protocol) if protocol in PROTOCOL_ORDER else len(PROTOCOL_ORDER)
+    c = CONTROLLER_ORDER.index(controller) if controller in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
+    return (p, protocol, clearance, scale, c, controller)
+
+
+def _condition(rows: list[dict]) -> str:
+    r = rows[0]
+    robots = sorted({str(x.get("robot", "")) for x in rows if x.get("robot")})
+    banks = sorted({str(x.get("bank", "")) for x in rows if x.get("bank")})
+    parts = [f"{r['clearance_mm']:g} mm", f"{r['perturbation_scale']:g}× pert."]
+    if robots:
+        parts.append("/".join(robots))
+    if len(banks) > 1:
+        parts.append("banks " + "/".join(banks))
+    return ", ".join(parts)
+
+
+def _ours(rows: list[dict]) -> str:
+    if len(rows) == 1:
+        r = rows[0]
+        return f"{_pct(r['success_rate'])} [{_pct(r['ci_low'], 1)}, {_pct(r['ci_high'], 1)}]"
+    agg = seed_aggregate([r["success_rate"] for r in rows])
+    return f"{_pct(agg['mean'])} ± {_pct(agg['sd'])} ({agg['n_seeds']} seeds)"
+
+
+def _n(rows: list[dict]) -> str:
+    ns = sorted({r["n"] for r in rows})
+    if len(ns) == 1:
+        return str(ns[0]) if len(rows) == 1 else f"{ns[0]} × {len(rows)}"
+    return "/".join(str(r["n"]) for r in rows)
+
+
+def _md_link(target: str) -> str:
+    return f"<{target}>" if any(ch in target for ch in " ()<>") else target
+
+
+def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Path,
+           warnings: list[str]) -> str:
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in rows:
+        groups[(r["protocol"], r["controller"], r["clearance_mm"], r["perturbation_scale"])].append(r)
+
+    lines = ["# bookrl evaluation report", ""]
+    lines.append("Success rates in percent. One result: rate [Wilson 95 % CI]; several seeds: "
+                 "mean ± sample SD. Paper numbers from SPEC.md (their physics differs; compare the shape).")
+    lines.append("")
+    if groups:
+        lines += ["| protocol | condition | controller | ours (%) | n | paper (%) |",
+                  "|---|---|---|---|---|---|"]
+        for key in sorted(groups, key=_sort_key):
+            g = groups[key]
+            seeds = [r.get("seed") for r in g if r.get("seed") is not None]
+            dup = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
+            if dup:
+                warnings.append(f"{key[0]}/{key[1]} at {key[2]:g} mm, {key[3]:g}×: seed(s) "
+                                f"{', '.join(map(str, dup))} appear more than once (all counted)")
+            lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {_ours(g)} | {_n(g)} | "
+                         f"{paper_value(*key) or '—'} |")
+        lines.append("")
+
+        failure_groups = [(k, g) for k, g in groups.items() if any(r.get("failures") for r in g)]
+        if failure_groups:
+            lines += ["## Failure modes (counts summed over seeds)", "",
+                      "| protocol | condition | controller | failures |", "|---|---|---|---|"]
+            for key, g in sorted(failure_groups, key=lambda kg: _sort_key(kg[0])):
+                tot: dict[str, int] = defaultdict(int)
+                for r in g:
+                    for mode, cnt in (r.get("failures") or {}).items():
+                        tot[str(mode)] += int(cnt)
+                txt = ", ".join(f"{m}: {c}" for m, c in sorted(tot.items(), key=lambda mc: -mc[1]))
+                lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {txt} |")
+            lines.append("")
+
+    for pr in paired:
+        t, a, b = pr["table"], pr["a"], pr["b"]
+        n = int(t["n"])
+        rel = os.path.relpath(pr["_path"], out_path.parent)
+        lines += [f"## Paired protocol ({rel})", ""]
+        lines.append(f"Outcomes over {n} matched conditions: both succeed {int(t['both_succeed'])}, "
+                     f"both fail {int(t['both_fail'])}, {a} only {int(t['a_only'])}, {b} only "
+                     f"{int(t['b_only'])}; exact McNemar p = {float(t['p_value']):.4g} "
+                     f"(paper: p = {PAPER_PAIRED_P}).")
+        lines.append("")
+        lines.append(f"Paper: {PAPER_PAIRED_TABLE}.")
+        lines.append("")
+        lines += ["| level | controller | ours (%) | n | paper (%) |", "|---|---|---|---|---|"]
+        if n > 0:
+            for name, k in ((a, int(t["both_succeed"]) + int(t["a_only"])),
+                            (b, int(t["both_succeed"]) + int(t["b_only"]))):
+                lo, hi = wilson_interval(k, n)
+                lines.append(f"| overall | {name} | {_pct(k / n, 1)} [{_pct(lo, 1)}, {_pct(hi, 1)}] | {n} | "
+                             f"{PAPER_PAIRED_RATES.get(('overall', name.lower()), '—')} |")
+        for level, rates in pr["marginal"].items():
+            for name, rate in rates.items():
+                try:
+                    shown = _pct(float(rate), 1)
+                except (TypeError, ValueError):
+                    shown = str(rate)
+                lines.append(f"| {level} | {name} | {shown} | — | "
+                             f"{PAPER_PAIRED_RATES.get((str(level).lower(), str(name).lower()), '—')} |")
+        lines.append("")
+
+    if pngs:
+        lines += ["## Figures", ""]
+        for p in pngs:
+            rel = Path(os.path.relpath(p.resolve(), out_path.parent.resolve())).as_posix()
+            lines.append(f"- [{rel}]({_md_link(rel)})")
+        lines.append("")
+
+    if warnings:
+        lines += ["## Warnings", ""] + [f"- {w}" for w in warnings] + [""]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ CLI
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m bookrl.report", description=__doc__.split("\n")[0])
+    ap.add_argument("dirs", nargs="+", metavar="DIR", help="directories to search recursively")
+    ap.add_argument("--out", metavar="PATH", help="markdown file to write (default: DIR/report.md of the first DIR)")
+    return ap
+
+
+def run(dirs: list[str], out: str | None = None) -> Path:
+    paths = [Path(d) for d in dirs]
+    for p in paths:
+        if not p.exists():
+            raise ReportError(f"directory not found: {p}")
+        if not p.is_dir():
+            raise ReportError(f"not a directory: {p}")
+    rows, paired = load_results(paths)
+    if not rows and not paired:
+        raise ReportError("no summary.json, protocol_summary.json or paired.json under: "
+                          + ", ".join(str(p) for p in paths))
+    out_path = Path(out) if out else paths[0] / "report.md"
+    if out_path.exists() and out_path.is_dir():
+        raise ReportError(f"--out is a directory: {out_path}")
+    warnings: list[str] = []
+    text = render(rows, paired, _find_pngs(paths), out_path, warnings)
+    try:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        out_path.write_text(text)
+    except OSError as exc:
+        raise ReportError(f"cannot write {out_path}: {exc.strerror}") from None
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    return out_path
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        path = run(args.dirs, args.out)
+    except ReportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""Robot description as data: the `conf/robot/*.yaml` group turned into a typed spec."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bookrl.errors import require
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+KNOWN_ROBOTS = ("panda", "xarm7")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    name: str
+    urdf_path: str
+    base_position: tuple
+    tcp_link: str
+    arm_joints: tuple
+    finger_joints: tuple
+    finger_max_m: float
+    finger_force_n: float
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+    joint_max_velocity: np.ndarray
+    joint_max_force: np.ndarray
+    ready_q: np.ndarray
+    tcp_up_axis: str = "+x"
+
+    @property
+    def dof(self) -> int:
+        return len(self.arm_joints)
+
+
+def resolve_urdf(ref: str) -> str:
+    """`pybullet_data:rel/path.urdf` -> file shipped with pybullet; otherwise repo-relative."""
+    if ref.startswith("pybullet_data:"):
+        import pybullet_data
+
+        path = os.path.join(pybullet_data.getDataPath(), ref.split(":", 1)[1])
+    else:
+        path = str(REPO_ROOT / ref)
+    require(os.path.isfile(path), f"robot urdf '{ref}' not found (resolved to {os.path.relpath(path)})")
+    return path
+
+
+def robot_from_cfg(cfg) -> RobotSpec:
+    name = str(cfg.name)
+    require(name in KNOWN_ROBOTS, f"unknown robot '{name}'; allowed: {', '.join(KNOWN_ROBOTS)}")
+    arr = lambda key: np.asarray(list(cfg[key]), dtype=np.float64)  # noqa: E731
+    spec = RobotSpec(
+        name=name,
+        urdf_path=resolve_urdf(str(cfg.urdf)),
+        base_position=tuple(float(v) for v in cfg.base_position),
+        tcp_link=str(cfg.tcp_link),
+        arm_joints=tuple(cfg.arm_joints),
+        finger_joints=tuple(cfg.finger_joints),
+        finger_max_m=float(cfg.finger_max_m),
+        finger_force_n=float(cfg.finger_force_n),
+        joint_lower=arr("joint_lower"),
+        joint_upper=arr("joint_upper"),
+        joint_max_velocity=arr("joint_max_velocity"),
+        joint_max_force=arr("joint_max_force"),
+        ready_q=arr("ready_q"),
+        tcp_up_axis=str(cfg.get("tcp_up_axis", "+x")),
+    )
+    for key in ("joint_lower", "joint_upper", "joint_max_velocity", "joint_max_force", "ready_q"):
+        require(len(getattr(spec, key)) == spec.dof, f"robot.{key} has {len(getattr(spec, key))} values; need {spec.dof}")
+    require(spec.tcp_up_axis in ("+x", "-x"), f"robot.tcp_up_axis '{spec.tcp_up_axis}'; allowed: +x, -x")
+    return spec
+
+
+def tool_rotation(spec: RobotSpec) -> np.ndarray:
+    """World orientation of the TCP in the insertion pose: approach (z) = world +x, `tcp_up_axis` = world +z."""
+    up = 1.0 if spec.tcp_up_axis == "+x" else -1.0
+    # columns: TCP x, y, z axes in the world
+    return np.array([[0.0, 0.0, 1.0], [0.0, -up, 0.0], [up, 0.0, 0.0]]).T.copy()

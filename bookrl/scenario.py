@@ -1,0 +1,116 @@
+"""Scenarios: everything that differs between episodes, as data. The only place randomness lives.
+
+A scenario batch is a dict of numpy arrays with a leading row dimension. Row `i` of a batch drawn
+with `seed` depends only on (seed, i): the first K rows of an n-row draw equal a K-row draw, and a
+condition is reproducible from its two integers alone.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from bookrl.errors import require
+
+NUM_NEIGHBOURS = 11  # 11 books bound the 10 possible insertion gaps of the row
+
+# Scalar perturbation fields: name -> key of the range in cfg.perturbation and unit conversion.
+PERTURBATIONS = {
+    "p_depth": ("depth_m", 1.0),
+    "p_lateral": ("lateral_m", 1.0),
+    "p_vertical": ("vertical_m", 1.0),
+    "p_yaw": ("yaw_deg", np.pi / 180.0),
+    "p_pitch": ("pitch_deg", np.pi / 180.0),
+    "p_roll": ("roll_deg", np.pi / 180.0),
+    "g_depth": ("grasp_depth_m", 1.0),
+    "g_vertical": ("grasp_vertical_m", 1.0),
+    "g_pitch": ("grasp_pitch_deg", np.pi / 180.0),
+}
+STAGES = ("narrow", "broad")
+
+
+def _uniform(rng, lo_hi, size=None):
+    lo, hi = float(lo_hi[0]), float(lo_hi[1])
+    return rng.uniform(lo, hi, size)
+
+
+def sample_row(env_cfg, seed: int, index: int, clearance_m: float, scale: float, stage: str, dof: int) -> dict:
+    """One condition from (seed, index). Order of draws is fixed: changing it changes every bank hash."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
+    shelf, book = env_cfg.shelf, env_cfg.book
+    n_loc = int(shelf.num_locations)
+    row = {
+        "seed": np.int64(seed),
+        "index": np.int64(index),
+        "slot_index": np.int64(rng.integers(n_loc)),
+        "clearance_m": np.float64(clearance_m),
+        "perturbation_scale": np.float64(scale),
+        "neigh_thickness": _uniform(rng, shelf.neighbour_thickness_m, NUM_NEIGHBOURS),
+        "neigh_height": _uniform(rng, shelf.neighbour_height_m, NUM_NEIGHBOURS),
+        "neigh_recess": _uniform(rng, shelf.neighbour_recess_m, NUM_NEIGHBOURS),
+        "gaps": _uniform(rng, shelf.other_gap_m, n_loc),
+    }
+    factor = scale * (float(env_cfg.narrow_factor) if stage == "narrow" else 1.0)
+    for name, (key, unit) in PERTURBATIONS.items():
+        row[name] = np.float64(rng.uniform(-1.0, 1.0) * float(env_cfg.perturbation[key]) * unit * factor)
+    row["joint_noise"] = rng.uniform(-1.0, 1.0, dof) * float(env_cfg.perturbation.joint_rad) * factor
+    # Book geometry and contact: the default book unless env.book asks for variation (randomise_book).
+    row["book_size"] = np.array([book.depth_m, book.thickness_m, book.height_m], dtype=np.float64)
+    row["book_mass"] = np.float64(book.mass_kg)
+    row["book_friction"] = np.float64(book.lateral_friction)
+    ranges = book.get("random", None) if hasattr(book, "get") else None
+    if ranges:
+        row["book_size"] = np.array([_uniform(rng, ranges.depth_m), _uniform(rng, ranges.thickness_m),
+                                     _uniform(rng, ranges.height_m)])
+        row["book_mass"] = np.float64(_uniform(rng, ranges.mass_kg))
+        row["book_friction"] = np.float64(_uniform(rng, ranges.lateral_friction))
+    row["gaps"][row["slot_index"]] = row["book_size"][1] + clearance_m
+    return row
+
+
+def stack_rows(rows: list[dict]) -> dict:
+    return {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
+
+
+def sample_scenarios(env_cfg, seed: int, n: int, clearance_m: float, scale: float, stage: str, dof: int,
+                     start: int = 0) -> dict:
+    validate(clearance_m, scale, stage)
+    return stack_rows([sample_row(env_cfg, seed, start + i, clearance_m, scale, stage, dof) for i in range(n)])
+
+
+def validate(clearance_m: float, scale: float, stage: str) -> None:
+    require(np.isfinite(clearance_m) and 0.0 < clearance_m <= 0.03,
+            f"clearance {clearance_m * 1000:g} mm is impossible; allowed: 0 < clearance_mm <= 30")
+    require(np.isfinite(scale) and 0.0 <= scale <= 3.0,
+            f"perturbation_scale {scale:g} not allowed; allowed: 0 <= perturbation_scale <= 3")
+    require(stage in STAGES, f"curriculum stage '{stage}' unknown; allowed: {', '.join(STAGES)}")
+
+
+def take(batch: dict, idx) -> dict:
+    return {k: v[idx] for k, v in batch.items()}
+
+
+def shelf_layout(row: dict, env_cfg) -> dict:
+    """Neighbour centres along the row (slot-frame y is measured from the target gap's centre).
+
+    Returns world-frame y of every neighbour, the target slot centre, and the side walls. The row
+    is centred on the robot (world y = 0), so the target location moves with the slot index.
+    """
+    thick, gaps = row["neigh_thickness"], row["gaps"]
+    edges = [0.0]  # left face of book 0 at 0, then alternate book / gap
+    centres = []
+    for j in range(NUM_NEIGHBOURS):
+        centres.append(edges[-1] + thick[j] / 2)
+        right = edges[-1] + thick[j]
+        edges.append(right + (gaps[j] if j < len(gaps) else 0.0))
+    total = edges[-1]
+    shift = -total / 2
+    centres = np.asarray(centres) + shift
+    k = int(row["slot_index"])
+    slot_left = centres[k] + thick[k] / 2
+    slot_y = slot_left + gaps[k] / 2
+    wall = float(env_cfg.shelf.wall_gap_m)
+    return {
+        "neigh_y": centres,
+        "slot_y": float(slot_y),
+        "slot_width": float(gaps[k]),
+        "wall_y": (shift - wall, total + shift + wall),
+    }

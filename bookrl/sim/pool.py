@@ -1,0 +1,206 @@
+"""N scenes spread over W worker processes, behind one batched interface.
+
+Why not TorchRL's ParallelEnv: each control step needs ONE batched IK call over all N scenes
+(pytorch-kinematics costs ~1 ms per call regardless of batch size), so the batch must come back to
+this process between the policy and the physics. Workers here hold PyBullet clients only; commands
+go over a pipe, arrays through shared memory (no pickling on the hot path).
+W = 0 runs every scene in this process (tests, debugging).
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+
+import numpy as np
+
+from bookrl.robot import RobotSpec
+from bookrl.scenario import NUM_NEIGHBOURS
+from bookrl.sim.scene import BookScene, StateLayout
+
+# Shared arrays: name -> (per-row shape, dtype)
+def _fields(dof):
+    return {
+        "q_cmd": ((dof,), np.float64),
+        "grip_cmd": ((), np.int64),
+        "state": ((StateLayout(dof).size,), np.float64),
+        "reset_mask": ((), np.bool_),
+        "q0": ((dof,), np.float64),
+        "book_pos": ((3,), np.float64),
+        "book_quat": ((4,), np.float64),
+        "neigh": ((NUM_NEIGHBOURS, 6), np.float64),
+        "walls_y": ((2,), np.float64),
+        "book_size": ((3,), np.float64),
+        "book_mass": ((), np.float64),
+        "book_friction": ((), np.float64),
+        "finger_q": ((), np.float64),
+    }
+
+
+def _alloc(ctx, n, fields):
+    raws, arrays = {}, {}
+    for name, (shape, dtype) in fields.items():
+        count = int(n * np.prod(shape, dtype=np.int64))
+        raw = ctx.RawArray("b", max(1, count * np.dtype(dtype).itemsize))
+        raws[name] = raw
+        arrays[name] = np.frombuffer(raw, dtype=dtype, count=count).reshape((n,) + shape)
+    return raws, arrays
+
+
+def _view(raws, n, fields):
+    return {name: np.frombuffer(raws[name], dtype=dtype, count=int(n * np.prod(shape, dtype=np.int64))).reshape((n,) + shape)
+            for name, (shape, dtype) in fields.items()}
+
+
+class _SceneGroup:
+    """Scenes [lo, hi) and the shared arrays: the work of one worker (or of the main process)."""
+
+    def __init__(self, robot, env_cfg, lo, hi, arrays):
+        self.lo, self.hi = lo, hi
+        self.a = arrays
+        self.scenes = [BookScene(robot, env_cfg) for _ in range(lo, hi)]
+
+    def reset(self):
+        a = self.a
+        for k, scene in enumerate(self.scenes):
+            i = self.lo + k
+            if not a["reset_mask"][i]:
+                continue
+            tcp_q = a["q0"][i]
+            scene.reset(tcp_q, a["book_pos"][i], a["book_quat"][i], scene.robot.finger_max_m * 0.5, a["neigh"][i],
+                        a["walls_y"][i], a["book_size"][i], a["book_mass"][i], a["book_friction"][i])
+            touch = scene.grasp_finger_q(None, None, a["book_pos"][i], a["book_quat"][i])
+            a["finger_q"][i] = touch
+            scene.reset(tcp_q, a["book_pos"][i], a["book_quat"][i], touch, a["neigh"][i],
+                        a["walls_y"][i], a["book_size"][i], a["book_mass"][i], a["book_friction"][i])
+            scene.read(a["state"][i])
+
+    def step(self, n_substeps):
+        a = self.a
+        for k, scene in enumerate(self.scenes):
+            i = self.lo + k
+            scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps)
+            scene.read(a["state"][i])
+
+    def raw_step(self, n_substeps):
+        for scene in self.scenes:
+            scene.raw_step(n_substeps)
+
+    def close(self):
+        for s in self.scenes:
+            s.close()
+
+
+def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields):
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    group = _SceneGroup(robot, env_cfg, lo, hi, _view(raws, n, fields))
+    conn.send("ready")
+    while True:
+        cmd, arg = conn.recv()
+        if cmd == "step":
+            group.step(arg)
+            conn.send(None)
+        elif cmd == "reset":
+            group.reset()
+            conn.send(None)
+        elif cmd == "raw":
+            group.raw_step(arg)
+            conn.send(None)
+        elif cmd == "render":
+            i, kwargs = arg
+            conn.send(group.scenes[i - lo].render(**kwargs))
+        elif cmd == "close":
+            group.close()
+            conn.send(None)
+            return
+
+
+class ScenePool:
+    def __init__(self, robot: RobotSpec, env_cfg: dict, num_envs: int, num_workers: int):
+        self.n = int(num_envs)
+        self.dof = robot.dof
+        self.layout = StateLayout(self.dof)
+        fields = _fields(self.dof)
+        w = min(int(num_workers), self.n)
+        self.num_workers = w
+        # fork: fast start and no __main__ guard needed in user scripts; workers touch only PyBullet
+        # and numpy, never torch. BOOKRL_MP_START=spawn where fork is unavailable or unwanted.
+        ctx = mp.get_context(os.environ.get("BOOKRL_MP_START", "fork" if os.name == "posix" else "spawn"))
+        raws, self.a = _alloc(ctx, self.n, fields)
+        bounds = np.linspace(0, self.n, max(w, 1) + 1).astype(int)
+        self.bounds = [(int(bounds[k]), int(bounds[k + 1])) for k in range(max(w, 1))]
+        self.conns, self.procs, self.local = [], [], None
+        if w == 0:
+            self.local = _SceneGroup(robot, env_cfg, 0, self.n, self.a)
+            return
+        for lo, hi in self.bounds:
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker, args=(child, robot, env_cfg, self.n, lo, hi, raws, fields), daemon=True)
+            proc.start()
+            self.conns.append(parent)
+            self.procs.append(proc)
+        for c in self.conns:
+            msg = c.recv()
+            assert msg == "ready", msg
+
+    def _broadcast(self, cmd, arg=None):
+        for c in self.conns:
+            c.send((cmd, arg))
+        for c in self.conns:
+            c.recv()
+
+    def reset(self, mask, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction):
+        a = self.a
+        a["reset_mask"][:] = mask
+        idx = np.flatnonzero(mask)
+        a["q0"][idx] = q0
+        a["book_pos"][idx] = book_pos
+        a["book_quat"][idx] = book_quat
+        a["neigh"][idx] = neigh
+        a["walls_y"][idx] = walls_y
+        a["book_size"][idx] = book_size
+        a["book_mass"][idx] = book_mass
+        a["book_friction"][idx] = book_friction
+        if self.local is not None:
+            self.local.reset()
+        else:
+            self._broadcast("reset")
+        return a["state"].copy()
+
+    def step(self, q_cmd, grip_cmd, n_substeps: int) -> np.ndarray:
+        self.a["q_cmd"][:] = q_cmd
+        self.a["grip_cmd"][:] = grip_cmd
+        if self.local is not None:
+            self.local.step(n_substeps)
+        else:
+            self._broadcast("step", int(n_substeps))
+        return self.a["state"].copy()
+
+    def raw_step(self, n_substeps: int):
+        if self.local is not None:
+            self.local.raw_step(n_substeps)
+        else:
+            self._broadcast("raw", int(n_substeps))
+
+    def render(self, i: int, **kwargs) -> np.ndarray:
+        if self.local is not None:
+            return self.local.scenes[i].render(**kwargs)
+        for k, (lo, hi) in enumerate(self.bounds):
+            if lo <= i < hi:
+                self.conns[k].send(("render", (i, kwargs)))
+                return self.conns[k].recv()
+        raise IndexError(i)
+
+    def close(self):
+        if self.local is not None:
+            self.local.close()
+            self.local = None
+        for c, proc in zip(self.conns, self.procs):
+            try:
+                c.send(("close", None))
+                c.recv()
+            except (EOFError, BrokenPipeError, OSError):
+                pass
+            proc.join(timeout=5)
+        self.conns, self.procs = [], []

@@ -1,0 +1,269 @@
+"""One insertion scene in its own PyBullet DIRECT client: robot, shelf, target book.
+
+The world is built once. An episode is reset by restoring a pristine snapshot (so nothing of the
+previous episode, contact caches included, can leak into the next) and then moving bodies and
+resetting joints: about 1 ms instead of ~80 ms for a rebuild.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+
+import numpy as np
+import pybullet as p
+from pybullet_utils import bullet_client
+
+from bookrl.robot import RobotSpec
+
+# Gripper command per scene and control step.
+GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2
+
+# Largest neighbour box; smaller books are represented by moving it (see place_neighbours).
+NEIGH_BOX_THICKNESS_M = 0.040
+NEIGH_BOX_HEIGHT_M = 0.300
+FAR_AWAY = (5.0, 5.0, -5.0)
+
+
+@contextlib.contextmanager
+def _quiet_fds():
+    """Silence C-level stdout while PyBullet connects (it writes straight to file descriptor 1)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def state_size(dof: int) -> int:
+    """Per-scene state vector: q (dof), fingers (2), book pos (3), quat (4), lin vel (3), ang vel (3)."""
+    return dof + 2 + 3 + 4 + 3 + 3 + 1
+
+
+class StateLayout:
+    def __init__(self, dof: int):
+        self.q = slice(0, dof)
+        self.fingers = slice(dof, dof + 2)
+        self.book_pos = slice(dof + 2, dof + 5)
+        self.book_quat = slice(dof + 5, dof + 9)
+        self.book_lin_vel = slice(dof + 9, dof + 12)
+        self.book_ang_vel = slice(dof + 12, dof + 15)
+        self.neigh_disp = dof + 15   # largest neighbour displacement since reset (dynamic mode), m
+        self.size = state_size(dof)
+
+
+class BookScene:
+    def __init__(self, robot: RobotSpec, env_cfg: dict):
+        self.robot = robot
+        self.cfg = env_cfg
+        self.dof = robot.dof
+        self.layout = StateLayout(self.dof)
+        self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
+        with _quiet_fds():   # PyBullet prints "argv[0]=" on every DIRECT connect
+            c = bullet_client.BulletClient(connection_mode=p.DIRECT)
+        self.c = c
+        c.setPhysicsEngineParameter(fixedTimeStep=1.0 / env_cfg["physics_hz"],
+                                    numSolverIterations=int(env_cfg["solver_iterations"]),
+                                    deterministicOverlappingPairs=1)
+        c.setGravity(0, 0, -9.81)
+        self._load_robot()
+        self._build_shelf()
+        self.book = None
+        self.book_size = None
+        self.neighbours_dyn: list[int] = []
+        self._make_book(np.array([env_cfg["book"]["depth_m"], env_cfg["book"]["thickness_m"],
+                                  env_cfg["book"]["height_m"]]))
+
+    # ---------------------------------------------------------------- build
+    def _load_robot(self):
+        c, r = self.c, self.robot
+        self.body = c.loadURDF(r.urdf_path, basePosition=r.base_position, useFixedBase=True)
+        names, links = {}, {}
+        for j in range(c.getNumJoints(self.body)):
+            info = c.getJointInfo(self.body, j)
+            names[info[1].decode()] = j
+            links[info[12].decode()] = j
+        self.arm_idx = [names[n] for n in r.arm_joints]
+        self.finger_idx = [names[n] for n in r.finger_joints]
+        self.tcp_idx = links[r.tcp_link]
+        grasp = self.cfg["grasp"]
+        for j in self.finger_idx:
+            c.changeDynamics(self.body, j, lateralFriction=grasp["finger_lateral_friction"],
+                             spinningFriction=grasp["finger_spinning_friction"])
+        # Couple the fingers (ratio -1 between the two prismatic joints): without it a side push
+        # drives the finger pair to one limit and leaves the book off-centre.
+        gear = c.createConstraint(self.body, self.finger_idx[0], self.body, self.finger_idx[1],
+                                  jointType=p.JOINT_GEAR, jointAxis=[1, 0, 0],
+                                  parentFramePosition=[0, 0, 0], childFramePosition=[0, 0, 0])
+        c.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50)
+        self.all_joint_idx = self.arm_idx + self.finger_idx
+        self.grip_mode = -1
+
+    def _box(self, half, pos, mass=0.0, rgba=(0.6, 0.45, 0.3, 1.0), friction=None):
+        c = self.c
+        col = c.createCollisionShape(p.GEOM_BOX, halfExtents=list(half))
+        vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba))
+        b = c.createMultiBody(mass, col, vis, basePosition=list(pos))
+        c.changeDynamics(b, -1, lateralFriction=friction if friction is not None else self.cfg["shelf"]["lateral_friction"])
+        return b
+
+    def _build_shelf(self):
+        sh = self.cfg["shelf"]
+        mouth, top, depth = sh["mouth_x_m"], sh["board_top_z_m"], sh["slot_depth_m"]
+        wood = (0.55, 0.38, 0.22, 1.0)
+        self.base_board = self._box((depth / 2 + 0.02, 0.40, 0.06), (mouth + depth / 2, 0, top - 0.06), rgba=wood)
+        self.back_board = self._box((0.01, 0.40, 0.20), (mouth + depth + 0.01, 0, top + 0.20), rgba=wood)
+        self.walls = [self._box((depth / 2, 0.01, 0.18), FAR_AWAY, rgba=wood) for _ in range(2)]
+        if not self.dynamic_neighbours:
+            half = (depth / 2, NEIGH_BOX_THICKNESS_M / 2, NEIGH_BOX_HEIGHT_M / 2)
+            colours = [(0.2 + 0.06 * (j % 5), 0.3, 0.5 - 0.04 * (j % 4), 1.0) for j in range(11)]
+            self.neighbours = [self._box(half, FAR_AWAY, rgba=colours[j]) for j in range(11)]
+
+    def _make_book(self, size):
+        c = self.c
+        if self.book is not None:
+            c.removeBody(self.book)
+        half = [size[0] / 2, size[1] / 2, size[2] / 2]
+        self.book = self._box(half, FAR_AWAY, mass=self.cfg["book"]["mass_kg"], rgba=(0.75, 0.12, 0.1, 1.0),
+                              friction=self.cfg["book"]["lateral_friction"])
+        self.book_size = np.array(size, dtype=np.float64)
+        self._reset_robot(self.robot.ready_q, 0.0)
+        self.c.performCollisionDetection()
+        # The pristine snapshot every reset starts from (bodies far apart, no contacts).
+        self.pristine = c.saveState()
+        self.finger_touch_q = None
+
+    # ---------------------------------------------------------------- reset
+    def _reset_robot(self, q, finger_q):
+        c = self.c
+        for j, v in zip(self.arm_idx, q):
+            c.resetJointState(self.body, j, float(v), 0.0)
+        for j in self.finger_idx:
+            c.resetJointState(self.body, j, float(finger_q), 0.0)
+
+    def grasp_finger_q(self, tcp_pos, tcp_quat, book_pos, book_quat) -> float:
+        """Finger position at which the pads just touch the book (bisection on the contact distance)."""
+        c = self.c
+        c.resetBasePositionAndOrientation(self.book, book_pos, book_quat)
+        lo, hi = 0.0, self.robot.finger_max_m
+        for _ in range(18):
+            mid = 0.5 * (lo + hi)
+            for j in self.finger_idx:
+                c.resetJointState(self.body, j, mid, 0.0)
+            c.performCollisionDetection()
+            touching = any(c.getClosestPoints(self.body, self.book, 0.0, linkIndexA=j) for j in self.finger_idx)
+            lo, hi = (mid, hi) if touching else (lo, mid)
+        return hi
+
+    def reset(self, q0, book_pos, book_quat, finger_q, neigh, walls_y, book_size, book_mass, book_friction):
+        """Place everything for a new episode. All geometry is computed by the caller (task code)."""
+        c = self.c
+        for b in self.neighbours_dyn:   # dynamic neighbours are not part of the pristine snapshot
+            c.removeBody(b)
+        self.neighbours_dyn = []
+        if not np.allclose(book_size, self.book_size):
+            self._make_book(book_size)
+        c.restoreState(self.pristine)
+        c.changeDynamics(self.book, -1, mass=float(book_mass), lateralFriction=float(book_friction))
+        self._place_neighbours(neigh)
+        sh = self.cfg["shelf"]
+        x = sh["mouth_x_m"] + sh["slot_depth_m"] / 2
+        for w, y in zip(self.walls, walls_y):
+            c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + 0.18), (0, 0, 0, 1))
+        self._reset_robot(q0, finger_q)
+        c.resetBasePositionAndOrientation(self.book, list(book_pos), list(book_quat))
+        c.resetBaseVelocity(self.book, [0, 0, 0], [0, 0, 0])
+        # Fingers: default motors off, then torque hold (re-applied every substep in step()).
+        c.setJointMotorControlArray(self.body, self.finger_idx, p.VELOCITY_CONTROL, forces=[0.0, 0.0])
+        self.grip_mode = GRIP_HOLD
+        self.neigh_start = [c.getBasePositionAndOrientation(b)[0] for b in self.neighbours_dyn]
+
+    def _place_neighbours(self, neigh):
+        """neigh: (11, 6) rows of [x_front, y_slot_side_face, side(+1 right of slot / -1 left), thickness, height, z_bottom]."""
+        c = self.c
+        if self.dynamic_neighbours:
+            depth = self.cfg["shelf"]["slot_depth_m"]
+            for x_front, y_face, side, t, h, z0 in neigh:
+                half = (depth / 2 - 0.001, t / 2, h / 2)   # 1 mm off the back board: no initial contact
+                pos = (x_front + half[0], y_face + side * t / 2, z0 + h / 2)
+                self.neighbours_dyn.append(self._box(half, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"],
+                                                     rgba=(0.25, 0.35, 0.5, 1.0)))
+            return
+        # Static: a fixed-size box whose slot-side face and front face sit exactly where the book's
+        # would; the unused thickness extends away from the slot (into the next static book) and the
+        # unused height sinks into the base board. Static-static overlap costs nothing in Bullet.
+        depth = self.cfg["shelf"]["slot_depth_m"]
+        for b, (x_front, y_face, side, t, h, z0) in zip(self.neighbours, neigh):
+            pos = (x_front + depth / 2, y_face + side * NEIGH_BOX_THICKNESS_M / 2, z0 + h - NEIGH_BOX_HEIGHT_M / 2)
+            c.resetBasePositionAndOrientation(b, pos, (0, 0, 0, 1))
+
+    # ---------------------------------------------------------------- step
+    def set_gripper(self, mode: int):
+        c, r = self.c, self.robot
+        if mode == GRIP_HOLD:
+            return  # torque applied per substep
+        target = r.finger_max_m if mode == GRIP_OPEN else 0.0
+        if mode != self.grip_mode:
+            c.setJointMotorControlArray(self.body, self.finger_idx, p.POSITION_CONTROL,
+                                        targetPositions=[target, target],
+                                        forces=[r.finger_force_n] * 2, positionGains=[0.05, 0.05])
+        self.grip_mode = mode
+
+    def step(self, q_target, grip_mode: int, n_substeps: int):
+        c, r = self.c, self.robot
+        c.setJointMotorControlArray(self.body, self.arm_idx, p.POSITION_CONTROL,
+                                    targetPositions=list(q_target), forces=list(r.joint_max_force),
+                                    positionGains=[self.cfg["control"]["position_gain"]] * self.dof)
+        if grip_mode != GRIP_HOLD or self.grip_mode != GRIP_HOLD:
+            self.set_gripper(grip_mode)
+        hold = self.grip_mode == GRIP_HOLD
+        squeeze = [-r.finger_force_n, -r.finger_force_n]
+        for _ in range(n_substeps):
+            if hold:
+                c.setJointMotorControlArray(self.body, self.finger_idx, p.TORQUE_CONTROL, forces=squeeze)
+            c.stepSimulation()
+
+    def read(self, out: np.ndarray):
+        c, L = self.c, self.layout
+        js = c.getJointStates(self.body, self.all_joint_idx)
+        out[L.q] = [s[0] for s in js[: self.dof]]
+        out[L.fingers] = [s[0] for s in js[self.dof:]]
+        pos, quat = c.getBasePositionAndOrientation(self.book)
+        lin, ang = c.getBaseVelocity(self.book)
+        out[L.book_pos] = pos
+        out[L.book_quat] = quat
+        out[L.book_lin_vel] = lin
+        out[L.book_ang_vel] = ang
+        disp = 0.0
+        for b, start in zip(self.neighbours_dyn, self.neigh_start):
+            now = c.getBasePositionAndOrientation(b)[0]
+            disp = max(disp, float(np.linalg.norm(np.subtract(now, start))))
+        out[L.neigh_disp] = disp
+
+    def raw_step(self, n_substeps: int):
+        """Physics alone (for the benchmark's raw bound)."""
+        for _ in range(n_substeps):
+            self.c.stepSimulation()
+
+    # ---------------------------------------------------------------- camera
+    def render(self, width=320, height=240, target=None, distance=0.75, yaw=-60.0, pitch=-25.0):
+        c = self.c
+        sh = self.cfg["shelf"]
+        if target is None:
+            target = (sh["mouth_x_m"] - 0.02, 0.0, sh["board_top_z_m"] + 0.12)
+        view = c.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0.0, 2)
+        proj = c.computeProjectionMatrixFOV(50.0, width / height, 0.02, 5.0)
+        img = c.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER)
+        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
+        return rgba[:, :, :3].copy()
+
+    def close(self):
+        try:
+            self.c.disconnect()
+        except Exception:  # already gone
+            pass

@@ -1,0 +1,25 @@
+"""Reward terms (SPEC): each a small function of the task state, weighted in `conf/reward/*.yaml`.
+
+`reward_terms` returns every weighted term by name so each can be logged; the reward is their sum.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+TERMS = ("progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2")
+
+
+def reward_terms(w, prev_depth, depth, seat_depth, s, phase, success, dropped, residual) -> dict:
+    """w: weights. prev_depth/depth: leading-face depth before/after the step (m), capped at the seat
+    target so pushing beyond it is not rewarded. residual: the learned action (N,6), L2 over motion dims."""
+    progress_mm = (np.minimum(depth, seat_depth) - np.minimum(prev_depth, seat_depth)) * 1000.0
+    lateral_w = np.where(phase >= 1.0, w["lateral_post_per_mm"], w["lateral_per_mm"])
+    return {
+        "progress": w["progress_per_mm"] * progress_mm,
+        "lateral": -lateral_w * np.abs(s.lateral) * 1000.0,
+        "vertical": -w["vertical_per_mm"] * np.abs(s.vertical) * 1000.0,
+        "yaw": -w["yaw_per_deg"] * np.abs(np.degrees(s.yaw)),
+        "success": w["success_bonus"] * success.astype(np.float64),
+        "drop": -w["drop_penalty"] * dropped.astype(np.float64),
+        "action_l2": -w["action_l2"] * np.sum(np.square(residual[:, :5]), axis=1),
+    }

@@ -1,0 +1,98 @@
+# The insertion task: rates, geometry, contact parameters, shelf and start-state randomisation.
+num_envs: 16               # scenes stepped together (one PyBullet client each)
+num_workers: 2             # worker processes holding the scenes (0 = all in this process)
+physics_hz: 120            # paper: 120 Hz physics
+control_hz: 60             # paper: 60 Hz control (deployment evaluation: 20)
+episode_s: 10.0            # paper: 10 s timeout
+clearance_mm: 3.0          # total lateral clearance of the target slot (slot width - book thickness)
+perturbation_scale: 1.0    # multiplies the broad training range below (sweeps: 0, 0.5, 1.0, 1.5)
+curriculum_stage: broad    # narrow | broad (the training issue switches it mid-run)
+neighbours: static         # static (the paper) | dynamic (movable neighbour books)
+solver_iterations: 50      # PyBullet numSolverIterations; more iterations = stiffer contacts
+
+book:                      # target book (SPEC: 156 x 236 x 34 mm box)
+  depth_m: 0.156           # along the insertion axis
+  height_m: 0.236
+  thickness_m: 0.034       # along the grasp axis
+  mass_kg: 0.65            # a 236 mm hardcover of this size weighs 0.5-0.8 kg
+  lateral_friction: 0.6    # paper cover on wood: mu ~0.5-0.7 (PyBullet multiplies the two bodies' mu)
+  spinning_friction: 0.0
+
+shelf:
+  slot_depth_m: 0.200      # mouth to back board (SPEC)
+  mouth_x_m: 0.62          # world x of the shelf mouth (robot base at the origin)
+  board_top_z_m: 0.60      # world z of the base-board top (Panda: horizontal tool reachable without wrist flip)
+  num_locations: 10        # possible insertion gaps in the row
+  lateral_friction: 0.6    # shelf boards and neighbour books
+  neighbour_thickness_m: [0.018, 0.040]
+  neighbour_height_m: [0.200, 0.300]
+  neighbour_recess_m: [0.0, 0.015]   # neighbour front face behind the mouth
+  other_gap_m: [0.0, 0.010]          # gaps between neighbours that are not the target
+  neighbour_mass_kg: 0.6             # dynamic neighbours only
+  wall_gap_m: 0.002                  # row end to side wall
+
+grasp:
+  rear_face_behind_tcp_m: 0.020  # book rear face 20 mm behind the TCP: fingertips (TCP + 11 mm) stay outside a 37 mm slot
+  finger_lateral_friction: 1.0   # rubber-like pads (pybullet_data value)
+  # Spinning friction at the finger pads decides in-hand rotation about the grasp axis (pitch):
+  # the URDF's 0.1 makes it practically impossible, 0.005-0.02 lets contact rotate the book.
+  finger_spinning_friction: 0.01
+  hover_m: 0.002                 # book bottom held this far above the base board while grasped
+
+start:
+  standoff_m: 0.030        # leading face this far before the mouth (SPEC: about 30 mm)
+
+# Broad training range (scale 1.0). Uniform in [-v, v] per condition; the narrow stage multiplies by narrow_factor.
+perturbation:
+  depth_m: 0.005
+  lateral_m: 0.004
+  vertical_m: 0.003
+  yaw_deg: 3.0
+  pitch_deg: 2.0
+  roll_deg: 0.6
+  grasp_depth_m: 0.004     # book offset along the approach axis in the hand
+  grasp_vertical_m: 0.004  # book offset along the hand's vertical axis
+  grasp_pitch_deg: 2.0     # book rotated in the hand about the grasp axis
+  joint_rad: 0.005         # joint-space noise added after the start-pose IK
+narrow_factor: 0.4
+
+control:
+  # one unit of action per control step (SPEC): x, y, z (m), yaw, pitch (deg)
+  unit_m: [0.002, 0.001, 0.0015]
+  unit_deg: [0.35, 0.30]
+  max_lead_m: 0.006        # commanded TCP may lead the measured TCP by at most this (anti wind-up in contact)
+  max_lead_deg: 3.0
+  ik_damping: 0.02         # damped least squares lambda
+  position_gain: 0.3       # PyBullet POSITION_CONTROL gain of the arm joints
+  release:                 # scripted open-retreat-reclose transition (phase 0.5), in control steps at 60 Hz
+    open_s: 0.15
+    retreat_s: 0.25
+    retreat_m: 0.045       # fingertips (TCP + 11 mm) end behind the book's rear face
+    close_s: 0.15
+
+fault:
+  max_book_speed_mps: 3.0  # faster = penetration explosion
+  max_book_distance_m: 0.6 # book centre farther from the slot = flung away
+  drop_slip_m: 0.030       # grasped book displaced this far in the hand = dropped
+  drop_below_m: 0.06       # book centre this far below its seated height = fell off
+
+seat_depth_m: 0.165        # target leading-face depth after seating (success needs >= 144.8 mm)
+
+success:                   # SPEC / paper, for 4 consecutive control updates
+  rear_outside_max_m: 0.012
+  lead_from_back_max_m: 0.0552
+  lateral_tolerance_m: 0.0015
+  vertical_max_m: 0.015
+  yaw_max_deg: 8.0
+  upright_min_dot: 0.85
+  hold_updates: 4
+
+reward:                    # weights of the named terms in bookrl/task/reward.py
+  progress_per_mm: 1.0     # insertion progress, both phases (capped at the seat depth)
+  lateral_per_mm: 0.05     # grasped insertion
+  lateral_post_per_mm: 0.01  # after release: smaller, contact may push the book sideways
+  vertical_per_mm: 0.02
+  yaw_per_deg: 0.05
+  success_bonus: 100.0
+  drop_penalty: 50.0
+  action_l2: 0.01          # SPEC: residual L2 coefficient

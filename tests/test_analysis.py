@@ -1,0 +1,270 @@
+"""Fast tests for bookrl.analysis (stats, figures, log loading) and the report CLI."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bookrl.analysis import figures
+from bookrl.analysis.stats import (
+    mcnemar_exact,
+    paired_table,
+    seed_aggregate,
+    success_summary,
+    wilson_interval,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# ------------------------------------------------------------------ stats
+
+def test_mcnemar_matches_paper_and_exact_formula():
+    exact = 2 * sum(math.comb(15, k) for k in range(3)) / 2**15  # = 242 / 32768
+    assert exact == pytest.approx(0.0073853, abs=1e-7)
+    assert mcnemar_exact(13, 2) == pytest.approx(exact, abs=1e-12)
+    assert abs(mcnemar_exact(13, 2) - 0.00738) < 1e-4
+    assert mcnemar_exact(2, 13) == mcnemar_exact(13, 2)
+    assert mcnemar_exact(0, 0) == 1.0
+    assert mcnemar_exact(5, 5) == 1.0
+
+
+def test_wilson_interval_hand_computed():
+    # Wilson score interval for 8/30 at 95 %, written out by hand.
+    k, n, z = 8, 30, 1.959963984540054
+    p = k / n
+    denom = 1 + z**2 / n
+    centre = (p + z**2 / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / denom
+    low, high = wilson_interval(k, n)
+    assert low == pytest.approx(centre - half, abs=1e-9)
+    assert high == pytest.approx(centre + half, abs=1e-9)
+    assert (low, high) == pytest.approx((0.14183, 0.44448), abs=1e-5)
+
+
+@pytest.mark.parametrize("n", [1, 30, 2000])
+def test_wilson_interval_bounds_at_extremes(n):
+    lo0, hi0 = wilson_interval(0, n)
+    lo1, hi1 = wilson_interval(n, n)
+    assert lo0 == 0.0 and 0.0 < hi0 < 1.0
+    assert hi1 == 1.0 and 0.0 < lo1 < 1.0
+    for v in (lo0, hi0, lo1, hi1):
+        assert 0.0 <= v <= 1.0
+
+
+def test_wilson_interval_rejects_bad_input():
+    with pytest.raises(ValueError):
+        wilson_interval(0, 0)
+    with pytest.raises(ValueError):
+        wilson_interval(5, 4)
+
+
+def test_seed_aggregate_sample_sd():
+    agg = seed_aggregate([0.90, 0.95, 0.94])
+    assert agg["mean"] == pytest.approx(0.93)
+    # sample SD: sqrt(((-.03)^2 + .02^2 + .01^2) / 2)
+    assert agg["sd"] == pytest.approx(math.sqrt((0.0009 + 0.0004 + 0.0001) / 2))
+    assert agg["n_seeds"] == 3
+    assert seed_aggregate([0.5]) == {"mean": 0.5, "sd": 0.0, "n_seeds": 1}
+    with pytest.raises(ValueError):
+        seed_aggregate([])
+
+
+def test_paired_table_counts():
+    a = np.array([1, 1, 0, 0, 1, 0], dtype=bool)
+    b = np.array([1, 0, 1, 0, 0, 0], dtype=bool)
+    t = paired_table(a, b)
+    assert (t["both_succeed"], t["both_fail"], t["a_only"], t["b_only"], t["n"]) == (1, 2, 2, 1, 6)
+    assert t["p_value"] == pytest.approx(mcnemar_exact(2, 1))
+    with pytest.raises(ValueError):
+        paired_table(a, b[:3])
+
+
+def test_paired_table_reproduces_paper_hardware_study():
+    # 6 both, 9 neither, 2 nominal-only, 13 residual-only (A = nominal, B = residual)
+    a = np.array([1] * 6 + [0] * 9 + [1] * 2 + [0] * 13, dtype=bool)
+    b = np.array([1] * 6 + [0] * 9 + [0] * 2 + [1] * 13, dtype=bool)
+    t = paired_table(a, b)
+    assert t["rate_a"] == pytest.approx(8 / 30) and t["rate_b"] == pytest.approx(19 / 30)
+    assert t["p_value"] == pytest.approx(0.0074, abs=1e-4)
+
+
+def test_success_summary():
+    s = success_summary([True, False, True, True])
+    assert (s["n"], s["successes"], s["rate"]) == (4, 3, 0.75)
+    assert (s["ci_low"], s["ci_high"]) == pytest.approx(wilson_interval(3, 4))
+
+
+# ------------------------------------------------------------------ figures
+
+def _assert_written(paths):
+    png, pdf = paths
+    assert png.suffix == ".png" and pdf.suffix == ".pdf"
+    assert png.stat().st_size > 1000 and pdf.stat().st_size > 1000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+
+
+def test_controller_bars(tmp_path):
+    paths = figures.controller_bars(
+        {"nominal": [0.271], "ppo_only": [0.0, 0.0, 0.0], "residual": [0.91, 0.95, 0.94]},
+        tmp_path, paper={"nominal": 27.10, "ppo_only": 0.0, "residual": 93.28},
+    )
+    _assert_written(paths)
+    assert paths[0] == tmp_path / "controller_comparison.png"
+    with pytest.raises(ValueError):
+        figures.controller_bars({"nominal": [27.1]}, tmp_path)  # percent instead of fraction
+
+
+def test_robustness_curves(tmp_path):
+    x = [1, 2, 3, 4, 5]
+    series = {
+        "nominal": [[0.01], [0.10], [0.27], [0.45], [0.55]],
+        "residual": [[0.08, 0.11, 0.09], [0.5, 0.6, 0.55], [0.92, 0.95, 0.93], [0.98] * 3, []],
+    }
+    paths = figures.robustness_curves(x, series, "Clearance (mm)", tmp_path, "robustness_clearance",
+                                      paper={"residual": [9.38, 54.35, 93.28, 98.0, 98.0]})
+    _assert_written(paths)
+    paths = figures.robustness_curves([0, 0.5, 1.0, 1.5], {"residual": [[0.96], [0.94], [0.91], [0.87]]},
+                                      "Perturbation scale", tmp_path, "robustness_perturbation",
+                                      paper={"residual": {0: 96.37, 1.0: 91.37, 1.5: 87.17}})
+    _assert_written(paths)
+
+
+def _synthetic_scalars(seed=0, partial=False):
+    rng = np.random.default_rng(seed)
+    frames = np.arange(1, 31) * 1_000_000
+    out = {"rollout/success_trailing": (frames, np.clip(0.6 + 0.012 * np.arange(30) + rng.normal(0, 0.01, 30), 0, 1))}
+    if partial:
+        return out
+    for mode, base in (("dropped", 0.1), ("stalled", 0.4), ("insufficient_depth", 0.3), ("incomplete_seating", 0.2)):
+        out[f"rollout/failure_frac/{mode}"] = (frames, np.full(30, base))
+    for i in range(10):
+        out[f"rollout/success_loc/{i}"] = (frames, np.clip(0.7 + 0.01 * i + 0.005 * np.arange(30), 0, 1))
+    out["rollout/success_length"] = (frames, 300 - 2.0 * np.arange(30))
+    return out
+
+
+def test_training_dynamics(tmp_path):
+    _assert_written(figures.training_dynamics(_synthetic_scalars(), tmp_path))
+    # several seeds -> mean +- SD bands
+    _assert_written(figures.training_dynamics([_synthetic_scalars(s) for s in range(3)], tmp_path, "td_seeds"))
+    # missing keys -> "no data" panels, still written
+    _assert_written(figures.training_dynamics(_synthetic_scalars(partial=True), tmp_path, "td_partial"))
+    _assert_written(figures.training_dynamics({}, tmp_path, "td_empty"))
+
+
+def test_qualitative_sequence(tmp_path):
+    rng = np.random.default_rng(0)
+    frames_a = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(4)]
+    frames_b = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(5)]
+    paths = figures.qualitative_sequence(frames_a, frames_b, [f"t={i}" for i in range(4)],
+                                         [f"t={i}" for i in range(5)], tmp_path)
+    _assert_written(paths)
+    assert paths[0].name == "matched_sequence.png"
+
+
+def test_load_csv_scalars_roundtrip_torchrl(tmp_path):
+    loggers = pytest.importorskip("torchrl.record.loggers")
+    logger = loggers.CSVLogger(exp_name="run0", log_dir=str(tmp_path / "logs"))
+    written = {"rollout/success_trailing": [(8192, 0.25), (16384, 0.5), (24576, 0.875)],
+               "rollout/failure_frac/dropped": [(8192, 0.1), (16384, 0.2)],
+               "train/loss": [(8192, -1.5)]}
+    for name, rows in written.items():
+        for step, val in rows:
+            logger.log_scalar(name, val, step=step)
+    for f in getattr(logger.experiment, "files", {}).values():
+        f.flush()
+    for root in (tmp_path, tmp_path / "logs", tmp_path / "logs" / "run0"):
+        got = figures.load_csv_scalars(root)
+        assert set(got) == set(written)
+        for name, rows in written.items():
+            steps, vals = got[name]
+            np.testing.assert_array_equal(steps, [r[0] for r in rows])
+            np.testing.assert_allclose(vals, [r[1] for r in rows])
+    # a second run logging the same names is not silently merged
+    logger2 = loggers.CSVLogger(exp_name="run1", log_dir=str(tmp_path / "logs"))
+    logger2.log_scalar("train/loss", 0.0, step=1)
+    with pytest.raises(ValueError):
+        figures.load_csv_scalars(tmp_path)
+    assert len(figures.load_csv_scalar_runs(tmp_path)) == 2
+    _assert_written(figures.training_dynamics(figures.load_csv_scalars(tmp_path / "logs" / "run0"),
+                                              tmp_path, "from_csv"))
+
+
+# ------------------------------------------------------------------ report CLI
+
+def _summary(controller, rate, seed=None, n=2000):
+    d = {"protocol": "controller_comparison", "controller": controller, "robot": "panda", "bank": "cmp3",
+         "n": n, "clearance_mm": 3.0, "perturbation_scale": 1.0, "success_rate": rate,
+         "ci_low": max(0.0, rate - 0.02), "ci_high": min(1.0, rate + 0.02),
+         "failures": {"stalled": int(n * (1 - rate))}}
+    if seed is not None:
+        d["seed"] = seed
+    return d
+
+
+def _run_report(*args):
+    return subprocess.run([sys.executable, "-m", "bookrl.report", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_report_cli_table(tmp_path):
+    (tmp_path / "nominal").mkdir()
+    (tmp_path / "nominal" / "summary.json").write_text(json.dumps(_summary("nominal", 0.3)))
+    for seed, rate in enumerate([0.91, 0.95]):
+        d = tmp_path / "residual" / f"seed{seed}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(_summary("residual", rate, seed=seed)))
+    (tmp_path / "figs").mkdir()
+    figures.controller_bars({"nominal": [0.3], "residual": [0.91, 0.95]}, tmp_path / "figs")
+
+    res = _run_report(tmp_path)
+    assert res.returncode == 0, res.stderr
+    report = Path(res.stdout.strip().splitlines()[-1])
+    assert report == tmp_path / "report.md"
+    text = report.read_text()
+    table = [ln for ln in text.splitlines() if ln.startswith("| controller_comparison")]
+    assert any("| nominal |" in ln and "30.00" in ln and "27.10" in ln for ln in table)
+    assert any("| residual |" in ln and "93.00 ± 2.83 (2 seeds)" in ln and "93.28 ± 2.25" in ln for ln in table)
+    assert "(figs/controller_comparison.png)" in text
+
+    out = tmp_path / "elsewhere" / "r.md"
+    res = _run_report(tmp_path / "nominal", tmp_path / "residual", "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == str(out) and out.exists()
+
+
+def test_report_cli_paired(tmp_path):
+    paired = {"protocol": "paired", "controller_a": "nominal", "controller_b": "residual",
+              "table": {"both_succeed": 6, "both_fail": 9, "a_only": 2, "b_only": 13,
+                        "p_value": mcnemar_exact(2, 13), "n": 30},
+              "marginal": {"Loose": {"nominal": 0.4, "residual": 0.9}}}
+    (tmp_path / "paired.json").write_text(json.dumps(paired))
+    res = _run_report(tmp_path)
+    assert res.returncode == 0, res.stderr
+    text = (tmp_path / "report.md").read_text()
+    assert "| overall | residual | 63.3" in text and "| Loose | nominal | 40.0 | — | 40 |" in text
+
+
+def test_report_cli_bad_input(tmp_path):
+    missing = tmp_path / "does_not_exist"
+    res = _run_report(missing)
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert str(missing) in res.stderr and "Traceback" not in res.stderr
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    res = _run_report(empty)
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and str(empty) in res.stderr
+
+    (empty / "summary.json").write_text("{not json")
+    res = _run_report(empty)
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and "summary.json" in res.stderr
