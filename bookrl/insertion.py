@@ -7,6 +7,9 @@ a thin wrapper around this class.
 """
 from __future__ import annotations
 
+import time
+from collections import defaultdict
+
 import numpy as np
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
@@ -66,6 +69,7 @@ class InsertionTask:
         self._ik_table()
         self.pool = ScenePool(robot, OmegaConf.to_container(env_cfg, resolve=True), n, w)
         self.L = self.pool.layout
+        self.timers = defaultdict(float)   # seconds spent per stage (the benchmark reports them)
         self._alloc()
 
     # ------------------------------------------------------------------ setup
@@ -75,6 +79,8 @@ class InsertionTask:
         self.phase, self.phase_timer, self.steps, self.hold = z(), np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
         self.release_depth = z()
         self.slot_origin, self.slot_width, self.slot_depth = z(3), z(), z()
+        # Perceived slot frame (controller + observation): origin and axes in the world.
+        self.est_origin, self.est_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
         self.seat_depth, self.book_size = z(), z(3)
         self.grasp_offset = z(3)   # book centre in the TCP frame at the start (drop detection)
         self.tgt_pos, self.tgt_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
@@ -131,6 +137,7 @@ class InsertionTask:
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
         """Reset the masked scenes to `rows` (one scenario row per masked scene) or to sampled rows."""
+        t_reset = time.perf_counter()
         mask = np.ones(self.n, bool) if mask is None else np.asarray(mask, bool)
         idx = np.flatnonzero(mask)
         if len(idx) == 0:
@@ -142,14 +149,18 @@ class InsertionTask:
         layouts = [shelf_layout(take(rows, i), env) for i in range(k)]
         slot_y = np.array([lay["slot_y"] for lay in layouts])
         origin = np.stack([np.full(k, sh.mouth_x_m), slot_y, np.full(k, sh.board_top_z_m)], 1)
+        est_origin = origin + np.stack([np.zeros(k), rows["e_lateral"], np.zeros(k)], 1)
+        est_rot = Rotation.from_euler("z", rows["e_yaw"][:, None]).as_matrix()
         size = rows["book_size"]
         # Start pose of the book in the slot frame, then the tool from the grasp.
         bx = -float(env.start.standoff_m) - size[:, 0] / 2 + rows["p_depth"]
         by = rows["p_lateral"]
         bz = size[:, 2] / 2 + float(env.grasp.hover_m) + rows["p_vertical"]
-        book_rot = Rotation.from_euler("ZYX", np.stack([rows["p_yaw"], rows["p_pitch"], rows["p_roll"]], 1)).as_matrix()
+        # The start pose is planned in the perceived slot frame.
+        book_rot = est_rot @ Rotation.from_euler("ZYX", np.stack([rows["p_yaw"], rows["p_pitch"], rows["p_roll"]], 1)).as_matrix()
+        book_pos = est_origin + np.einsum("nij,nj->ni", est_rot, np.stack([bx, by, bz], 1))
         grasp = np.stack([rows["g_depth"], rows["g_vertical"], rows["g_pitch"]], 1)
-        tcp_pos, tcp_rot = self._tcp_from_book(origin + np.stack([bx, by, bz], 1), book_rot, grasp)
+        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, book_rot, grasp)
         seed_q = np.stack([np.interp(tcp_pos[:, 1], self.table_y, self.table_q[:, j]) for j in range(self.robot.dof)], 1)
         q, _, _ = self.kin.solve(seed_q, tcp_pos, tcp_rot, iterations=4)
         q = np.clip(q + rows["joint_noise"], self.robot.joint_lower, self.robot.joint_upper)
@@ -164,6 +175,8 @@ class InsertionTask:
                                 rows["book_mass"], rows["book_friction"])
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
+        self.est_origin[idx] = est_origin
+        self.est_rot[idx] = est_rot
         self.slot_width[idx] = np.array([lay["slot_width"] for lay in layouts])
         self.slot_depth[idx] = float(sh.slot_depth_m)
         self.seat_depth[idx] = float(env.seat_depth_m)
@@ -184,6 +197,10 @@ class InsertionTask:
         self.tgt_pos[idx] = self.tcp_pos[idx]
         self.tgt_rot[idx] = self.tcp_rot[idx]
         self.prev_depth = self.task.lead_depth.copy()
+        if not hasattr(self, "prev_book_pos"):
+            self.prev_book_pos = self.task.book_pos.copy()
+        self.prev_book_pos[idx] = self.task.book_pos[idx]
+        self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 
     def _neighbour_rows(self, row, layout):
@@ -200,20 +217,27 @@ class InsertionTask:
 
     # ------------------------------------------------------------------ state
     def _kinematics(self):
+        t0 = time.perf_counter()
         q = self.state[:, self.L.q]
         self.tcp_pos, self.tcp_rot, self.J = self.kin.fk_jacobian(q)
+        self.timers["kinematics"] += time.perf_counter() - t0
         s = self.state
-        self.task = task_state(s[:, self.L.book_pos], s[:, self.L.book_quat], self.tcp_pos, self.tcp_rot,
-                               self.slot_origin, self.book_size)
+        book_pos, book_quat = s[:, self.L.book_pos], s[:, self.L.book_quat].copy()
+        bad = ~np.all(np.isfinite(book_quat), axis=1) | (np.linalg.norm(book_quat, axis=1) < 1e-9)
+        book_quat[bad] = (0.0, 0.0, 0.0, 1.0)   # blown-up scene: flagged as a fault in _evaluate
+        # True slot frame: success, failure, reward. Perceived frame: observation and nominal control.
+        self.task = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.slot_origin, self.book_size)
+        self.seen = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size,
+                               self.est_rot)
 
     def opening(self) -> np.ndarray:
         return np.sum(self.state[:, self.L.fingers], axis=1) / (2.0 * self.robot.finger_max_m)
 
     def observe(self) -> np.ndarray:
-        return observation(self.task, self.phase, self.opening(), self.seat_depth)
+        return observation(self.seen, self.phase, self.opening(), self.seat_depth)
 
     def nominal(self) -> np.ndarray:
-        return nominal_action(self.task, self.phase, self.seat_depth, self.unit, self.gains)
+        return nominal_action(self.seen, self.phase, self.seat_depth, self.unit, self.gains)
 
     # ------------------------------------------------------------------ step
     def step(self, policy_action: np.ndarray):
@@ -235,12 +259,15 @@ class InsertionTask:
         delta[retreating, 0] = -self.retreat_step_m
         grip = np.where(self.phase == PHASE_GRASPED, GRIP_HOLD, GRIP_CLOSE)
         grip[in_rel & (t < self.rel_open + self.rel_retreat)] = GRIP_OPEN
-        tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, delta[:, :3], delta[:, 3], delta[:, 4])
+        tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, delta[:, :3], delta[:, 3], delta[:, 4],
+                                           self.est_rot)
         self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot,
                                                 self.max_lead_m, self.max_lead_rad)
         q = self.state[:, self.L.q]
         q_cmd = self.kin.dls_step(q, self.tcp_pos, self.tcp_rot, self.J, self.tgt_pos, self.tgt_rot)
+        t0 = time.perf_counter()
         self.state = self.pool.step(q_cmd, grip, self.n_sub)
+        self.timers["physics_and_ipc"] += time.perf_counter() - t0
         self.steps += 1
         self.phase_timer += in_rel.astype(int)
         done_rel = in_rel & (self.phase_timer >= self.rel_open + self.rel_retreat + self.rel_close)
@@ -252,24 +279,27 @@ class InsertionTask:
         s, th = self.task, self.thresholds
         finite = np.all(np.isfinite(self.state), axis=1)
         fault_cfg = self.cfg.fault
-        speed = np.linalg.norm(self.state[:, self.L.book_lin_vel], axis=1)
+        # Book speed from the displacement over the control step (no velocity query in the workers).
+        speed = np.linalg.norm(s.book_pos - self.prev_book_pos, axis=1) * self.control_hz
+        self.prev_book_pos = s.book_pos.copy()
         dist = np.linalg.norm(s.book_pos, axis=1)
         fault = ~finite | (speed > fault_cfg.max_book_speed_mps) | (dist > fault_cfg.max_book_distance_m)
         in_hand = np.einsum("nji,nj->ni", self.tcp_rot, s.tool_to_book)   # book centre in the TCP frame
         slipped = (self.phase == PHASE_GRASPED) & (np.linalg.norm(in_hand - self.grasp_offset, axis=1) > fault_cfg.drop_slip_m)
         fell = (s.vertical < -fault_cfg.drop_below_m) | (s.upright < 0.5)
-        dropped = (slipped | fell) & ~fault
+        dropped = fell & ~fault
+        grasp_lost = slipped & ~fell & ~fault
         flags = evaluate_success(s, self.phase >= PHASE_POST, self.slot_width, self.slot_depth, th)
         self.hold = np.where(flags["all"], self.hold + 1, 0)
-        success = (self.hold >= th.hold_updates) & ~fault & ~dropped
+        success = (self.hold >= th.hold_updates) & ~fault & ~dropped & ~grasp_lost
         terms = reward_terms(self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase,
-                             success, dropped, residual)
+                             success, dropped | grasp_lost, residual)
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
-        terminated = success | fault | dropped
+        terminated = success | fault | dropped | grasp_lost
         truncated = (self.steps >= self.max_steps) & ~terminated
         self.max_neigh_disp = np.maximum(self.max_neigh_disp, self.state[:, self.L.neigh_disp])
-        mode = classify(success, fault, dropped, self.phase >= PHASE_POST,
+        mode = classify(success, fault, dropped, grasp_lost, self.phase >= PHASE_POST,
                         np.nan_to_num(self.release_depth, nan=-1.0), flags)
         obs = self.observe()
         if np.any(fault):   # a blown-up scene must not poison the batch (NaN observation / reward)

@@ -23,6 +23,8 @@ PERTURBATIONS = {
     "g_depth": ("grasp_depth_m", 1.0),
     "g_vertical": ("grasp_vertical_m", 1.0),
     "g_pitch": ("grasp_pitch_deg", np.pi / 180.0),
+    "e_lateral": ("slot_lateral_m", 1.0),
+    "e_yaw": ("slot_yaw_deg", np.pi / 180.0),
 }
 STAGES = ("narrow", "broad")
 

@@ -7,11 +7,16 @@ from scipy.spatial.transform import Rotation
 from bookrl.kinematics import rotation_error
 
 
-def apply_increment(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch):
-    """Translate in the slot frame; rotate about slot z (yaw) then slot y (pitch), about the TCP."""
+def apply_increment(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch, frame_rot):
+    """Translate along the slot axes; rotate about slot z (yaw) then slot y (pitch), about the TCP.
+
+    frame_rot (N,3,3): slot axes in the world. Targets are kept in the world frame.
+    """
     rz = Rotation.from_euler("z", np.asarray(d_yaw)[:, None]).as_matrix()
     ry = Rotation.from_euler("y", np.asarray(d_pitch)[:, None]).as_matrix()
-    return tgt_pos + delta_m, ry @ rz @ tgt_rot
+    Ft = np.transpose(frame_rot, (0, 2, 1))
+    rot_w = frame_rot @ ry @ rz @ Ft
+    return tgt_pos + np.einsum("nij,nj->ni", frame_rot, delta_m), rot_w @ tgt_rot
 
 
 def clamp_lead(tgt_pos, tgt_rot, meas_pos, meas_rot, max_lead_m, max_lead_rad):

@@ -41,8 +41,8 @@ def _quiet_fds():
 
 
 def state_size(dof: int) -> int:
-    """Per-scene state vector: q (dof), fingers (2), book pos (3), quat (4), lin vel (3), ang vel (3)."""
-    return dof + 2 + 3 + 4 + 3 + 3 + 1
+    """Per-scene state vector: q (dof), fingers (2), book pos (3), quat (4), neighbour displacement (1)."""
+    return dof + 2 + 3 + 4 + 1
 
 
 class StateLayout:
@@ -51,9 +51,7 @@ class StateLayout:
         self.fingers = slice(dof, dof + 2)
         self.book_pos = slice(dof + 2, dof + 5)
         self.book_quat = slice(dof + 5, dof + 9)
-        self.book_lin_vel = slice(dof + 9, dof + 12)
-        self.book_ang_vel = slice(dof + 12, dof + 15)
-        self.neigh_disp = dof + 15   # largest neighbour displacement since reset (dynamic mode), m
+        self.neigh_disp = dof + 9   # largest neighbour displacement since reset (dynamic mode), m
         self.size = state_size(dof)
 
 
@@ -96,13 +94,18 @@ class BookScene:
             c.changeDynamics(self.body, j, lateralFriction=grasp["finger_lateral_friction"],
                              spinningFriction=grasp["finger_spinning_friction"])
         # Couple the fingers (ratio -1 between the two prismatic joints): without it a side push
-        # drives the finger pair to one limit and leaves the book off-centre.
+        # drives the finger pair to one limit and leaves the book off-centre. The Panda's spindle
+        # drive is not back-drivable, so the coupling is stiff (a weak one let a 50 N side load walk
+        # the book 30 mm along the finger axis).
         gear = c.createConstraint(self.body, self.finger_idx[0], self.body, self.finger_idx[1],
                                   jointType=p.JOINT_GEAR, jointAxis=[1, 0, 0],
                                   parentFramePosition=[0, 0, 0], childFramePosition=[0, 0, 0])
-        c.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50)
+        c.changeConstraint(gear, gearRatio=-1, erp=0.2, maxForce=float(self.cfg["grasp"]["finger_coupling_max_force_n"]))
         self.all_joint_idx = self.arm_idx + self.finger_idx
         self.grip_mode = -1
+        self._arm_forces = list(r.joint_max_force)
+        self._arm_gains = [float(self.cfg["control"]["position_gain"])] * self.dof
+        self._squeeze = [-r.finger_force_n, -r.finger_force_n]
 
     def _box(self, half, pos, mass=0.0, rgba=(0.6, 0.45, 0.3, 1.0), friction=None):
         c = self.c
@@ -110,6 +113,30 @@ class BookScene:
         vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba))
         b = c.createMultiBody(mass, col, vis, basePosition=list(pos))
         c.changeDynamics(b, -1, lateralFriction=friction if friction is not None else self.cfg["shelf"]["lateral_friction"])
+        return b
+
+    def _neighbour(self, half, side, pos, mass=0.0, rgba=(0.25, 0.35, 0.5, 1.0)):
+        """A neighbour book: a box whose slot-side front edge (its spine edge) is rounded with radius r.
+
+        side = -1: the slot lies at +y of this book; +1: at -y. Local x points into the shelf, so the
+        front (mouth) face is at -hx. Compound of two boxes and a cylinder, all exact primitives.
+        """
+        c = self.c
+        hx, hy, hz = half
+        r = float(self.cfg["shelf"]["spine_radius_m"])
+        shapes = dict(
+            shapeTypes=[p.GEOM_BOX, p.GEOM_BOX, p.GEOM_CYLINDER],
+            halfExtents=[[hx - r / 2, hy, hz], [r / 2, hy - r / 2, hz], [0, 0, 0]],
+            radii=[0, 0, r], lengths=[0, 0, 2 * hz],
+            collisionFramePositions=[[r / 2, 0, 0], [-hx + r / 2, side * r / 2, 0], [-hx + r, -side * (hy - r), 0]],
+        )
+        col = c.createCollisionShapeArray(**shapes)
+        vis = c.createVisualShapeArray(shapeTypes=shapes["shapeTypes"], halfExtents=shapes["halfExtents"],
+                                       radii=shapes["radii"], lengths=shapes["lengths"],
+                                       visualFramePositions=shapes["collisionFramePositions"],
+                                       rgbaColors=[list(rgba)] * 3)
+        b = c.createMultiBody(mass, col, vis, basePosition=list(pos))
+        c.changeDynamics(b, -1, lateralFriction=self.cfg["shelf"]["lateral_friction"])
         return b
 
     def _build_shelf(self):
@@ -122,7 +149,9 @@ class BookScene:
         if not self.dynamic_neighbours:
             half = (depth / 2, NEIGH_BOX_THICKNESS_M / 2, NEIGH_BOX_HEIGHT_M / 2)
             colours = [(0.2 + 0.06 * (j % 5), 0.3, 0.5 - 0.04 * (j % 4), 1.0) for j in range(11)]
-            self.neighbours = [self._box(half, FAR_AWAY, rgba=colours[j]) for j in range(11)]
+            # One pool per side of the slot (the rounded spine edge faces the slot); unused ones stay far away.
+            self.neighbours = {side: [self._neighbour(half, side, FAR_AWAY, rgba=colours[j]) for j in range(11)]
+                               for side in (-1.0, 1.0)}
 
     def _make_book(self, size):
         c = self.c
@@ -178,9 +207,7 @@ class BookScene:
         self._reset_robot(q0, finger_q)
         c.resetBasePositionAndOrientation(self.book, list(book_pos), list(book_quat))
         c.resetBaseVelocity(self.book, [0, 0, 0], [0, 0, 0])
-        # Fingers: default motors off, then torque hold (re-applied every substep in step()).
-        c.setJointMotorControlArray(self.body, self.finger_idx, p.VELOCITY_CONTROL, forces=[0.0, 0.0])
-        self.grip_mode = GRIP_HOLD
+        self._hold()
         self.neigh_start = [c.getBasePositionAndOrientation(b)[0] for b in self.neighbours_dyn]
 
     def _place_neighbours(self, neigh):
@@ -191,42 +218,56 @@ class BookScene:
             for x_front, y_face, side, t, h, z0 in neigh:
                 half = (depth / 2 - 0.001, t / 2, h / 2)   # 1 mm off the back board: no initial contact
                 pos = (x_front + half[0], y_face + side * t / 2, z0 + h / 2)
-                self.neighbours_dyn.append(self._box(half, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"],
-                                                     rgba=(0.25, 0.35, 0.5, 1.0)))
+                self.neighbours_dyn.append(self._neighbour(half, side, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"]))
             return
         # Static: a fixed-size box whose slot-side face and front face sit exactly where the book's
         # would; the unused thickness extends away from the slot (into the next static book) and the
         # unused height sinks into the base board. Static-static overlap costs nothing in Bullet.
         depth = self.cfg["shelf"]["slot_depth_m"]
-        for b, (x_front, y_face, side, t, h, z0) in zip(self.neighbours, neigh):
+        used = {-1.0: 0, 1.0: 0}
+        for x_front, y_face, side, t, h, z0 in neigh:
+            b = self.neighbours[side][used[side]]
+            used[side] += 1
             pos = (x_front + depth / 2, y_face + side * NEIGH_BOX_THICKNESS_M / 2, z0 + h - NEIGH_BOX_HEIGHT_M / 2)
             c.resetBasePositionAndOrientation(b, pos, (0, 0, 0, 1))
 
     # ---------------------------------------------------------------- step
+    def _hold(self):
+        """Friction grasp: default finger motors off, then a constant closing force on each finger.
+
+        The force (TORQUE_CONTROL) lasts one stepSimulation, so step() re-sends it every substep.
+        The book slips and turns whenever contact loads exceed what friction at that squeeze holds.
+        (A force-capped velocity motor instead of the torque fought the gear coupling: measured 4.6 mm
+        finger asymmetry and a 47 mm drop in 3 s of free holding.)
+        """
+        self.c.setJointMotorControlArray(self.body, self.finger_idx, p.VELOCITY_CONTROL, forces=[0.0, 0.0])
+        self.grip_mode = GRIP_HOLD
+
     def set_gripper(self, mode: int):
-        c, r = self.c, self.robot
+        if mode == self.grip_mode:
+            return
         if mode == GRIP_HOLD:
-            return  # torque applied per substep
+            self._hold()
+            return
+        r = self.robot
         target = r.finger_max_m if mode == GRIP_OPEN else 0.0
-        if mode != self.grip_mode:
-            c.setJointMotorControlArray(self.body, self.finger_idx, p.POSITION_CONTROL,
-                                        targetPositions=[target, target],
-                                        forces=[r.finger_force_n] * 2, positionGains=[0.05, 0.05])
+        self.c.setJointMotorControlArray(self.body, self.finger_idx, p.POSITION_CONTROL,
+                                         targetPositions=[target, target],
+                                         forces=[r.finger_force_n] * 2, positionGains=[0.05, 0.05])
         self.grip_mode = mode
 
     def step(self, q_target, grip_mode: int, n_substeps: int):
-        c, r = self.c, self.robot
-        c.setJointMotorControlArray(self.body, self.arm_idx, p.POSITION_CONTROL,
-                                    targetPositions=list(q_target), forces=list(r.joint_max_force),
-                                    positionGains=[self.cfg["control"]["position_gain"]] * self.dof)
-        if grip_mode != GRIP_HOLD or self.grip_mode != GRIP_HOLD:
-            self.set_gripper(grip_mode)
-        hold = self.grip_mode == GRIP_HOLD
-        squeeze = [-r.finger_force_n, -r.finger_force_n]
-        for _ in range(n_substeps):
-            if hold:
-                c.setJointMotorControlArray(self.body, self.finger_idx, p.TORQUE_CONTROL, forces=squeeze)
-            c.stepSimulation()
+        c = self.c
+        c.setJointMotorControlArray(self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target,
+                                    forces=self._arm_forces, positionGains=self._arm_gains)
+        self.set_gripper(grip_mode)
+        if self.grip_mode == GRIP_HOLD:
+            for _ in range(n_substeps):
+                c.setJointMotorControlArray(self.body, self.finger_idx, p.TORQUE_CONTROL, forces=self._squeeze)
+                c.stepSimulation()
+        else:
+            for _ in range(n_substeps):
+                c.stepSimulation()
 
     def read(self, out: np.ndarray):
         c, L = self.c, self.layout
@@ -234,16 +275,14 @@ class BookScene:
         out[L.q] = [s[0] for s in js[: self.dof]]
         out[L.fingers] = [s[0] for s in js[self.dof:]]
         pos, quat = c.getBasePositionAndOrientation(self.book)
-        lin, ang = c.getBaseVelocity(self.book)
         out[L.book_pos] = pos
         out[L.book_quat] = quat
-        out[L.book_lin_vel] = lin
-        out[L.book_ang_vel] = ang
-        disp = 0.0
-        for b, start in zip(self.neighbours_dyn, self.neigh_start):
-            now = c.getBasePositionAndOrientation(b)[0]
-            disp = max(disp, float(np.linalg.norm(np.subtract(now, start))))
-        out[L.neigh_disp] = disp
+        if self.neighbours_dyn:
+            disp = 0.0
+            for b, start in zip(self.neighbours_dyn, self.neigh_start):
+                now = c.getBasePositionAndOrientation(b)[0]
+                disp = max(disp, float(np.linalg.norm(np.subtract(now, start))))
+            out[L.neigh_disp] = disp
 
     def raw_step(self, n_substeps: int):
         """Physics alone (for the benchmark's raw bound)."""

@@ -1,8 +1,9 @@
 """Task state in the slot frame.
 
 Slot frame: origin on the shelf mouth plane, at the target gap's centre line, on the base-board top;
-x from the mouth toward the back board, y along the row, z up. The shelf is built axis-aligned with
-the world, so the slot frame is the world frame translated to that origin (no rotation).
+x from the mouth toward the back board, y along the row, z up. The true shelf is axis-aligned with
+the world; the robot's *perceived* slot frame (what the controller and the observation use) may be
+offset and yawed from it, so every function takes the frame as an origin and a rotation.
 """
 from __future__ import annotations
 
@@ -46,10 +47,20 @@ def rot_to_quat(rot: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(rot).as_quat()
 
 
-def task_state(book_pos_w, book_quat_w, tcp_pos_w, tcp_rot_w, slot_origin_w, book_size) -> TaskState:
-    """Batched: world poses -> slot-frame task quantities. book_size (N,3) = depth, thickness, height."""
-    R = quat_to_rot(book_quat_w)
-    c = book_pos_w - slot_origin_w
+def task_state(book_pos_w, book_quat_w, tcp_pos_w, tcp_rot_w, slot_origin_w, book_size, frame_rot=None) -> TaskState:
+    """Batched: world poses -> slot-frame task quantities. book_size (N,3) = depth, thickness, height.
+
+    frame_rot (N,3,3): slot axes in the world (columns); None = axis-aligned.
+    """
+    Rw = quat_to_rot(book_quat_w)
+    if frame_rot is None:
+        R, c, tcp_pos, tcp_rot = Rw, book_pos_w - slot_origin_w, tcp_pos_w - slot_origin_w, tcp_rot_w
+    else:
+        Ft = np.transpose(frame_rot, (0, 2, 1))
+        R = Ft @ Rw
+        c = np.einsum("nij,nj->ni", Ft, book_pos_w - slot_origin_w)
+        tcp_pos = np.einsum("nij,nj->ni", Ft, tcp_pos_w - slot_origin_w)
+        tcp_rot = Ft @ tcp_rot_w
     half = 0.5 * book_size
     x_axis = R[:, :, 0]
     lead = c[:, 0] + x_axis[:, 0] * half[:, 0]
@@ -67,8 +78,8 @@ def task_state(book_pos_w, book_quat_w, tcp_pos_w, tcp_rot_w, slot_origin_w, boo
         y_max=c[:, 1] + y_extent,
         book_pos=c,
         book_rot=R,
-        tcp_pos=tcp_pos_w - slot_origin_w,
-        tcp_rot=tcp_rot_w,
+        tcp_pos=tcp_pos,
+        tcp_rot=tcp_rot,
     )
 
 

@@ -47,19 +47,25 @@ def evaluate_success(s: TaskState, released: np.ndarray, slot_width: np.ndarray,
 
 
 # Failure modes, decided at the end of an episode that did not succeed.
-FAILURE_MODES = ("success", "physics_fault", "dropped", "stalled", "insufficient_depth",
+FAILURE_MODES = ("success", "physics_fault", "dropped", "grasp_lost", "stalled", "insufficient_depth",
                  "incomplete_seating", "misaligned")
 MODE_INDEX = {m: i for i, m in enumerate(FAILURE_MODES)}
 SHALLOW_RELEASE_M = 0.090   # released with the leading face less than this deep = insufficient depth
 
 
-def classify(success, fault, dropped, released, release_depth, flags) -> np.ndarray:
-    """Index into FAILURE_MODES for finished episodes (vectorised, first matching rule wins)."""
+def classify(success, fault, dropped, grasp_lost, released, release_depth, flags) -> np.ndarray:
+    """Index into FAILURE_MODES for finished episodes (vectorised, first matching rule wins).
+
+    dropped: the book fell (off the shelf or over); grasp_lost: it slid or turned out of the fingers
+    before release (typically a jam in the slot while the tool kept moving); stalled: still grasped
+    at the timeout, never released.
+    """
     depth_ok = flags["rear_inside"] & flags["lead_deep"]
     mode = np.full(success.shape, MODE_INDEX["misaligned"], dtype=np.int64)
     mode = np.where(~depth_ok, MODE_INDEX["incomplete_seating"], mode)
     mode = np.where(~depth_ok & (release_depth < SHALLOW_RELEASE_M), MODE_INDEX["insufficient_depth"], mode)
     mode = np.where(~released, MODE_INDEX["stalled"], mode)
+    mode = np.where(grasp_lost, MODE_INDEX["grasp_lost"], mode)
     mode = np.where(dropped, MODE_INDEX["dropped"], mode)
     mode = np.where(fault, MODE_INDEX["physics_fault"], mode)
     return np.where(success, MODE_INDEX["success"], mode)

@@ -30,6 +30,7 @@ shelf:
   other_gap_m: [0.0, 0.010]          # gaps between neighbours that are not the target
   neighbour_mass_kg: 0.6             # dynamic neighbours only
   wall_gap_m: 0.002                  # row end to side wall
+  spine_radius_m: 0.004              # rounded spine edge of the neighbours at the slot side (hardcover spines)
 
 grasp:
   rear_face_behind_tcp_m: 0.020  # book rear face 20 mm behind the TCP: fingertips (TCP + 11 mm) stay outside a 37 mm slot
@@ -38,6 +39,7 @@ grasp:
   # the URDF's 0.1 makes it practically impossible, 0.005-0.02 lets contact rotate the book.
   finger_spinning_friction: 0.01
   hover_m: 0.002                 # book bottom held this far above the base board while grasped
+  finger_coupling_max_force_n: 1000.0  # gear coupling of the two fingers (a non-back-drivable drive)
 
 start:
   standoff_m: 0.030        # leading face this far before the mouth (SPEC: about 30 mm)
@@ -54,6 +56,10 @@ perturbation:
   grasp_vertical_m: 0.004  # book offset along the hand's vertical axis
   grasp_pitch_deg: 2.0     # book rotated in the hand about the grasp axis
   joint_rad: 0.005         # joint-space noise added after the start-pose IK
+  # Slot pose as perceived by the robot (the handoff's vision estimate) vs the true gap: the controller
+  # and the observation work in the perceived slot frame; success is judged in the true one.
+  slot_lateral_m: 0.004
+  slot_yaw_deg: 1.0
 narrow_factor: 0.4
 
 control:
@@ -73,7 +79,7 @@ control:
 fault:
   max_book_speed_mps: 3.0  # faster = penetration explosion
   max_book_distance_m: 0.6 # book centre farther from the slot = flung away
-  drop_slip_m: 0.030       # grasped book displaced this far in the hand = dropped
+  drop_slip_m: 0.030       # grasped book displaced this far in the hand = grasp lost
   drop_below_m: 0.06       # book centre this far below its seated height = fell off
 
 seat_depth_m: 0.165        # target leading-face depth after seating (success needs >= 144.8 mm)

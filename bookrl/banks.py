@@ -1,0 +1,117 @@
+"""Frozen scenario banks: the same conditions for every controller, checked by content hash.
+
+A bank is generated deterministically from (name, seed, n, clearance, perturbation scale) and the
+task's randomisation ranges in `conf/env`. `banks/manifest.json` (in git) records each bank's
+recipe and the SHA-256 of its content; the arrays themselves are regenerated on first use into
+`outputs/banks/` and verified against that hash on every load, so a change to the sampling code or
+to the ranges cannot silently change a benchmark.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bookrl.errors import BookRLError, require
+from bookrl.robot import REPO_ROOT
+from bookrl.scenario import sample_scenarios
+
+MANIFEST = REPO_ROOT / "banks" / "manifest.json"
+CACHE_DIR = REPO_ROOT / "outputs" / "banks"
+
+# name -> recipe. Sweep banks share one seed so that sweep points differ only in the swept value.
+RECIPES = {
+    "controller_3mm": dict(seed=3001, n=2000, clearance_mm=3.0, perturbation_scale=1.0),
+    "deploy_3p84mm": dict(seed=3002, n=512, clearance_mm=3.84, perturbation_scale=1.0),
+    **{f"clearance_{c}mm": dict(seed=3003, n=500, clearance_mm=float(c), perturbation_scale=1.0) for c in (1, 2, 3, 4, 5)},
+    **{f"perturbation_{s.replace('.', 'p')}": dict(seed=3004, n=500, clearance_mm=3.0, perturbation_scale=float(s))
+       for s in ("0.0", "0.5", "1.0", "1.5")},
+    "easy_5mm": dict(seed=3005, n=16, clearance_mm=5.0, perturbation_scale=0.0),
+}
+
+
+def content_hash(rows: dict) -> str:
+    h = hashlib.sha256()
+    for key in sorted(rows):
+        arr = np.ascontiguousarray(rows[key])
+        h.update(key.encode())
+        h.update(str(arr.dtype).encode())
+        h.update(str(arr.shape).encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def generate(name: str, env_cfg, dof: int, recipe: dict | None = None) -> dict:
+    recipe = recipe or recipe_of(name)
+    return sample_scenarios(env_cfg, recipe["seed"], recipe["n"], recipe["clearance_mm"] / 1000.0,
+                            recipe["perturbation_scale"], "broad", dof)
+
+
+def recipe_of(name: str) -> dict:
+    require(name in RECIPES, f"bank '{name}' not found; available: {', '.join(RECIPES)}")
+    return RECIPES[name]
+
+
+def read_manifest() -> dict:
+    return json.loads(MANIFEST.read_text()) if MANIFEST.exists() else {}
+
+
+def write_manifest(env_cfg, dof: int, names=None) -> dict:
+    """Regenerate banks and record their hashes (run after an intended change to sampling)."""
+    manifest = read_manifest()
+    for name in names or RECIPES:
+        rows = generate(name, env_cfg, dof)
+        manifest[name] = {**recipe_of(name), "sha256": content_hash(rows)}
+    MANIFEST.parent.mkdir(parents=True, exist_ok=True)
+    MANIFEST.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+    return manifest
+
+
+def load(name: str, env_cfg, dof: int) -> tuple[dict, dict]:
+    """Rows and recipe of a bank, verified against the manifest hash."""
+    recipe = recipe_of(name)
+    expected = read_manifest().get(name, {}).get("sha256")
+    require(expected is not None, f"bank '{name}' has no hash in banks/manifest.json; run python -m bookrl.banks --write")
+    path = CACHE_DIR / f"{name}.npz"
+    rows = None
+    if path.exists():
+        with np.load(path) as data:
+            rows = {k: data[k] for k in data.files}
+        if content_hash(rows) != expected:
+            rows = None   # stale cache (older code); regenerate and check below
+    if rows is None:
+        rows = generate(name, env_cfg, dof)
+        got = content_hash(rows)
+        if got != expected:
+            raise BookRLError(f"bank '{name}' regenerates with hash {got[:12]} but banks/manifest.json says "
+                              f"{expected[:12]}: the sampling code or the env ranges changed")
+        CACHE_DIR.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, **rows)
+        tmp.replace(path)
+    return rows, recipe
+
+
+def main():
+    import argparse
+
+    from omegaconf import OmegaConf
+
+    from bookrl.robot import robot_from_cfg
+
+    ap = argparse.ArgumentParser(description="List, verify or (re)write the frozen scenario banks.")
+    ap.add_argument("--write", action="store_true", help="regenerate all banks and rewrite banks/manifest.json")
+    args = ap.parse_args()
+    env = OmegaConf.load(REPO_ROOT / "conf" / "env" / "default.yaml")
+    dof = robot_from_cfg(OmegaConf.load(REPO_ROOT / "conf" / "robot" / "panda.yaml")).dof
+    if args.write:
+        write_manifest(env, dof)
+    for name, entry in read_manifest().items():
+        print(f"{name:22s} n={entry['n']:5d} clearance={entry['clearance_mm']:.2f} mm "
+              f"scale={entry['perturbation_scale']:.1f} sha256={entry['sha256'][:12]}")
+
+
+if __name__ == "__main__":
+    main()

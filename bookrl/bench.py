@@ -1,0 +1,87 @@
+"""Throughput benchmark: the TorchRL env against the raw physics bound of the same scenes.
+
+    python -m bookrl.bench env.num_envs=256 env.num_workers=2
+
+Steps the batched env (zero residual on the nominal, partial resets as a collector does them), then
+steps the same scenes with stepSimulation alone in the same workers (no control, IK, IPC payload or
+TorchRL), and reports transitions/s of both, their ratio and where the env's time went. Last line:
+one JSON object.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from bookrl.cli import check_group_overrides, make_env, positive_int
+from bookrl.errors import cli_guard
+
+
+def bench(cfg) -> dict:
+    from torchrl.envs.utils import step_mdp
+
+    n = positive_int(cfg.env.num_envs, "env.num_envs")
+    t_build = time.perf_counter()
+    env = make_env(cfg, mode="residual")
+    build_s = time.perf_counter() - t_build
+    task = env.task
+    zeros = torch.zeros(n, 6)
+    try:
+        td = env.reset()
+
+        def run(steps):
+            nonlocal td
+            resets = 0
+            for _ in range(steps):
+                td.set("action", zeros)
+                td = env.step(td)
+                done = td["next", "done"]
+                td = step_mdp(td)
+                if done.any():
+                    resets += int(done.sum())
+                    td["_reset"] = done
+                    td = env.reset(td)
+            return resets
+
+        run(int(cfg.bench.warmup_steps))
+        task.timers.clear()
+        steps = int(cfg.bench.steps)
+        t0 = time.perf_counter()
+        resets = run(steps)
+        env_s = time.perf_counter() - t0
+        timers = dict(task.timers)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            task.pool.raw_step(task.n_sub)
+        raw_s = time.perf_counter() - t0
+    finally:
+        env.close()
+    env_tps = n * steps / env_s
+    raw_tps = n * steps / raw_s
+    other = env_s - sum(timers.values())
+    breakdown = {k: round(v / env_s, 3) for k, v in sorted(timers.items())}
+    breakdown["control_obs_reward_torchrl"] = round(other / env_s, 3)
+    print(f"scenes {n} over {task.pool.num_workers} workers, physics {cfg.env.physics_hz} Hz, control "
+          f"{cfg.env.control_hz} Hz ({task.n_sub} substeps); build {build_s:.1f} s", file=sys.stderr)
+    print(f"env: {env_tps:8.0f} transitions/s ({steps} steps, {resets} episode resets)", file=sys.stderr)
+    print(f"raw: {raw_tps:8.0f} transitions/s (stepSimulation alone, same scenes and workers)", file=sys.stderr)
+    print("env time shares: " + ", ".join(f"{k} {v:.0%}" for k, v in breakdown.items()), file=sys.stderr)
+    return {"env_tps": round(env_tps, 1), "raw_bound_tps": round(raw_tps, 1), "ratio": round(env_tps / raw_tps, 3),
+            "num_envs": n, "num_workers": int(task.pool.num_workers), "physics_hz": int(cfg.env.physics_hz),
+            "control_hz": int(cfg.env.control_hz), "time_shares": breakdown}
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@cli_guard
+def main(cfg: DictConfig) -> None:
+    print(json.dumps(bench(cfg)))
+
+
+if __name__ == "__main__":
+    check_group_overrides()
+    main()

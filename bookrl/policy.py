@@ -1,0 +1,62 @@
+"""Actor and critic networks (SPEC: 12-256-256-6 and 12-256-256-1, ReLU) and the observation normaliser."""
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
+from torch import nn
+from torchrl.envs.transforms import ClipTransform, Compose, VecNormV2
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+
+OBS_KEY = "observation"
+
+
+class RunningObsNorm(VecNormV2):
+    """TorchRL's VecNormV2 with the variance clamped at zero before its square root.
+
+    torchrl 0.14.1 computes var = E[x^2] - E[x]^2 in float32; for a near-constant feature with mean
+    ~1 (the spine direction, cos(yaw) ~ 1) this cancels to a tiny negative number and the
+    normalised observation becomes NaN (seen 13 steps into the first rollout). Only the clamp is
+    ours; the statistics and their state dict are the library's. Valid for decay = 1 (SB3-like).
+    """
+
+    def _norm(self, data, loc, var, count):
+        var = var.apply(lambda v, m: torch.maximum(v, m.pow(2)), loc)
+        return super()._norm(data, loc, var, count)
+
+
+def obs_normaliser(clip: float = 10.0) -> Compose:
+    """Running mean/std of the observation, like SB3 VecNormalize (no decay), then clip to [-clip, clip]."""
+    return Compose(
+        RunningObsNorm(in_keys=[OBS_KEY], decay=1.0, reduce_batch_dims=True),
+        ClipTransform(in_keys=[OBS_KEY], low=-clip, high=clip),
+    )
+
+
+def make_actor(action_spec, hidden=(256, 256), init_std: float = 0.3, init_std_release: float = 0.1,
+               last_layer_gain: float = 0.0, obs_dim: int = 12, act_dim: int = 6) -> ProbabilisticActor:
+    """Gaussian policy squashed by tanh into [-1, 1]; state-independent learnable std per dimension.
+
+    last_layer_gain scales the initial weights of the mean head; 0 makes an untrained residual
+    exactly zero (deterministic action tanh(0) = 0), so it reproduces the nominal controller.
+    The release dimension starts with a smaller std: release is requested above 0.5 and cannot be
+    undone, so std 0.3 released at random within ~20 steps (measured: 0 % rollout success).
+    """
+    mean = MLP(in_features=obs_dim, out_features=act_dim, num_cells=list(hidden), activation_class=nn.ReLU)
+    last = [m for m in mean.modules() if isinstance(m, nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.mul_(last_layer_gain)
+        last.bias.zero_()
+    scale = AddStateIndependentNormalScale(act_dim, init_value=math.log(init_std))
+    with torch.no_grad():
+        scale.state_independent_scale[-1] = math.log(init_std_release)
+    net = nn.Sequential(mean, scale)
+    module = TensorDictModule(net, in_keys=[OBS_KEY], out_keys=["loc", "scale"])
+    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=action_spec, distribution_class=TanhNormal,
+                              distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True)
+
+
+def make_critic(hidden=(256, 256), obs_dim: int = 12) -> ValueOperator:
+    net = MLP(in_features=obs_dim, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
+    return ValueOperator(net, in_keys=[OBS_KEY])

@@ -1,0 +1,24 @@
+# Root config. Compose with an experiment: python -m bookrl.evaluate +experiment=nominal
+defaults:
+  - robot: panda
+  - env: default
+  - nominal: geometric
+  - controller: nominal
+  - eval: default
+  - train: ppo
+  - logger: csv
+  - bench: default
+  - _self_
+
+seed: 0
+checkpoint: null     # path to a training checkpoint (residual / ppo_only evaluation, rollout, export)
+resume: null         # path to a checkpoint to continue training from
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${hydra:job.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/multirun/${hydra:job.name}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:job.num}

@@ -1,0 +1,1 @@
+mode: nominal        # the geometric controller alone, with its own release rule

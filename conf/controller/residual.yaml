@@ -1,0 +1,1 @@
+mode: residual       # nominal + learned residual (clipped to the per-step limits); the policy can advance or veto release

@@ -1,0 +1,6 @@
+# About 20-30 minutes on a 2-core machine: the paper's sizes, a shorter run.
+defaults:
+  - ppo
+  - _self_
+total_frames: 3_000_000
+checkpoint_every_frames: 500_000

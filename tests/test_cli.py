@@ -1,0 +1,24 @@
+"""Bad input: one line naming the value and what is allowed, non-zero exit, no traceback."""
+import subprocess
+import sys
+
+import pytest
+
+CASES = [
+    (["robot=ur5"], "unknown robot 'ur5'"),
+    (["env.clearance_mm=-1"], "clearance -1 mm"),
+    (["eval.bank=nope"], "bank 'nope' not found"),
+    (["env.num_envs=0"], "env.num_envs=0"),
+    (["+experiment=residual", "checkpoint=outputs/does_not_exist.pt"], "does_not_exist.pt"),
+]
+
+
+@pytest.mark.parametrize("args,needle", CASES, ids=[c[1] for c in CASES])
+def test_bad_input_one_line_error(args, needle):
+    cmd = [sys.executable, "-m", "bookrl.evaluate", "+experiment=nominal", "eval.n=1", "env.num_workers=0",
+           "eval.progress=false", "hydra.run.dir=outputs/test_cli", *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    lines = [l for l in proc.stderr.strip().splitlines() if l and not l.startswith("pybullet build time")]
+    assert proc.returncode != 0
+    assert len(lines) == 1, proc.stderr
+    assert needle in lines[0] and "Traceback" not in proc.stderr

@@ -1,0 +1,144 @@
+"""Facts about the task and the TorchRL env: nominal equivalence, determinism, oracle, faults."""
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from bookrl import banks
+from bookrl.cli import make_env, make_task
+from bookrl.scenario import sample_scenarios, take
+from bookrl.task.success import FAILURE_MODES
+from tests.conftest import make_cfg, run_to_end
+
+
+def rows_for(cfg, n, seed=7, clearance_mm=3.0, scale=1.0):
+    return sample_scenarios(cfg.env, seed, n, clearance_mm / 1000, scale, "broad", 7)
+
+
+@pytest.mark.parametrize("n", [1, 4])
+def test_env_specs(n):
+    cfg = make_cfg("+experiment=residual", f"env.num_envs={n}", "env.num_workers=0")
+    env = make_env(cfg)
+    try:
+        check_env_specs(env)
+        td = env.rollout(5, break_when_any_done=False)
+        assert td.batch_size == torch.Size([n, 5])
+        assert td["next", "observation"].shape == (n, 5, 12)
+        assert torch.all(td["next", "observation"].abs() <= 1.0)
+    finally:
+        env.close()
+
+
+def test_zero_residual_equals_nominal():
+    cfg = make_cfg("env.num_envs=3", "env.num_workers=0")
+    rows = rows_for(cfg, 3)
+    out = {}
+    for mode in ("nominal", "residual"):
+        task = make_task(cfg, mode=mode)
+        try:
+            task.reset(None, rows)
+            states = []
+            for _ in range(120):
+                task.step(np.zeros((3, 6)))
+                states.append(task.state.copy())
+            out[mode] = np.stack(states)
+        finally:
+            task.close()
+    np.testing.assert_array_equal(out["nominal"], out["residual"])
+
+
+def test_outcome_independent_of_scene_worker_and_history():
+    """The same bank row gives the same outcome in scene 0 of one pool and scene 3 of another, after other episodes."""
+    cfg = make_cfg("env.num_envs=4", "env.num_workers=2")
+    rows = rows_for(cfg, 5)
+    target = take(rows, [0])
+    a = make_task(cfg.copy(), num_envs=1, mode="nominal")
+    try:
+        ref_modes, ref_steps, ref_err = run_to_end(a, target, max_steps=250)
+    finally:
+        a.close()
+    b = make_task(cfg, mode="nominal")
+    try:
+        run_to_end(b, take(rows, [1, 2, 3, 4]), max_steps=60)            # some history first
+        order = take(rows, [1, 2, 3, 0])                                   # target row now in scene 3 (worker 2)
+        modes, steps, err = run_to_end(b, order, max_steps=250)
+    finally:
+        b.close()
+    assert modes[3] == ref_modes[0] and steps[3] == ref_steps[0]
+    for k in ref_err:
+        np.testing.assert_array_equal(err[k][3], ref_err[k][0])
+
+
+def test_oracle_succeeds_and_random_ppo_only_fails():
+    cfg = make_cfg("env.num_envs=4", "env.num_workers=0")
+    easy = sample_scenarios(cfg.env, 11, 4, 0.005, 0.0, "broad", 7)   # centred, unperturbed, 5 mm
+    task = make_task(cfg, mode="nominal")
+    try:
+        modes, _, err = run_to_end(task, easy)
+    finally:
+        task.close()
+    assert all(FAILURE_MODES[m] == "success" for m in modes), [FAILURE_MODES[m] for m in modes]
+    assert np.all(err["lead_depth_mm"] >= 144.8)
+    task = make_task(cfg, mode="ppo_only")
+    rng = np.random.default_rng(0)
+    try:
+        modes, _, _ = run_to_end(task, easy, policy=lambda t: rng.uniform(-1, 1, (t.n, 6)))
+    finally:
+        task.close()
+    assert not any(FAILURE_MODES[m] == "success" for m in modes)
+
+
+def test_physics_fault_is_classified_and_env_keeps_running():
+    cfg = make_cfg("env.num_envs=2", "env.num_workers=0")
+    task = make_task(cfg, mode="nominal")
+    try:
+        task.reset(None, rows_for(cfg, 2))
+        scene = task.pool.local.scenes[1]
+        scene.c.resetBaseVelocity(scene.book, [50.0, 0, 0], [0, 0, 0])   # a penetration explosion
+        _, reward, _, term, _, info = task.step(np.zeros((2, 6)))
+        assert FAILURE_MODES[info["mode"][1]] == "physics_fault" and term[1] and not term[0]
+        assert np.all(np.isfinite(reward))
+        task.reset(np.array([False, True]))
+        obs, _, _, term, _, _ = task.step(np.zeros((2, 6)))
+        assert np.all(np.isfinite(obs)) and not term.any()
+    finally:
+        task.close()
+
+
+def test_reward_terms_named_and_progress_positive_when_inserting():
+    cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
+    task = make_task(cfg, mode="nominal")
+    try:
+        task.reset(None, rows_for(cfg, 1, scale=0.0, clearance_mm=5.0))
+        total = {}
+        for _ in range(40):
+            _, reward, terms, _, _, _ = task.step(np.zeros((1, 6)))
+            assert np.isclose(reward[0], sum(v[0] for v in terms.values()))
+            for k, v in terms.items():
+                total[k] = total.get(k, 0.0) + v[0]
+        assert set(total) == {"progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2"}
+        assert total["progress"] > 10.0   # tens of mm inserted at 1 per mm
+    finally:
+        task.close()
+
+
+def test_bank_regeneration_reproduces_hash():
+    cfg = make_cfg()
+    manifest = banks.read_manifest()
+    for name in ("easy_5mm", "deploy_3p84mm"):
+        rows = banks.generate(name, cfg.env, 7)
+        assert banks.content_hash(rows) == manifest[name]["sha256"]
+        assert len(rows["index"]) == banks.RECIPES[name]["n"]
+    # prefix property: the first K rows of a bank are a K-row draw
+    rows = banks.generate("deploy_3p84mm", cfg.env, 7)
+    recipe = dict(banks.RECIPES["deploy_3p84mm"], n=10)
+    np.testing.assert_array_equal(banks.generate("x", cfg.env, 7, recipe)["p_lateral"], rows["p_lateral"][:10])
+
+
+def test_clearance_sets_slot_width_exactly():
+    from bookrl.scenario import shelf_layout
+
+    cfg = make_cfg()
+    for c in (1.0, 3.0, 3.84):
+        row = take(rows_for(cfg, 3, clearance_mm=c), 2)
+        assert abs(shelf_layout(row, cfg.env)["slot_width"] - (0.034 + c / 1000)) < 1e-12
