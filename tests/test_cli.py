@@ -15,7 +15,8 @@ CASES = [
 
 @pytest.mark.parametrize("args,needle", CASES, ids=[c[1] for c in CASES])
 def test_bad_input_one_line_error(args, needle):
-    cmd = [sys.executable, "-m", "bookrl.evaluate", "+experiment=nominal", "eval.n=1", "env.num_workers=0",
+    experiment = [] if any(a.startswith("+experiment=") for a in args) else ["+experiment=nominal"]
+    cmd = [sys.executable, "-m", "bookrl.evaluate", *experiment, "eval.n=1", "env.num_workers=0",
            "eval.progress=false", "hydra.run.dir=outputs/test_cli", *args]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     lines = [l for l in proc.stderr.strip().splitlines() if l and not l.startswith("pybullet build time")]
