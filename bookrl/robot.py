@@ -47,6 +47,30 @@ def resolve_urdf(ref: str) -> str:
     return path
 
 
+def collision_only_urdf(path: str) -> str:
+    """A copy of the URDF without <visual> elements (cached under outputs/cache).
+
+    PyBullet loads visual meshes even in DIRECT mode: the Panda's cost 63 MB per client (measured),
+    so 256 scenes with visuals need ~23 GB; without them ~33 MB per scene. Only rendering needs them.
+    """
+    import hashlib
+    import re
+
+    text = Path(path).read_text()
+    stripped = re.sub(r"<visual>.*?</visual>", "", text, flags=re.S)
+    base = os.path.dirname(os.path.abspath(path))
+    stripped = stripped.replace("package://", base + "/")
+    stripped = re.sub(r'filename="(?!/)([^"]+)"', lambda m: f'filename="{os.path.join(base, m.group(1))}"', stripped)
+    digest = hashlib.sha1(stripped.encode()).hexdigest()[:12]
+    out = REPO_ROOT / "outputs" / "cache" / "urdf" / f"{Path(path).stem}_collision_{digest}.urdf"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(stripped)
+        os.replace(tmp, out)
+    return str(out)
+
+
 def robot_from_cfg(cfg) -> RobotSpec:
     name = str(cfg.name)
     require(name in KNOWN_ROBOTS, f"unknown robot '{name}'; allowed: {', '.join(KNOWN_ROBOTS)}")

@@ -158,7 +158,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
                               entropy_coeff=float(t.entropy_coeff), critic_coeff=float(t.critic_coeff),
                               loss_critic_type=str(t.loss_critic_type), normalize_advantage=bool(t.normalize_advantage))
     gae = GAE(gamma=float(t.gamma), lmbda=float(t.gae_lambda), value_network=critic, average_gae=False)
-    optim = torch.optim.Adam(loss_module.parameters(), lr=float(t.lr), eps=float(t.adam_eps))
+    params = list(loss_module.parameters())
+    optim = torch.optim.Adam(params, lr=float(t.lr), eps=float(t.adam_eps))
     if state is not None:
         optim.load_state_dict(state["optim"])
     buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch), sampler=SamplerWithoutReplacement(),
@@ -214,7 +215,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
                     loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                     optim.zero_grad()
                     loss.backward()
-                    gn = torch.nn.utils.clip_grad_norm_(loss_module.parameters(), float(t.max_grad_norm))
+                    gn = torch.nn.utils.clip_grad_norm_(params, float(t.max_grad_norm))
+                    optim.step()
                     for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction",
                               "explained_variance"):
                         if k in out.keys():

@@ -14,7 +14,7 @@ import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
-from bookrl.robot import RobotSpec
+from bookrl.robot import RobotSpec, collision_only_urdf
 
 # Gripper command per scene and control step.
 GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2
@@ -80,7 +80,8 @@ class BookScene:
     # ---------------------------------------------------------------- build
     def _load_robot(self):
         c, r = self.c, self.robot
-        self.body = c.loadURDF(r.urdf_path, basePosition=r.base_position, useFixedBase=True)
+        urdf = r.urdf_path if self.cfg.get("visuals", False) else collision_only_urdf(r.urdf_path)
+        self.body = c.loadURDF(urdf, basePosition=r.base_position, useFixedBase=True)
         names, links = {}, {}
         for j in range(c.getNumJoints(self.body)):
             info = c.getJointInfo(self.body, j)

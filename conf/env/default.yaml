@@ -8,6 +8,7 @@ clearance_mm: 3.0          # total lateral clearance of the target slot (slot wi
 perturbation_scale: 1.0    # multiplies the broad training range below (sweeps: 0, 0.5, 1.0, 1.5)
 curriculum_stage: broad    # narrow | broad (the training issue switches it mid-run)
 neighbours: static         # static (the paper) | dynamic (movable neighbour books)
+visuals: false             # load the robot's visual meshes (rendering only; ~60 MB per scene in PyBullet)
 solver_iterations: 50      # PyBullet numSolverIterations; more iterations = stiffer contacts
 
 book:                      # target book (SPEC: 156 x 236 x 34 mm box)

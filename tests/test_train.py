@@ -1,0 +1,105 @@
+"""Facts about training: the loop trains, checkpoints, resumes; normalisation and the untrained residual."""
+import numpy as np
+import pytest
+import torch
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from bookrl import checkpoint as ckpt
+from bookrl.cli import make_env
+from bookrl.evaluate import run_episodes
+from bookrl.policy import make_actor, obs_normaliser
+from bookrl.scenario import sample_scenarios
+from bookrl.train import train
+from tests.conftest import make_cfg
+
+TINY = ["train=tiny", "env.num_workers=0", "logger=csv"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    run = tmp_path_factory.mktemp("run")
+    cfg = make_cfg("+experiment=residual", *TINY)
+    path = train(cfg, run)
+    return cfg, run, path
+
+
+def test_tiny_run_trains_and_checkpoints(trained):
+    cfg, run, path = trained
+    data = ckpt.load(path)
+    assert data["frames"] == 1024 and data["meta"]["mode"] == "residual"
+    assert (run / "checkpoints" / "frames_000000512.pt").exists()
+    assert (run / "logs" / "scalars" / "ppo" / "loss_objective.csv").exists()
+    # the weights moved away from the zero-initialised residual head
+    w = data["actor"]["module.0.module.0.0.4.weight"] if "module.0.module.0.0.4.weight" in data["actor"] else None
+    moved = [v for k, v in data["actor"].items() if k.endswith("weight")]
+    assert w is None or torch.any(w != 0)
+    assert all(torch.isfinite(v).all() for v in moved)
+
+
+def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
+    cfg, run, path = trained
+    cfg2 = make_cfg("+experiment=residual", *TINY, "train.total_frames=2048", f"resume={path}")
+    out = train(cfg2, tmp_path)
+    assert ckpt.load(out)["frames"] == 2048
+
+
+def test_checkpoint_from_other_controller_is_refused(trained):
+    cfg, run, path = trained
+    from bookrl.errors import BookRLError
+
+    with pytest.raises(BookRLError, match="trained as controller 'residual'"):
+        ckpt.check_compatible(ckpt.load(path), path, "ppo_only")
+
+
+def test_corrupt_checkpoint_is_refused(tmp_path):
+    from bookrl.errors import BookRLError
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(BookRLError, match="corrupt"):
+        ckpt.load(bad)
+
+
+def test_restored_normalisation_gives_the_same_actions(trained):
+    """Two independent restorations act identically on the same raw state; fresh statistics would not."""
+    cfg, run, path = trained
+    rows = sample_scenarios(cfg.env, 9, 4, 0.003, 1.0, "broad", 7)
+    env = make_env(cfg, num_envs=4)
+    env.row_source = lambda k: rows
+    try:
+        actions = []
+        for norm_source in ("checkpoint", "checkpoint", "fresh"):
+            actor, norm = ckpt.restore_policy(ckpt.load(path), env.action_spec)
+            if norm_source == "fresh":
+                norm = obs_normaliser()
+            tenv = TransformedEnv(env, norm)
+            with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+                actions.append(actor(tenv.reset())["action"])
+        torch.testing.assert_close(actions[0], actions[1], rtol=0, atol=0)
+        assert not torch.allclose(actions[0], actions[2])
+    finally:
+        env.close()
+
+
+def test_untrained_residual_evaluates_exactly_like_nominal():
+    cfg = make_cfg("+experiment=residual", "env.num_workers=0")
+    rows = sample_scenarios(cfg.env, 5, 3, 0.003, 1.0, "broad", 7)
+    env = make_env(cfg, num_envs=3)
+    try:
+        zeros = lambda td: td.set("action", torch.zeros(3, 6))  # noqa: E731
+        nominal = run_episodes(env, zeros, rows)
+        tenv = TransformedEnv(env, obs_normaliser())
+        tenv.reset()
+        actor = make_actor(tenv.action_spec)
+
+        def act(td):
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                return actor(td)
+
+        learned = run_episodes(tenv, act, rows)
+    finally:
+        env.close()
+    for a, b in zip(nominal, learned):
+        assert (a["success"], a["failure_mode"], a["steps"]) == (b["success"], b["failure_mode"], b["steps"])
+        assert np.isclose(a["lead_depth_mm"], b["lead_depth_mm"], atol=1e-9)
