@@ -50,11 +50,13 @@ def bench(cfg) -> dict:
 
         run(int(cfg.bench.warmup_steps))
         task.timers.clear()
+        task.pool.busy.clear()
         steps = int(cfg.bench.steps)
         t0 = time.perf_counter()
         resets = run(steps)
         env_s = time.perf_counter() - t0
         timers = dict(task.timers)
+        busy = dict(task.pool.busy)
         t0 = time.perf_counter()
         for _ in range(steps):
             task.pool.raw_step(task.n_sub)
@@ -71,6 +73,13 @@ def bench(cfg) -> dict:
     print(f"env: {env_tps:8.0f} transitions/s ({steps} steps, {resets} episode resets)", file=sys.stderr)
     print(f"raw: {raw_tps:8.0f} transitions/s (stepSimulation alone, same scenes and workers)", file=sys.stderr)
     print("env time shares: " + ", ".join(f"{k} {v:.0%}" for k, v in breakdown.items()), file=sys.stderr)
+    if busy.get("step_max"):
+        phys = timers.get("physics_and_ipc", 0.0)
+        print(f"inside physics_and_ipc: slowest worker busy {busy['step_max'] / env_s:.0%} of env time "
+              f"(mean worker {busy['step_mean'] / env_s:.0%}); pipe round trips + waiting "
+              f"{(phys - busy['step_max']) / env_s:.0%}", file=sys.stderr)
+        breakdown["worker_busy_max"] = round(busy["step_max"] / env_s, 3)
+        breakdown["worker_busy_mean"] = round(busy["step_mean"] / env_s, 3)
     return {"env_tps": round(env_tps, 1), "raw_bound_tps": round(raw_tps, 1), "ratio": round(env_tps / raw_tps, 3),
             "num_envs": n, "num_workers": int(task.pool.num_workers), "physics_hz": int(cfg.env.physics_hz),
             "control_hz": int(cfg.env.control_hz), "time_shares": breakdown}

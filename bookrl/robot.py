@@ -101,4 +101,4 @@ def tool_rotation(spec: RobotSpec) -> np.ndarray:
     """World orientation of the TCP in the insertion pose: approach (z) = world +x, `tcp_up_axis` = world +z."""
     up = 1.0 if spec.tcp_up_axis == "+x" else -1.0
     # columns: TCP x, y, z axes in the world
-    return np.array([[0.0, 0.0, 1.0], [0.0, -up, 0.0], [up, 0.0, 0.0]]).T.copy()
+    return np.array([[0.0, 0.0, up], [0.0, -up, 0.0], [1.0, 0.0, 0.0]]).T.copy()

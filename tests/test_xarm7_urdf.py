@@ -16,10 +16,10 @@ CFG = yaml.safe_load((ROOT / "conf/robot/xarm7.yaml").read_text())
 URDF = ROOT / CFG["urdf"]
 DT = 1.0 / 120.0
 # TCP pose in the ready configuration: columns = TCP x, y, z axes in the world.
-READY_POS = np.array([0.45, 0.0, 0.37])
-READY_ROT = np.array([[0.0, 0.0, 1.0],
-                      [0.0, 1.0, 0.0],
-                      [-1.0, 0.0, 0.0]])
+READY_POS = np.array([0.454, 0.0, 0.72])   # insertion pose at the shelf height (board top 0.60 m)
+READY_ROT = np.array([[0.0, 0.0, 1.0],      # TCP axes in the world: approach +x, TCP x up (tcp_up_axis "+x")
+                      [0.0, -1.0, 0.0],
+                      [1.0, 0.0, 0.0]])
 LO = torch.tensor(CFG["joint_lower"], dtype=torch.float64)
 HI = torch.tensor(CFG["joint_upper"], dtype=torch.float64)
 
@@ -174,7 +174,7 @@ def test_ready_q_pose(chain):
 @pytest.mark.parametrize("x", [0.45, 0.62])
 @pytest.mark.parametrize("y", [-0.2, 0.0, 0.2])
 def test_pre_insertion_reachable(chain, x, y):
-    target = np.array([x, y, 0.37])
+    target = np.array([x, y, 0.72])
     q = dls_ik(chain, CFG["ready_q"], target, READY_ROT)
     assert torch.all(q >= LO) and torch.all(q <= HI)
     pos, R = _tcp_pose(chain, q)

@@ -9,6 +9,7 @@ W = 0 runs every scene in this process (tests, debugging).
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections import defaultdict
 import os
 
 import numpy as np
@@ -82,7 +83,7 @@ class _SceneGroup:
             scene.read(a["state"][i])
 
     def raw_step(self, n_substeps):
-        for scene in self.scenes:
+        for k, scene in enumerate(self.scenes):
             scene.raw_step(n_substeps)
 
     def close(self):
@@ -96,17 +97,29 @@ def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     group = _SceneGroup(robot, env_cfg, lo, hi, _view(raws, n, fields))
     conn.send("ready")
+    import signal
+    import time
+
+    # Ctrl-C / SIGTERM reach the whole process group: the parent decides when workers stop (it may
+    # still need them to finish a batch and write a checkpoint). A vanished parent closes the pipe.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     while True:
-        cmd, arg = conn.recv()
+        try:
+            cmd, arg = conn.recv()
+        except (EOFError, OSError):
+            group.close()
+            return
+        t0 = time.perf_counter()
         if cmd == "step":
             group.step(arg)
-            conn.send(None)
+            conn.send(time.perf_counter() - t0)
         elif cmd == "reset":
             group.reset()
-            conn.send(None)
+            conn.send(time.perf_counter() - t0)
         elif cmd == "raw":
             group.raw_step(arg)
-            conn.send(None)
+            conn.send(time.perf_counter() - t0)
         elif cmd == "render":
             i, kwargs = arg
             conn.send(group.scenes[i - lo].render(**kwargs))
@@ -131,6 +144,7 @@ class ScenePool:
         bounds = np.linspace(0, self.n, max(w, 1) + 1).astype(int)
         self.bounds = [(int(bounds[k]), int(bounds[k + 1])) for k in range(max(w, 1))]
         self.conns, self.procs, self.local = [], [], None
+        self.busy = defaultdict(float)
         if w == 0:
             self.local = _SceneGroup(robot, env_cfg, 0, self.n, self.a)
             return
@@ -147,8 +161,10 @@ class ScenePool:
     def _broadcast(self, cmd, arg=None):
         for c in self.conns:
             c.send((cmd, arg))
-        for c in self.conns:
-            c.recv()
+        busy = [c.recv() for c in self.conns]
+        # Worker compute time (max = the slowest worker, the one the batch waits for).
+        self.busy[cmd + "_max"] += max(busy)
+        self.busy[cmd + "_mean"] += sum(busy) / len(busy)
 
     def reset(self, mask, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction):
         a = self.a

@@ -203,6 +203,9 @@ class BookScene:
         self._place_neighbours(neigh)
         sh = self.cfg["shelf"]
         x = sh["mouth_x_m"] + sh["slot_depth_m"] / 2
+        # walls_y are the walls' inner faces (scenario.shelf_layout): centre the 20 mm wall boxes outside
+        # them (centred on the face, a wall would start 8 mm inside a movable end book and shove it).
+        walls_y = (float(walls_y[0]) - 0.01, float(walls_y[1]) + 0.01)
         for w, y in zip(self.walls, walls_y):
             c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + 0.18), (0, 0, 0, 1))
         self._reset_robot(q0, finger_q)
@@ -215,9 +218,11 @@ class BookScene:
         """neigh: (11, 6) rows of [x_front, y_slot_side_face, side(+1 right of slot / -1 left), thickness, height, z_bottom]."""
         c = self.c
         if self.dynamic_neighbours:
-            depth = self.cfg["shelf"]["slot_depth_m"]
+            sh = self.cfg["shelf"]
+            back = sh["mouth_x_m"] + sh["slot_depth_m"]
             for x_front, y_face, side, t, h, z0 in neigh:
-                half = (depth / 2 - 0.001, t / 2, h / 2)   # 1 mm off the back board: no initial contact
+                # Front face at x_front (recessed up to 15 mm), rear face 1 mm off the back board: no initial contact.
+                half = ((back - x_front) / 2 - 0.0005, t / 2, h / 2)
                 pos = (x_front + half[0], y_face + side * t / 2, z0 + h / 2)
                 self.neighbours_dyn.append(self._neighbour(half, side, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"]))
             return
@@ -286,9 +291,13 @@ class BookScene:
             out[L.neigh_disp] = disp
 
     def raw_step(self, n_substeps: int):
-        """Physics alone (for the benchmark's raw bound)."""
+        """Physics alone (the benchmark's raw bound): stepSimulation of this scene as it stands, with
+        the grasp force applied as in step() (it is part of the physical system, not of control)."""
+        c = self.c
         for _ in range(n_substeps):
-            self.c.stepSimulation()
+            if self.grip_mode == GRIP_HOLD:
+                c.setJointMotorControlArray(self.body, self.finger_idx, p.TORQUE_CONTROL, forces=self._squeeze)
+            c.stepSimulation()
 
     # ---------------------------------------------------------------- camera
     def render(self, width=320, height=240, target=None, distance=0.75, yaw=-60.0, pitch=-25.0):

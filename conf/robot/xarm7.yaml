@@ -13,7 +13,13 @@ joint_lower: [-6.283185, -2.059, -6.283185, -0.19198, -6.283185, -1.692969, -6.2
 joint_upper: [6.283185, 2.094395, 6.283185, 3.926991, 6.283185, 3.141593, 6.283185]
 joint_max_velocity: [3.14, 3.14, 3.14, 3.14, 3.14, 3.14, 3.14]         # rad/s (180 deg/s)
 joint_max_force: [50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0]            # N*m, URDF effort limits
-# Pre-insertion ready pose, found by damped-least-squares IK: TCP at (0.45, 0.0, 0.37), pointing along world +x
-# (TCP z = +x, y = +y, x = -z). Wrist-flipped branch (joint5 = pi), chosen for its joint-limit margin (>= 0.58 rad).
-tcp_up_axis: "-x"                  # TCP axis that points world-up in the insertion pose
-ready_q: [0.0, -0.7572, 0.0, 0.3904, 3.1416, 0.4232, 0.0]
+# Pre-insertion ready pose (seed of the start-pose IK table): TCP at (0.454, 0.0, 0.720), the nominal start pose
+# for the shelf of conf/env/default.yaml (base-board top z = 0.60), in bookrl.robot.tool_rotation's orientation:
+# approach (TCP z) = world +x, TCP x = world +z, finger axis (TCP y) = world -y. Planar elbow-up branch found by
+# damped-least-squares IK (J1 = J3 = J5 = J7 = 0): margins to the limited joints J2 / J4 / J6 are 1.31 / 1.19 / 1.81 rad
+# over the whole row (slot y in [-0.3, 0.3], table from this seed: joints change by <= 0.034 rad per 10 mm of y) and
+# >= 1.19 rad along the 200 mm insertion stroke.
+# "+x" rather than "-x": the two differ by pi on J7 only (same margins), and "-x" is mis-built by
+# bookrl.robot.tool_rotation (its approach axis comes out as world -x).
+tcp_up_axis: "+x"                  # TCP axis that points world-up in the insertion pose
+ready_q: [0.0, -0.6896, 0.0, 1.0, 0.0, 0.1188, 0.0]

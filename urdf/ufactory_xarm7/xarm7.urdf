@@ -324,8 +324,9 @@
       <material name="xarm_pad"/>
     </visual>
     <collision>
-      <origin xyz="0 0.005 -0.0145" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.01 0.051"/></geometry>
+      <!-- the pad box as a convex hull: PyBullet's box-box detector makes no contact before penetration -->
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><mesh filename="finger_pad.obj"/></geometry>
     </collision>
     <collision>
       <origin xyz="0 0.016 -0.0525" rpy="0 0 0"/>
@@ -359,8 +360,9 @@
       <material name="xarm_pad"/>
     </visual>
     <collision>
-      <origin xyz="0 0.005 -0.0145" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.01 0.051"/></geometry>
+      <!-- the pad box as a convex hull: PyBullet's box-box detector makes no contact before penetration -->
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><mesh filename="finger_pad.obj"/></geometry>
     </collision>
     <collision>
       <origin xyz="0 0.016 -0.0525" rpy="0 0 0"/>

@@ -1,0 +1,461 @@
+"""The paper's evaluation protocols, one command each (SPEC "Evaluation protocols").
+
+    python -m bookrl.protocol +protocol=controller_comparison protocol.residual=[a.pt,b.pt,c.pt] protocol.ppo_only=[...]
+    python -m bookrl.protocol +protocol=robustness_clearance protocol.residual=[a.pt,b.pt,c.pt]
+    python -m bookrl.protocol -m +protocol=robustness_clearance protocol.point=1,2,3,4,5 hydra/launcher=joblib ...
+    python -m bookrl.protocol +protocol=robustness_perturbation protocol.residual=[...]
+    python -m bookrl.protocol +protocol=deployment_matched protocol.residual=[...]
+    python -m bookrl.protocol +protocol=paired protocol.residual=[a.pt]
+
+Every (controller, checkpoint) is evaluated on the same frozen bank of each sweep point. Written into
+the Hydra run dir: results/<bank>__<run>.csv (one row per condition), protocol_summary.json (one
+summary per run, the schema of bookrl/report.py), aggregate.json (mean and sample SD over the
+checkpoints of each controller), figures (PNG + PDF); the paired protocol writes paired.json,
+paired_table.csv / .md and paired_conditions.csv instead. The last stdout line is one JSON object.
+Controllers other than nominal are skipped, with a note on stderr, when no checkpoint is given.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import hydra
+import numpy as np
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from bookrl import banks
+from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
+from bookrl.cli import check_group_overrides, hydra_output_dir, make_env, positive_int
+from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.scenario import PERTURBATIONS, sample_row, stack_rows, take, validate
+
+PROTOCOLS = ("controller_comparison", "robustness_clearance", "robustness_perturbation", "deployment_matched", "paired")
+NEEDS_NO_CHECKPOINT = ("nominal",)
+
+
+def note(msg: str) -> None:
+    print(f"note: {msg}", file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------ runs and checkpoints
+
+def checkpoint_seed(path: str, controller: str):
+    """The training seed recorded in a checkpoint (None if absent); fails early on a wrong checkpoint."""
+    from bookrl import checkpoint as ckpt
+
+    data = ckpt.load(path)
+    ckpt.check_compatible(data, path, controller)
+    seed = (data.get("config") or {}).get("seed")
+    return int(seed) if seed is not None else None
+
+
+def plan_runs(runs_cfg) -> list[dict]:
+    """[{controller, checkpoint, seed, tag}] in config order; controllers without checkpoints are skipped."""
+    plan = []
+    for entry in runs_cfg:
+        controller = str(entry["controller"])
+        ckpts = entry.get("checkpoints", None)
+        ckpts = [] if ckpts is None else ([str(ckpts)] if isinstance(ckpts, str) else [str(c) for c in ckpts])
+        if controller in NEEDS_NO_CHECKPOINT:
+            plan.append({"controller": controller, "checkpoint": None, "seed": None, "tag": controller})
+            continue
+        if not ckpts:
+            note(f"controller '{controller}' skipped: no checkpoints (protocol.{controller}=[a.pt,b.pt,...])")
+            continue
+        for k, path in enumerate(ckpts):
+            plan.append({"controller": controller, "checkpoint": path, "seed": checkpoint_seed(path, controller),
+                         "tag": f"{controller}_{k}"})
+    return plan
+
+
+def run_config(cfg, controller: str, checkpoint):
+    run_cfg = cfg.copy()
+    with open_dict(run_cfg):
+        run_cfg.controller.mode = controller
+        run_cfg.checkpoint = checkpoint
+        if checkpoint is not None:
+            run_cfg.eval.policy = "checkpoint"
+    return run_cfg
+
+
+def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False) -> tuple[list[dict], float]:
+    """One episode per row for one controller (and checkpoint); returns (results, wall seconds)."""
+    from bookrl.evaluate import make_actor, run_episodes
+
+    run_cfg = run_config(cfg, controller, checkpoint)
+    total = len(rows["index"])
+    num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), total)
+    t0 = time.time()
+    env = make_env(run_cfg, num_envs=num_envs, mode=controller)
+    try:
+        act, transform = make_actor(run_cfg, env)
+        if transform is not None:
+            from torchrl.envs import TransformedEnv
+
+            env = TransformedEnv(env, transform)
+        results = run_episodes(env, act, rows, progress=progress)
+    finally:
+        env.close()
+    return results, time.time() - t0
+
+
+def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, path, x=None) -> dict:
+    from bookrl.evaluate import summarise
+
+    s = summarise(results, run["controller"], robot, bank, clearance_mm, scale, wall, path)
+    k = sum(r["success"] for r in results)
+    lo, hi = wilson_interval(k, s["n"])
+    out = {"protocol": protocol, **s, "successes": int(k), "ci_low": lo, "ci_high": hi,
+           "seed": run["seed"], "checkpoint": run["checkpoint"], "run": run["tag"]}
+    if x is not None:
+        out["point"] = float(x)
+    return out
+
+
+# ------------------------------------------------------------------ bank protocols
+
+def select_points(p) -> list[dict]:
+    points = [dict(OmegaConf.to_container(pt, resolve=True)) for pt in p.points]
+    require(len(points) > 0, f"protocol '{p.name}' lists no points")
+    if p.get("point", None) is None:
+        return points
+    try:
+        want = float(p.point)
+    except (TypeError, ValueError):
+        want = math.nan
+    chosen = [pt for pt in points if math.isclose(float(pt["x"]), want, abs_tol=1e-9)]
+    require(len(chosen) == 1, f"protocol.point={p.point} not a sweep point of '{p.name}'; allowed: "
+                              + ", ".join(f"{float(pt['x']):g}" for pt in points))
+    return chosen
+
+
+def aggregate(summaries: list[dict]) -> list[dict]:
+    """Mean and sample SD of the success rate over checkpoints, per (controller, bank), in first-seen order."""
+    groups: dict[tuple, list[dict]] = {}
+    for s in summaries:
+        groups.setdefault((s["controller"], s["bank"]), []).append(s)
+    out = []
+    for (controller, bank), g in groups.items():
+        agg = seed_aggregate([s["success_rate"] for s in g])
+        out.append({"protocol": g[0]["protocol"], "controller": controller, "bank": bank, "robot": g[0]["robot"],
+                    "clearance_mm": g[0]["clearance_mm"], "perturbation_scale": g[0]["perturbation_scale"],
+                    "point": g[0].get("point"), "n": g[0]["n"], "mean": agg["mean"], "sd": agg["sd"],
+                    "n_seeds": agg["n_seeds"], "rates": [s["success_rate"] for s in g],
+                    "seeds": [s.get("seed") for s in g]})
+    return out
+
+
+def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) -> list[str]:
+    """controller_bars per point (figure: bars) or robustness_curves over the points (figure: curves)."""
+    from bookrl.analysis.figures import controller_bars, robustness_curves
+
+    controllers = list(dict.fromkeys(s["controller"] for s in summaries))
+    if not controllers:
+        return []
+    by = {}
+    for s in summaries:
+        by.setdefault((s["controller"], s["bank"]), []).append(s["success_rate"])
+    written = []
+    if str(p.figure) == "bars":
+        for pt in points:
+            res = {c: by[(c, pt["bank"])] for c in controllers if (c, pt["bank"]) in by}
+            stem = str(p.name) if len(points) == 1 else f"{p.name}_{pt['bank']}"
+            paper = {k: v for k, v in (pt.get("paper") or {}).items() if v is not None}
+            png, _ = controller_bars(res, out_dir, stem=stem, title=str(p.title), paper=paper or None)
+            written.append(str(png))
+        return written
+    if len(points) < 2:   # one job of a multirun: the collector draws the sweep when all jobs are done
+        return written
+    xs = [float(pt["x"]) for pt in points]
+    series = {c: [by.get((c, pt["bank"]), []) for pt in points] for c in controllers}
+    paper = {}
+    for c in controllers:
+        vals = [(pt.get("paper") or {}).get(c) for pt in points]
+        if any(v is not None for v in vals):
+            paper[c] = vals
+    png, _ = robustness_curves(xs, series, str(p.xlabel), out_dir, stem=str(p.name), paper=paper or None,
+                               title=str(p.title))
+    written.append(str(png))
+    return written
+
+
+def run_bank_protocol(cfg, out_dir: Path) -> dict:
+    from bookrl.evaluate import write_results
+    from bookrl.robot import robot_from_cfg
+
+    p = cfg.protocol
+    robot = robot_from_cfg(cfg.robot)
+    points = select_points(p)
+    runs = plan_runs(p.runs)
+    n = None if p.get("n", None) is None else positive_int(p.n, "protocol.n")
+    progress = bool(cfg.eval.progress)
+    res_dir = out_dir / "results"
+    res_dir.mkdir(parents=True, exist_ok=True)
+    summaries = []
+    for pt in points:
+        rows, recipe = banks.load(str(pt["bank"]), cfg.env, robot.dof)   # one frozen bank for every controller
+        if n is not None:
+            require(n <= recipe["n"], f"protocol.n={n} exceeds bank '{pt['bank']}' size {recipe['n']}")
+            rows = take(rows, slice(0, n))
+        for run in runs:
+            results, wall = evaluate_rows(cfg, run["controller"], run["checkpoint"], rows, progress)
+            path = res_dir / f"{pt['bank']}__{run['tag']}.csv"
+            write_results(path, results)
+            s = run_summary(str(p.name), run, results, robot.name, pt["bank"], recipe["clearance_mm"],
+                            recipe["perturbation_scale"], wall, path, x=pt["x"])
+            summaries.append(s)
+            print(f"{p.name} {pt['bank']} {run['tag']}: success {s['success_rate']:.3f} "
+                  f"[{s['ci_low']:.3f}, {s['ci_high']:.3f}] n={s['n']} ({wall:.1f} s)", file=sys.stderr, flush=True)
+    (out_dir / "protocol_summary.json").write_text(json.dumps(summaries, indent=1))
+    agg = aggregate(summaries)
+    (out_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
+    figures = draw_figures(p, points, summaries, out_dir)
+    return {"protocol": str(p.name), "robot": robot.name, "out_dir": str(out_dir), "runs": len(summaries),
+            "aggregate": [{k: a[k] for k in ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")} for a in agg],
+            "figures": figures}
+
+
+class SweepCollector(Callback):
+    """Hydra callback of the sweep protocols: after a multirun, aggregate the jobs' protocol_summary.json
+    files (one per sweep point) and draw the whole sweep's figure into the sweep dir."""
+
+    def on_multirun_end(self, config, **kwargs):
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        try:
+            summary = collect_sweep(config.protocol, sweep_dir)
+        except (BookRLError, ValueError, OSError) as err:
+            print(f"error: collecting the sweep in {sweep_dir}: {err}", file=sys.stderr)
+            return
+        print(json.dumps(summary), flush=True)
+
+
+def collect_sweep(p, sweep_dir: Path) -> dict:
+    """Aggregate every protocol_summary.json below sweep_dir (its jobs) and draw the sweep figure."""
+    summaries = []
+    for f in sorted(sweep_dir.rglob("protocol_summary.json")):
+        if f.parent == sweep_dir:
+            continue
+        summaries.extend(s for s in json.loads(f.read_text()) if s.get("protocol") == str(p.name))
+    require(len(summaries) > 0, f"no protocol_summary.json of '{p.name}' under {sweep_dir}")
+    banks_done = {s["bank"] for s in summaries}
+    points = [dict(OmegaConf.to_container(pt, resolve=True)) for pt in p.points]
+    points = [pt for pt in points if pt["bank"] in banks_done]
+    agg = aggregate(summaries)
+    (sweep_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
+    figures = draw_figures(p, points, summaries, sweep_dir)
+    return {"protocol": str(p.name), "out_dir": str(sweep_dir), "runs": len(summaries),
+            "aggregate": [{k: a[k] for k in ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")} for a in agg],
+            "figures": figures}
+
+
+# ------------------------------------------------------------------ paired protocol
+
+# The 10 perturbations of the paired study (paper Table III): (lateral sign, yaw sign).
+PAIRED_PERTURBATIONS = ((0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+def paired_conditions(env_cfg, dof: int, clearances, locations, lateral_m: float = 0.003, yaw_deg: float = 3.0,
+                      seed: int = 3006, shared_layout: bool = True) -> dict:
+    """The 30 matched conditions: len(clearances) levels x 10 perturbations, locations as blocking.
+
+    clearances: total lateral clearance per constraint level, in mm (e.g. [5.0, 3.84, 3.0]).
+    locations: slot indices; perturbation i of level l is at locations[(i + l) % len(locations)], so
+    every level-location pair appears. Shelf layouts come from sample_row(seed, ...) (row 0 for all
+    conditions when shared_layout, one physical shelf; else row k for condition k); the gap sample_row
+    opened at its own slot index is closed to an ordinary between-book gap, so exactly one gap of the
+    row is the target. Every start
+    perturbation is zero except p_lateral (+-lateral_m) and p_yaw (+-yaw_deg). Extra integer columns:
+    level (index into clearances), perturbation (0..9).
+    """
+    clearances = [float(c) for c in clearances]
+    locations = [int(s) for s in locations]
+    require(len(clearances) > 0, "paired: no constraint levels (protocol.clearances_mm is empty)")
+    require(len(locations) > 0, "paired: no shelf locations (protocol.locations is empty)")
+    n_loc = int(env_cfg.shelf.num_locations)
+    for s in locations:
+        require(0 <= s < n_loc, f"paired: location {s} not allowed; slot indices are 0..{n_loc - 1}")
+    for c in clearances:
+        require(c >= 0.1, f"paired: clearance {c:g} mm too small (clearances are in mm, e.g. 3.84)")
+        validate(c / 1000.0, 0.0, "broad")
+    rows = []
+    k = 0
+    for level, clearance_mm in enumerate(clearances):
+        for i, (sl, sy) in enumerate(PAIRED_PERTURBATIONS):
+            layout = 0 if shared_layout else k
+            row = sample_row(env_cfg, seed, layout, clearance_mm / 1000.0, 0.0, "broad", dof)
+            row["index"] = np.int64(k)
+            slot = locations[(i + level) % len(locations)]
+            gaps = row["gaps"].copy()
+            drawn = int(row["slot_index"])
+            if drawn != slot:   # sample_row opened its own target gap: close it to an ordinary gap between books
+                fill = np.random.default_rng(np.random.SeedSequence([int(seed), int(layout), 1]))
+                gaps[drawn] = fill.uniform(*[float(v) for v in env_cfg.shelf.other_gap_m])
+            gaps[slot] = row["book_size"][1] + clearance_mm / 1000.0
+            row["slot_index"] = np.int64(slot)
+            row["gaps"] = gaps
+            row["clearance_m"] = np.float64(clearance_mm / 1000.0)
+            row["perturbation_scale"] = np.float64(0.0)
+            for name in PERTURBATIONS:
+                row[name] = np.float64(0.0)
+            row["joint_noise"] = np.zeros(dof)
+            row["p_lateral"] = np.float64(sl * float(lateral_m))
+            row["p_yaw"] = np.float64(np.radians(sy * float(yaw_deg)))
+            row["level"] = np.int64(level)
+            row["perturbation"] = np.int64(i)
+            rows.append(row)
+            k += 1
+    return stack_rows(rows)
+
+
+def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list[str]) -> dict:
+    """Overall and per-level 2x2 tables (stats.paired_table) and per-location marginal rates."""
+    sa = np.array([r["success"] for r in res_a], bool)
+    sb = np.array([r["success"] for r in res_b], bool)
+    out = {"overall": paired_table(sa, sb), "levels": {}, "locations": {}}
+    for li, name in enumerate(levels):
+        m = rows["level"] == li
+        if m.any():
+            out["levels"][name] = {**paired_table(sa[m], sb[m]), "clearance_mm": float(rows["clearance_m"][m][0] * 1000)}
+    for slot in sorted({int(s) for s in rows["slot_index"]}):
+        m = rows["slot_index"] == slot
+        out["locations"][str(slot)] = paired_table(sa[m], sb[m])
+    return out
+
+
+def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], levels, tables, meta) -> dict:
+    a, b = names
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # Per condition.
+    with open(out_dir / "paired_conditions.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["id", "level", "clearance_mm", "slot", "lateral_mm", "yaw_deg",
+                    f"{a}_success", f"{a}_failure", f"{b}_success", f"{b}_failure"])
+        for i, (ra, rb) in enumerate(zip(res_a, res_b)):
+            w.writerow([i, levels[int(rows["level"][i])], round(float(rows["clearance_m"][i]) * 1000, 3),
+                        int(rows["slot_index"][i]), round(float(rows["p_lateral"][i]) * 1000, 3),
+                        round(float(np.degrees(rows["p_yaw"][i])), 3),
+                        int(ra["success"]), ra["failure_mode"], int(rb["success"]), rb["failure_mode"]])
+    # Table: one line per level, then overall.
+    head = ["level", "clearance_mm", "n", f"{a}_success", f"{a}_rate", f"{b}_success", f"{b}_rate",
+            "both_succeed", "both_fail", f"{a}_only", f"{b}_only", "mcnemar_p"]
+    lines = []
+    for name, t in list(tables["levels"].items()) + [("overall", tables["overall"])]:
+        lines.append([name, f"{t['clearance_mm']:g}" if "clearance_mm" in t else "-", t["n"],
+                      t["both_succeed"] + t["a_only"], f"{t['rate_a']:.3f}", t["both_succeed"] + t["b_only"],
+                      f"{t['rate_b']:.3f}", t["both_succeed"], t["both_fail"], t["a_only"], t["b_only"],
+                      f"{t['p_value']:.4g}"])
+    with open(out_dir / "paired_table.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(head)
+        w.writerows(lines)
+    o = tables["overall"]
+    md = [f"# Paired protocol: {a} (A) vs {b} (B)", "",
+          f"{meta['robot']}, {meta['control_hz']} Hz control, {meta['neighbours']} neighbours, "
+          f"checkpoint {meta['checkpoint']}. Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
+          f"discordant pairs: p = {o['p_value']:.4g} (paper: 13 vs 2, p = 0.0074).", "",
+          "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(str(x) for x in line) + " |" for line in lines]
+    md += ["", "Per shelf location (blocking factor):", "", f"| slot | n | {a} | {b} |", "|---|---|---|---|"]
+    for slot, t in tables["locations"].items():
+        md.append(f"| {slot} | {t['n']} | {t['rate_a']:.3f} | {t['rate_b']:.3f} |")
+    (out_dir / "paired_table.md").write_text("\n".join(md) + "\n")
+    summaries = []
+    for name, res in ((a, res_a), (b, res_b)):
+        for li, level in enumerate(levels):
+            sel = [r for r, lv in zip(res, rows["level"]) if lv == li]
+            if not sel:
+                continue
+            k = sum(r["success"] for r in sel)
+            lo, hi = wilson_interval(k, len(sel))
+            modes = [r["failure_mode"] for r in sel if not r["success"]]
+            summaries.append({"protocol": "paired", "controller": name, "robot": meta["robot"], "level": level,
+                              "n": len(sel), "clearance_mm": float(tables["levels"][level]["clearance_mm"]),
+                              "success_rate": k / len(sel), "ci_low": lo, "ci_high": hi,
+                              "failures": {m: modes.count(m) for m in sorted(set(modes))},
+                              "checkpoint": meta["checkpoint"] if name == b else None})
+    paired = {
+        "protocol": "paired", "controller_a": a, "controller_b": b,
+        "table": {k: o[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
+        "marginal": {lv: {a: t["rate_a"], b: t["rate_b"]} for lv, t in tables["levels"].items()},
+        "levels": tables["levels"], "locations": tables["locations"], "summaries": summaries, **meta,
+    }
+    (out_dir / "paired.json").write_text(json.dumps(paired, indent=1))
+    return paired
+
+
+def run_paired(cfg, out_dir: Path) -> dict:
+    from bookrl.robot import robot_from_cfg
+
+    p = cfg.protocol
+    robot = robot_from_cfg(cfg.robot)
+    levels = [str(x) for x in p.levels]
+    clearances = [float(c) for c in p.clearances_mm]
+    require(len(levels) == len(clearances),
+            f"protocol.levels has {len(levels)} names but protocol.clearances_mm {len(clearances)} values")
+    rows = paired_conditions(cfg.env, robot.dof, clearances, list(p.locations), float(p.lateral_mm) / 1000.0,
+                             float(p.yaw_deg), int(p.seed), bool(p.shared_layout))
+    if p.get("n", None) is not None:   # smoke runs: the first n perturbations of every level
+        k = positive_int(p.n, "protocol.n")
+        rows = take(rows, np.flatnonzero(rows["perturbation"] < k))
+    a, b = str(p.controller_a), str(p.controller_b)
+    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}])
+    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}])
+    require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
+    progress = bool(cfg.eval.progress)
+    res_a, wall_a = evaluate_rows(cfg, a, runs_a[0]["checkpoint"], rows, progress)
+    base_meta = {"robot": robot.name, "control_hz": int(cfg.env.control_hz), "neighbours": str(cfg.env.neighbours),
+                 "levels_mm": dict(zip(levels, clearances)), "locations": [int(s) for s in p.locations]}
+    out = {"protocol": "paired", "robot": robot.name, "out_dir": str(out_dir), "n": len(res_a),
+           "rate": {a: float(np.mean([r["success"] for r in res_a]))}, "tables": []}
+    if not runs_b:   # nothing to pair with: keep A's outcomes
+        out_dir.mkdir(parents=True, exist_ok=True)
+        from bookrl.evaluate import write_results
+
+        write_results(out_dir / f"paired_{a}.csv", res_a)
+        return out
+    for k, run in enumerate(runs_b):
+        res_b, wall_b = evaluate_rows(cfg, b, run["checkpoint"], rows, progress)
+        sub = out_dir if len(runs_b) == 1 else out_dir / run["tag"]
+        tables = paired_tables(rows, res_a, res_b, levels)
+        meta = {**base_meta, "checkpoint": run["checkpoint"], "seed": run["seed"],
+                "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)}}
+        paired = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)
+        t = paired["table"]
+        print(f"paired {run['tag']}: {a} {tables['overall']['rate_a']:.3f}, {b} {tables['overall']['rate_b']:.3f}; "
+              f"both {t['both_succeed']}, neither {t['both_fail']}, {a} only {t['a_only']}, {b} only {t['b_only']}; "
+              f"McNemar p = {t['p_value']:.4g}", file=sys.stderr, flush=True)
+        out["rate"][run["tag"]] = tables["overall"]["rate_b"]
+        out["tables"].append({"checkpoint": run["checkpoint"], "dir": str(sub), **t})
+    return out
+
+
+# ------------------------------------------------------------------ entry point
+
+def run_protocol(cfg: DictConfig, out_dir: Path) -> dict:
+    p = cfg.get("protocol", None)
+    require(p is not None and p.get("name", None) is not None,
+            f"no protocol chosen; use +protocol=NAME with NAME one of: {', '.join(PROTOCOLS)}")
+    if str(p.name) == "paired":
+        return run_paired(cfg, out_dir)
+    return run_bank_protocol(cfg, out_dir)
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@cli_guard
+def main(cfg: DictConfig) -> None:
+    summary = run_protocol(cfg, hydra_output_dir())
+    print(json.dumps(summary), flush=True)
+
+
+if __name__ == "__main__":
+    check_group_overrides()
+    try:
+        main()
+    except BookRLError as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)

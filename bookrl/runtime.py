@@ -1,0 +1,216 @@
+"""Deployment runtime: the controller of the simulation, without the simulation.
+
+Imports neither PyBullet nor Hydra / OmegaConf. It is built from the two files `bookrl.export`
+writes (`policy.pt`, `policy_meta.json`), or from `policy_meta.json` alone for the nominal
+controller, and turns the geometric state a real robot has into the same command the simulated
+task computes: it calls the project's own numpy modules (task state: bookrl.task.slot_frame,
+observation: bookrl.task.observation, nominal: bookrl.control.nominal, fusion:
+bookrl.control.fusion) and runs the scripted open-retreat-reclose release (phase 0 -> 0.5 -> 1).
+
+State in, per control step (all in the robot's *perceived* slot frame: x from the shelf mouth to
+the back, y along the row, z up; origin on the base-board top at the gap's centre line):
+book pose (position + rotation matrix or xyzw quaternion), tool (TCP) pose, gripper opening
+(sum of both finger positions / (2 * finger stroke), 0 closed .. 1 open), book size (depth,
+thickness, height in m). Command out: task-space increment (dx, dy, dz, dyaw, dpitch) in metres /
+radians in the slot frame (translate along the slot axes, rotate about slot z then slot y, about
+the TCP: `apply_delta` below does it), whether release was requested on this step, the phase, and
+the gripper command ("hold" = keep squeezing, "open", "close" = close fully).
+
+What a ROS 2 node calls (pseudo-code; no rclpy here):
+
+    from bookrl.runtime import ResidualRuntime, RobotState, apply_delta
+    rt = ResidualRuntime.load("policy.pt", "policy_meta.json")     # or ResidualRuntime.nominal_only("policy_meta.json")
+    T_slot = perception.slot_pose_in_base()                          # once, at hand-off (4x4)
+    target = tf.lookup("base", "tcp")                                # commanded TCP pose, starts at the measured one
+    every 1 / rt.control_hz seconds:
+        T_tcp = tf.lookup("base", "tcp"); T_book = T_tcp @ T_book_in_tcp   # grasp offset (or a tracker)
+        state = RobotState.from_world(T_book, T_tcp, T_slot, gripper.opening() / gripper.max_opening(), BOOK_SIZE)
+        cmd = rt.step(state)
+        target = apply_delta(target, cmd.delta, T_slot)              # accumulate in the slot frame
+        servo.publish(clamp_lead(target, T_tcp))                     # same anti wind-up as the sim (meta per_step_limits)
+        gripper.send({"hold": SQUEEZE, "open": OPEN, "close": CLOSE}[cmd.gripper])
+        if rt.phase == 1.0 and seated(state): break                  # success check is the node's
+
+Duplicated here because their originals live in modules that import PyBullet / OmegaConf (keep
+them in step with those): the gripper command codes (bookrl.sim.scene GRIP_*), the phase values and
+the release state machine + step counts (bookrl.insertion.InsertionTask.__init__ / .step), and the
+gripper-opening normalisation (InsertionTask.opening).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
+from bookrl.control.nominal import NominalGains, nominal_action
+from bookrl.errors import BookRLError, require
+from bookrl.task.observation import OBS_DIM, observation
+from bookrl.task.slot_frame import TaskState, rot_to_quat, task_state
+
+PHASE_GRASPED, PHASE_RELEASE, PHASE_POST = 0.0, 0.5, 1.0        # = bookrl.insertion
+GRIPPER_COMMANDS = ("hold", "open", "close")                     # index = bookrl.sim.scene GRIP_HOLD/OPEN/CLOSE
+GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2
+
+
+def _rot(r) -> np.ndarray:
+    r = np.asarray(r, dtype=np.float64)
+    if r.shape == (4,):   # xyzw quaternion
+        from bookrl.task.slot_frame import quat_to_rot
+
+        return quat_to_rot(r[None])[0]
+    require(r.shape == (3, 3), f"rotation must be a 3x3 matrix or an xyzw quaternion; got shape {r.shape}")
+    return r
+
+
+@dataclass
+class RobotState:
+    """Geometric state in the perceived slot frame (one robot)."""
+    book_pos: np.ndarray      # (3,) book centre
+    book_rot: np.ndarray      # (3,3) book axes (depth, thickness, height) as columns, or (4,) xyzw quaternion
+    tcp_pos: np.ndarray       # (3,)
+    tcp_rot: np.ndarray       # (3,3) TCP axes as columns (z = approach), or (4,) quaternion
+    opening: float            # gripper opening, normalised to [0, 1]
+    book_size: np.ndarray     # (3,) depth, thickness, height (m)
+
+    @classmethod
+    def from_world(cls, T_book, T_tcp, T_slot, opening, book_size) -> "RobotState":
+        """4x4 poses in one common frame (robot base or world) -> state in the slot frame T_slot."""
+        T_book, T_tcp, T_slot = (np.asarray(T, dtype=np.float64) for T in (T_book, T_tcp, T_slot))
+        Ft, o = T_slot[:3, :3].T, T_slot[:3, 3]
+        return cls(Ft @ (T_book[:3, 3] - o), Ft @ T_book[:3, :3], Ft @ (T_tcp[:3, 3] - o), Ft @ T_tcp[:3, :3],
+                   float(opening), np.asarray(book_size, dtype=np.float64))
+
+
+class Command(NamedTuple):
+    delta: np.ndarray         # (5,) dx, dy, dz (m), dyaw, dpitch (rad) in the slot frame
+    release_request: bool     # True on the step at which release was requested (phase 0 -> 0.5)
+    phase: float              # phase this command belongs to (0, 0.5 or 1)
+    gripper: str              # "hold" | "open" | "close"
+    action: np.ndarray        # (6,) fused action in units of the per-step limits (a_g in column 5)
+
+
+def task_state_of(state: RobotState) -> TaskState:
+    """TaskState (batch of 1) of a slot-frame state: bookrl.task.slot_frame.task_state with an identity frame."""
+    book_quat = rot_to_quat(_rot(state.book_rot)[None])
+    z = np.zeros((1, 3))
+    return task_state(np.asarray(state.book_pos, dtype=np.float64)[None], book_quat,
+                      np.asarray(state.tcp_pos, dtype=np.float64)[None], _rot(state.tcp_rot)[None], z,
+                      np.asarray(state.book_size, dtype=np.float64)[None])
+
+
+def load_meta(meta) -> dict:
+    if isinstance(meta, dict):
+        return meta
+    path = Path(meta)
+    require(path.is_file(), f"policy meta '{path}' not found")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise BookRLError(f"policy meta '{path}' is not valid JSON ({type(err).__name__})") from None
+    require(isinstance(data, dict) and data.get("format") == "bookrl-policy-1",
+            f"policy meta '{path}' is not a bookrl policy meta (format {data.get('format') if isinstance(data, dict) else '?'})")
+    return data
+
+
+class ResidualRuntime:
+    """Nominal + (optional) exported residual policy + release script, for one robot."""
+
+    def __init__(self, meta, policy=None, control_hz: float | None = None, nominal_only: bool = False):
+        self.meta = m = load_meta(meta)
+        mode = "nominal" if nominal_only else str(m["controller_mode"])
+        require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
+        require((policy is None) == (mode == "nominal"),
+                f"controller '{mode}' {'needs a policy (policy.pt)' if policy is None else 'takes no policy'}")
+        self.mode, self.policy = mode, policy
+        self.unit = np.asarray(m["action"]["unit"], dtype=np.float64)
+        self.threshold = float(m["action"].get("release_threshold", RELEASE_THRESHOLD))
+        self.gains = NominalGains.from_cfg(m["nominal"])
+        self.seat_depth = np.array([float(m["seat_depth_m"])])
+        # Release script step counts from the control rate (as InsertionTask computes them).
+        self.control_hz = float(control_hz if control_hz is not None else m["rates"]["control_hz"])
+        rel = m["release"]
+        steps = lambda s: max(1, int(round(float(s) * self.control_hz)))  # noqa: E731
+        self.rel_open, self.rel_retreat, self.rel_close = steps(rel["open_s"]), steps(rel["retreat_s"]), steps(rel["close_s"])
+        self.retreat_step_m = float(rel["retreat_m"]) / self.rel_retreat
+        self.reset()
+
+    @classmethod
+    def load(cls, policy_path, meta_path, control_hz: float | None = None) -> "ResidualRuntime":
+        import torch
+
+        require(Path(policy_path).is_file(), f"policy '{policy_path}' not found")
+        try:
+            policy = torch.jit.load(str(policy_path), map_location="cpu").eval()
+        except Exception as err:  # not a TorchScript file
+            raise BookRLError(f"policy '{policy_path}' is not a TorchScript file ({type(err).__name__})") from None
+        return cls(meta_path, policy, control_hz)
+
+    @classmethod
+    def nominal_only(cls, meta, control_hz: float | None = None) -> "ResidualRuntime":
+        return cls(meta, None, control_hz, nominal_only=True)
+
+    def reset(self):
+        self.phase = PHASE_GRASPED
+        self.phase_timer = 0
+        self.steps = 0
+
+    # ------------------------------------------------------------------ pieces
+    def observe(self, s: TaskState, opening: float) -> np.ndarray:
+        """(1, 12) float64 observation (bookrl.task.observation), before the policy's own normalisation."""
+        return observation(s, np.array([self.phase]), np.array([float(opening)]), self.seat_depth)
+
+    def policy_action(self, obs: np.ndarray) -> np.ndarray:
+        """(1, 6) policy action in [-1, 1] (float32 network, as the TorchRL env feeds it)."""
+        if self.policy is None:
+            return np.zeros((1, 6))
+        import torch
+
+        with torch.no_grad():
+            a = self.policy(torch.as_tensor(obs, dtype=torch.float32).reshape(1, OBS_DIM))
+        return np.clip(a.numpy().astype(np.float64), -1.0, 1.0)
+
+    # ------------------------------------------------------------------ step
+    def step(self, state: RobotState) -> Command:
+        """One control step (mirror of InsertionTask.step up to the commanded increment)."""
+        s = task_state_of(state)
+        phase = np.array([self.phase])
+        nominal = nominal_action(s, phase, self.seat_depth, self.unit, self.gains)
+        policy = self.policy_action(self.observe(s, state.opening)) if self.mode != "nominal" else np.zeros((1, 6))
+        act = fuse(self.mode, nominal, policy)
+        delta = act[0, :5] * self.unit
+        release = self.phase == PHASE_GRASPED and act[0, 5] > self.threshold
+        if release:
+            self.phase, self.phase_timer = PHASE_RELEASE, 0
+        in_rel = self.phase == PHASE_RELEASE
+        t = self.phase_timer
+        if in_rel:   # scripted open -> retreat -> reclose: the policy has no say
+            delta[:] = 0.0
+            if self.rel_open <= t < self.rel_open + self.rel_retreat:
+                delta[0] = -self.retreat_step_m
+        grip = GRIP_HOLD if self.phase == PHASE_GRASPED else GRIP_CLOSE
+        if in_rel and t < self.rel_open + self.rel_retreat:
+            grip = GRIP_OPEN
+        cmd = Command(delta, bool(release), float(self.phase), GRIPPER_COMMANDS[grip], act[0].copy())
+        self.steps += 1
+        if in_rel:
+            self.phase_timer += 1
+            if self.phase_timer >= self.rel_open + self.rel_retreat + self.rel_close:
+                self.phase = PHASE_POST
+        return cmd
+
+
+def apply_delta(target, delta, T_slot):
+    """Accumulate a command into a 4x4 TCP target (same rule as the sim: bookrl.control.targets.apply_increment)."""
+    from bookrl.control.targets import apply_increment   # pulls bookrl.kinematics (torch), not PyBullet
+
+    target = np.asarray(target, dtype=np.float64)
+    F = np.asarray(T_slot, dtype=np.float64)[:3, :3][None]
+    d = np.asarray(delta, dtype=np.float64)
+    pos, rot = apply_increment(target[None, :3, 3], target[None, :3, :3], d[None, :3], d[3:4], d[4:5], F)
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rot[0], pos[0]
+    return out

@@ -1,0 +1,31 @@
+# @package _global_
+# Protocol 4 (SPEC / paper Sec. IV-D, Table IV): the hardware paired study, in simulation on the
+# xArm7 at the deployment rate (20 Hz) with movable neighbour books (the paper's named sim-to-real gap).
+# 30 matched conditions = 3 constraint levels x 10 perturbations; 3 shelf locations as blocking
+# (location = locations[(perturbation + level) % 3], so all 9 level-location pairs appear). Each
+# condition runs once per controller; exact two-sided McNemar test on the discordant pairs.
+#   python -m bookrl.protocol +protocol=paired protocol.residual=[r0.pt]
+# robot, env.control_hz, env.neighbours are ordinary overrides (e.g. robot=panda env.neighbours=static).
+defaults:
+  - override /robot: xarm7
+
+env:
+  control_hz: 20             # paper: real deployment evaluates the policy at 20 Hz
+  neighbours: dynamic        # real books shift under contact; fixed geometry = env.neighbours=static
+
+protocol:
+  name: paired
+  levels: [loose, medium, tight]
+  # The paper's levels are categorical physical configurations, not calibrated clearances; these are
+  # our choice: loose = the 5 mm sweep end, medium = the deployment-matched 3.84 mm, tight = training 3 mm.
+  clearances_mm: [5.0, 3.84, 3.0]
+  locations: [2, 5, 8]       # slot indices (of env.shelf.num_locations) standing in for the 3 physical locations
+  lateral_mm: 3.0            # +- lateral start offset (paper: 3 mm)
+  yaw_deg: 3.0               # +- yaw start offset (paper: 3 deg)
+  seed: 3006                 # shelf layout (neighbour sizes, recesses, other gaps) from sample_row(seed, ...)
+  shared_layout: true        # one shelf for all 30 conditions (one physical shelf); false = a layout per condition
+  n: null                    # run only the first n perturbations of every level (smoke tests; null = all 10)
+  controller_a: nominal      # the table's A and B (report: controller_a / controller_b)
+  controller_b: residual
+  residual: []               # checkpoint(s) of controller_b; several = one paired table per checkpoint
+  ppo_only: []

@@ -1,0 +1,210 @@
+"""Facts about the deployment path: the exported TorchScript policy and the runtime compute exactly
+what the simulated task computes (policy action, fused command, release script, nominal)."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+import bookrl.insertion as insertion_mod
+from bookrl import checkpoint as ckpt
+from bookrl.cli import make_env, make_task
+from bookrl.export import build_meta, export
+from bookrl.policy import make_actor, obs_normaliser
+from bookrl.runtime import GRIPPER_COMMANDS, ResidualRuntime, RobotState, task_state_of
+from bookrl.scenario import sample_scenarios
+from bookrl.task.slot_frame import quat_to_rot
+from tests.conftest import make_cfg
+
+SMALL = ["env.num_envs=2", "env.num_workers=0"]
+
+
+def _pose(pos, rot):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = rot, pos
+    return T
+
+
+def robot_states(task):
+    """What a real robot has, per scene: world poses of book and tool, the perceived slot pose, opening, size."""
+    L = task.L
+    book_rot = quat_to_rot(task.state[:, L.book_quat])
+    opening = task.opening()
+    return [RobotState.from_world(_pose(task.state[i, L.book_pos], book_rot[i]), _pose(task.tcp_pos[i], task.tcp_rot[i]),
+                                  _pose(task.est_origin[i], task.est_rot[i]), opening[i], task.book_size[i])
+            for i in range(task.n)]
+
+
+class SimRecorder:
+    """Captures the increment, gripper command and phase InsertionTask.step really commands."""
+
+    def __init__(self, task, monkeypatch):
+        self.task, self.log = task, []
+        orig_inc, orig_step = insertion_mod.apply_increment, task.pool.step
+
+        def inc(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch, frame_rot):
+            self.log.append({"delta": np.concatenate([delta_m, d_yaw[:, None], d_pitch[:, None]], 1).copy(),
+                             "phase": task.phase.copy()})
+            return orig_inc(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch, frame_rot)
+
+        def pool_step(q_cmd, grip, n_sub):
+            self.log[-1]["grip"] = np.asarray(grip).copy()
+            return orig_step(q_cmd, grip, n_sub)
+
+        monkeypatch.setattr(insertion_mod, "apply_increment", inc)
+        monkeypatch.setattr(task.pool, "step", pool_step)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """A checkpoint in bookrl.train's format (random non-zero residual head, statistics from real rollouts), exported."""
+    root = tmp_path_factory.mktemp("export")
+    torch.manual_seed(3)
+    cfg = make_cfg("+experiment=residual", *SMALL)
+    env = TransformedEnv(make_env(cfg), obs_normaliser(10.0))
+    try:
+        actor = make_actor(env.action_spec, last_layer_gain=1.0)
+        env.rollout(30, actor, break_when_any_done=False)
+        norm_state = env.transform.state_dict()
+    finally:
+        env.close()
+    meta = {"mode": "residual", "obs_dim": 12, "act_dim": 6, "hidden": [256, 256], "obs_clip": 10.0, "robot": "panda"}
+    base = {"obs_norm": norm_state, "frames": 60, "meta": meta, "config": OmegaConf.to_container(cfg, resolve=True)}
+    out = {}
+    # "late": the policy rarely asks for release; "eager": a release bias so the policy releases early and the
+    # scripted sequence and the post-release phase run within the test.
+    for name, bias in (("late", -3.0), ("eager", 0.8)):
+        sd = {k: v.clone() for k, v in actor.state_dict().items()}
+        last_bias = [k for k in sd if k.endswith("bias")][-1]
+        sd[last_bias][5] = bias
+        path = ckpt.save(root / f"{name}.pt", {"actor": sd, **base})
+        export(make_cfg("+experiment=residual", f"checkpoint={path}"), root / name)
+        out[name] = (path, root / name)
+    return cfg, out
+
+
+def test_export_writes_meta(exported):
+    _, out = exported
+    meta = json.loads((out["late"][1] / "policy_meta.json").read_text())
+    assert meta["controller_mode"] == "residual" and meta["robot"] == "panda" and meta["frames_trained"] == 60
+    assert meta["action"]["release_threshold"] == 0.5 and meta["rates"] == {"control_hz": 60, "physics_hz": 120}
+    np.testing.assert_allclose(meta["action"]["unit"][:3], [0.002, 0.001, 0.0015])
+    assert meta["release"]["open_steps"] == 9 and meta["release"]["retreat_steps"] == 15
+    assert len(meta["normalisation"]["mean"]) == 12 and min(meta["normalisation"]["std"]) >= np.float32(1e-4)
+    assert (out["late"][1] / "policy.pt").exists()
+
+
+@pytest.mark.parametrize("variant", ["late", "eager"])
+def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatch):
+    cfg, out = exported
+    path, folder = out[variant]
+    data = ckpt.load(path)
+    env = make_env(cfg)
+    task = env.task
+    rows = sample_scenarios(cfg.env, 11, 2, 0.003, 1.0, "broad", 7)
+    env.row_source = lambda k: rows
+    actor, norm = ckpt.restore_policy(data, env.action_spec)
+    tenv = TransformedEnv(env, norm)
+    scripted = torch.jit.load(str(folder / "policy.pt"))
+    runtimes = [ResidualRuntime.load(folder / "policy.pt", folder / "policy_meta.json") for _ in range(task.n)]
+    nominal_rt = [ResidualRuntime.nominal_only(folder / "policy_meta.json") for _ in range(task.n)]
+    rec = SimRecorder(task, monkeypatch)
+    compared, phases = 0, set()
+    try:
+        td = tenv.reset()
+        for _ in range(70):
+            raw = torch.as_tensor(task.observe(), dtype=torch.float32)
+            states = robot_states(task)
+            sim_nominal = task.nominal()
+            with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+                td = actor(td)
+                exp = scripted(raw)
+            torch.testing.assert_close(exp, td["action"], rtol=0, atol=1e-5)
+            for i, s in enumerate(states):   # the runtime's observation is the env's (before normalisation)
+                np.testing.assert_allclose(runtimes[i].observe(task_state_of(s), s.opening)[0], raw[i].double(),
+                                           rtol=0, atol=1e-6)
+            for i, rt in enumerate(nominal_rt):   # same phase as the sim scene: compare the nominal law itself
+                rt.phase, rt.phase_timer = float(task.phase[i]), int(task.phase_timer[i])
+            cmds = [rt.step(s) for rt, s in zip(runtimes, states)]
+            nom = [rt.step(s) for rt, s in zip(nominal_rt, states)]
+            td = tenv.step(td)
+            sim = rec.log[-1]
+            for i, c in enumerate(cmds):
+                # float32 network: a batch of 1 (runtime) and of 2 (sim) may round differently in the last bit
+                np.testing.assert_allclose(c.delta, sim["delta"][i], rtol=0, atol=1e-5 * task.unit[:5].max())
+                assert c.phase == sim["phase"][i] and c.gripper == GRIPPER_COMMANDS[int(sim["grip"][i])]
+                # nominal-only runtime = bookrl.control.nominal (InsertionTask.nominal) on the same state
+                np.testing.assert_allclose(nom[i].action, sim_nominal[i], rtol=0, atol=1e-12)
+                phases.add(c.phase)
+            compared += 1
+            td = step_mdp(td)   # no reset: a finished scene keeps being commanded, by the sim and the runtime alike
+    finally:
+        tenv.close()
+    assert compared == 70
+    if variant == "eager":
+        assert phases == {0.0, 0.5, 1.0}, phases
+
+
+def test_nominal_runtime_reproduces_a_whole_nominal_episode(tmp_path, monkeypatch):
+    """Nominal mode, easy conditions: every command of the episode (approach, release script, seating) matches."""
+    cfg = make_cfg("+experiment=nominal", *SMALL)
+    meta = build_meta(OmegaConf.to_container(cfg, resolve=True), "nominal")
+    task = make_task(cfg)
+    rows = sample_scenarios(cfg.env, 7, 2, 0.005, 0.0, "broad", 7)
+    rec = SimRecorder(task, monkeypatch)
+    rts = [ResidualRuntime.nominal_only(meta) for _ in range(task.n)]
+    seen_release = [False] * task.n
+    success = np.zeros(task.n, bool)
+    try:
+        task.reset(None, rows)
+        done = np.zeros(task.n, bool)
+        for _ in range(task.max_steps):
+            states = robot_states(task)
+            cmds = [rt.step(s) for rt, s in zip(rts, states)]
+            _, _, _, term, trunc, info = task.step(np.zeros((task.n, 6)))
+            sim = rec.log[-1]
+            for i in np.flatnonzero(~done):
+                c = cmds[i]
+                np.testing.assert_allclose(c.delta, sim["delta"][i], rtol=0, atol=1e-12)
+                assert c.phase == sim["phase"][i] and c.gripper == GRIPPER_COMMANDS[int(sim["grip"][i])]
+                seen_release[i] |= c.release_request
+            success |= info["success"] & ~done
+            done |= term | trunc
+            if done.all():
+                break
+        assert success.all() and all(seen_release)
+    finally:
+        task.close()
+
+
+def test_runtime_imports_no_simulator_or_hydra():
+    code = ("import sys, bookrl.runtime; bad = [m for m in ('pybullet', 'hydra', 'omegaconf') if m in sys.modules]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_export_refuses_a_bad_checkpoint_in_one_line(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"nope")
+    res = subprocess.run([sys.executable, "-m", "bookrl.export", f"checkpoint={bad}", f"export.out={tmp_path}",
+                          f"hydra.run.dir={tmp_path / 'run'}"],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and res.stderr.strip().count("\n") == 0 and "corrupt" in res.stderr
+    assert not (tmp_path / "policy.pt").exists()
+
+
+def test_runtime_refuses_mismatched_inputs(exported):
+    from bookrl.errors import BookRLError
+
+    _, out = exported
+    folder = out["late"][1]
+    with pytest.raises(BookRLError, match="needs a policy"):
+        ResidualRuntime(folder / "policy_meta.json")
+    with pytest.raises(BookRLError, match="not found"):
+        ResidualRuntime.load(folder / "missing.pt", folder / "policy_meta.json")

@@ -1,0 +1,69 @@
+"""Facts about the neighbouring books: static (the paper) never move; dynamic (env.neighbours=dynamic) are
+movable bodies of the configured mass that stand still until the book pushes them."""
+import numpy as np
+import pytest
+
+from bookrl.cli import make_task
+from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios
+from bookrl.task.success import FAILURE_MODES
+from tests.conftest import make_cfg, run_to_end
+
+
+def make(mode):
+    cfg = make_cfg("+experiment=nominal", "env.num_envs=2", "env.num_workers=0", f"env.neighbours={mode}")
+    return cfg, make_task(cfg)
+
+
+def pushing_rows(cfg):
+    """Unperturbed, 3 mm clearance, the perceived slot 4 mm off to either side: the book runs into a neighbour."""
+    rows = sample_scenarios(cfg.env, 7, 2, 0.003, 0.0, "broad", 7)
+    rows["e_lateral"][:] = [0.004, -0.004]
+    return rows
+
+
+def neighbour_bodies(task):
+    return [scene.neighbours_dyn for scene in task.pool.local.scenes]
+
+
+def test_dynamic_neighbours_are_bodies_that_stand_still_and_get_pushed():
+    cfg, task = make("dynamic")
+    try:
+        rows = pushing_rows(cfg)
+        task.reset(None, rows)
+        mass = float(cfg.env.shelf.neighbour_mass_kg)
+        for scene, bodies in zip(task.pool.local.scenes, neighbour_bodies(task)):
+            assert len(bodies) == NUM_NEIGHBOURS
+            assert all(scene.c.getDynamicsInfo(b, -1)[0] == pytest.approx(mass) for b in bodies)
+        # Before the book reaches the mouth nothing touches the neighbours: they must not move by themselves
+        # (no initial overlap with the back board, the side walls or each other).
+        for _ in range(10):
+            task.step(np.zeros((2, 6)))
+        assert np.all(task.task.lead_depth < 0)
+        assert task.state[:, task.L.neigh_disp].max() < 2e-4
+        modes, steps, err = run_to_end(task, rows)
+        assert not np.any(modes == FAILURE_MODES.index("physics_fault")), modes
+        assert np.all(err["neighbour_disp_mm"] > 0.5), err["neighbour_disp_mm"]
+        # A new episode builds fresh neighbours in place of the old ones.
+        n_bodies = task.pool.local.scenes[0].c.getNumBodies()
+        task.reset(None, rows)
+        assert task.pool.local.scenes[0].c.getNumBodies() == n_bodies
+        assert np.all(task.final_errors()["neighbour_disp_mm"] == 0.0)
+    finally:
+        task.close()
+
+
+def test_static_neighbours_never_move():
+    cfg, task = make("static")
+    try:
+        rows = pushing_rows(cfg)
+        task.reset(None, rows)
+        scene = task.pool.local.scenes[0]
+        pool = [b for side in scene.neighbours.values() for b in side]
+        assert all(scene.c.getDynamicsInfo(b, -1)[0] == 0.0 for b in pool)   # mass 0 = fixed
+        before = [scene.c.getBasePositionAndOrientation(b) for b in pool]
+        modes, steps, err = run_to_end(task, rows)
+        assert np.all(err["neighbour_disp_mm"] == 0.0)
+        assert [scene.c.getBasePositionAndOrientation(b) for b in pool] == before
+        assert all(len(b) == 0 for b in neighbour_bodies(task))
+    finally:
+        task.close()

@@ -1,0 +1,199 @@
+"""Evaluation protocols, the paired study and rollout videos, end to end at tiny sizes.
+
+One tiny residual checkpoint is trained per module (the train command, ~15 s); every protocol then
+runs from its one command on 1-2 conditions with 1 s episodes, in-process where the command adds
+nothing (Hydra composition of the same config) and as a subprocess where it does (the last-line
+JSON, a Hydra multirun with its sweep collector, the rollout command's own config composition).
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bookrl.robot import REPO_ROOT
+from tests.conftest import make_cfg
+
+FAST = ["env.num_workers=0", "env.num_envs=2", "env.episode_s=1.0", "eval.progress=false"]
+
+
+def run_cmd(args, timeout=180):
+    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=REPO_ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+def last_json(proc):
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("ckpt")
+    proc = run_cmd(["bookrl.train", "+experiment=residual", "train=tiny", "env.num_workers=0",
+                    "train.total_frames=128", "train.eval_n=1", "env.episode_s=1.0", f"hydra.run.dir={run_dir}"])
+    path = Path(proc.stdout.strip().splitlines()[-1])
+    assert path.is_file()
+    return str(path)
+
+
+# ------------------------------------------------------------------ bank protocols
+
+def test_controller_comparison_command(ckpt, tmp_path):
+    proc = run_cmd(["bookrl.protocol", "+protocol=controller_comparison", "protocol.n=2", *FAST,
+                    f"protocol.residual=[{ckpt},{ckpt}]", f"hydra.run.dir={tmp_path}"])
+    out = last_json(proc)
+    assert "ppo_only" in proc.stderr and "skipped" in proc.stderr   # no ppo_only checkpoints given
+    summaries = json.loads((tmp_path / "protocol_summary.json").read_text())
+    assert [s["controller"] for s in summaries] == ["nominal", "residual", "residual"]
+    for s in summaries:
+        for key in ("protocol", "controller", "robot", "bank", "n", "clearance_mm", "perturbation_scale",
+                    "success_rate", "ci_low", "ci_high", "seed", "checkpoint", "failures", "wall_s"):
+            assert key in s, key
+        assert s["protocol"] == "controller_comparison" and s["n"] == 2 and s["bank"] == "controller_3mm"
+        assert 0.0 <= s["ci_low"] <= s["success_rate"] <= s["ci_high"] <= 1.0
+        assert Path(s["results_path"]).is_file()
+    agg = {a["controller"]: a for a in out["aggregate"]}
+    assert agg["residual"]["n_seeds"] == 2 and agg["nominal"]["n_seeds"] == 1
+    assert (tmp_path / "controller_comparison.png").is_file()
+    # The report reads what the protocol writes.
+    from bookrl.report import run as report_run
+
+    assert "controller_comparison" in report_run([str(tmp_path)]).read_text()
+
+
+def _in_process(tmp_path, *overrides):
+    from bookrl.protocol import run_protocol
+
+    cfg = make_cfg(*overrides, *FAST)
+    return run_protocol(cfg, tmp_path)
+
+
+def test_robustness_perturbation_one_command_loops_all_points(ckpt, tmp_path):
+    out = _in_process(tmp_path, "+protocol=robustness_perturbation", "protocol.n=1", f"protocol.residual=[{ckpt}]")
+    summaries = json.loads((tmp_path / "protocol_summary.json").read_text())
+    assert sorted({s["perturbation_scale"] for s in summaries}) == [0.0, 0.5, 1.0, 1.5]
+    assert len(summaries) == 8 and out["figures"] and Path(out["figures"][0]).is_file()
+    # Per point, every controller saw the same frozen bank.
+    for bank in {s["bank"] for s in summaries}:
+        assert sorted(s["controller"] for s in summaries if s["bank"] == bank) == ["nominal", "residual"]
+
+
+def test_robustness_clearance_multirun_per_point(ckpt, tmp_path):
+    proc = run_cmd(["bookrl.protocol", "-m", "+protocol=robustness_clearance", "protocol.point=1,5", "protocol.n=1",
+                    *FAST, f"protocol.residual=[{ckpt}]", f"hydra.sweep.dir={tmp_path}"])
+    out = last_json(proc)   # the sweep collector's summary after all jobs
+    assert out["out_dir"] == str(tmp_path) and out["runs"] == 4
+    assert {a["point"] for a in out["aggregate"]} == {1.0, 5.0}
+    assert (tmp_path / "robustness_clearance.png").is_file()
+    jobs = sorted(tmp_path.glob("*/protocol_summary.json"))
+    assert len(jobs) == 2
+
+
+def test_bad_sweep_point_is_one_line_error(tmp_path):
+    cmd = [sys.executable, "-m", "bookrl.protocol", "+protocol=robustness_clearance", "protocol.point=7", *FAST,
+           f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=REPO_ROOT)
+    assert proc.returncode == 2 and "protocol.point=7" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_deployment_matched(ckpt, tmp_path):
+    out = _in_process(tmp_path, "+protocol=deployment_matched", "protocol.n=1", f"protocol.residual=[{ckpt}]")
+    assert [a["controller"] for a in out["aggregate"]] == ["nominal", "residual"]
+    assert all(a["bank"] == "deploy_3p84mm" for a in out["aggregate"])
+    assert (tmp_path / "deployment_matched.png").is_file()
+
+
+# ------------------------------------------------------------------ paired protocol
+
+def test_paired_conditions_design():
+    from bookrl.protocol import paired_conditions
+    from bookrl.scenario import PERTURBATIONS
+
+    cfg = make_cfg("+protocol=paired", "robot=panda")
+    rows = paired_conditions(cfg.env, 7, [5.0, 3.84, 3.0], [2, 5, 8], seed=3006)
+    assert len(rows["index"]) == 30
+    thick = rows["book_size"][:, 1]
+    for level, clearance in enumerate([5.0, 3.84, 3.0]):
+        m = rows["level"] == level
+        assert m.sum() == 10
+        assert np.allclose(rows["clearance_m"][m], clearance / 1000)
+        slots = rows["slot_index"][m]
+        assert set(slots.tolist()) == {2, 5, 8}   # every constraint-location pair appears
+        gaps = rows["gaps"][np.flatnonzero(m), slots]
+        assert np.allclose(gaps, thick[m] + clearance / 1000)
+        signs = sorted(zip(np.sign(np.round(rows["p_lateral"][m], 9)).astype(int).tolist(),
+                           np.sign(np.round(rows["p_yaw"][m], 9)).astype(int).tolist()))
+        assert signs == sorted([(0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)])
+    nz_lat = rows["p_lateral"][rows["p_lateral"] != 0]
+    nz_yaw = rows["p_yaw"][rows["p_yaw"] != 0]
+    assert np.allclose(np.abs(nz_lat), 0.003) and np.allclose(np.abs(nz_yaw), np.radians(3.0))
+    for name in PERTURBATIONS:
+        if name not in ("p_lateral", "p_yaw"):
+            assert np.all(rows[name] == 0.0), name
+    assert np.all(rows["joint_noise"] == 0.0)
+    # Exactly one open gap: every other gap is an ordinary between-book gap.
+    lo, hi = cfg.env.shelf.other_gap_m
+    others = np.ones_like(rows["gaps"], bool)
+    others[np.arange(30), rows["slot_index"]] = False
+    assert np.all((rows["gaps"][others] >= lo) & (rows["gaps"][others] <= hi))
+    # One shelf: the neighbour layout is the same in every condition.
+    assert np.all(rows["neigh_thickness"] == rows["neigh_thickness"][0])
+
+
+def test_mcnemar_paper_numbers():
+    from bookrl.analysis.stats import mcnemar_exact
+
+    assert mcnemar_exact(2, 13) == pytest.approx(0.0074, abs=1e-4)
+
+
+def test_paired_protocol_end_to_end(ckpt, tmp_path):
+    # The default robot is the xArm7; the Panda keeps this test independent of the second embodiment.
+    out = _in_process(tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", f"protocol.residual=[{ckpt}]")
+    assert out["n"] == 3
+    paired = json.loads((tmp_path / "paired.json").read_text())
+    assert paired["controller_a"] == "nominal" and paired["controller_b"] == "residual"
+    assert paired["control_hz"] == 20 and paired["neighbours"] == "dynamic"
+    t = paired["table"]
+    assert t["n"] == 3 and t["both_succeed"] + t["both_fail"] + t["a_only"] + t["b_only"] == 3
+    assert set(paired["marginal"]) == {"loose", "medium", "tight"}
+    assert (tmp_path / "paired_table.csv").is_file() and (tmp_path / "paired_table.md").is_file()
+    from bookrl.report import run as report_run
+
+    assert "Paired protocol" in report_run([str(tmp_path)]).read_text()
+
+
+# ------------------------------------------------------------------ rollout
+
+def test_rollout_video_from_checkpoint(ckpt, tmp_path):
+    import imageio.v3 as iio
+
+    proc = run_cmd(["bookrl.rollout", "+experiment=residual", f"checkpoint={ckpt}", "rollout.ids=[1]",
+                    "rollout.side_by_side=true", "rollout.keyframes=true", "rollout.every=10", "rollout.width=160",
+                    "rollout.height=120", "rollout.hold_s=0.5", "env.episode_s=1.0", f"hydra.run.dir={tmp_path}"])
+    out = last_json(proc)
+    assert len(out["videos"]) == 1 and len(out["keyframes"]) == 1
+    video = Path(out["videos"][0])
+    assert video.suffix == ".mp4" and video.stat().st_size > 0
+    frames = iio.imread(video)
+    assert frames.ndim == 4 and frames.shape[1:] == (120, 320, 3)   # nominal | residual, side by side
+    assert frames.shape[0] >= 2 and frames.std() > 0
+    assert Path(out["keyframes"][0]).is_file()
+    assert set(out["results"]) == {"nominal", "residual"}
+
+
+def test_rollout_nominal_gif(tmp_path):
+    import imageio.v3 as iio
+
+    from bookrl.rollout import rollout
+
+    cfg = make_cfg("+experiment=nominal", "+rollout=default", "rollout.format=gif", "rollout.every=15",
+                   "rollout.width=96", "rollout.height=64", "rollout.hold_s=0", "env.episode_s=1.0")
+    out = rollout(cfg, tmp_path)
+    frames = iio.imread(out["videos"][0])
+    assert frames.shape[1:3] == (64, 96) and frames.shape[0] >= 2
