@@ -57,7 +57,9 @@ class BookInsertionEnv(EnvBase):
 
     def _td(self, obs, terms=None, info=None):
         n = self.task.n
-        t = lambda x, dt=torch.float32: torch.as_tensor(np.asarray(x), dtype=dt).reshape(n, -1)  # noqa: E731
+        # torch.tensor copies: as_tensor would share memory with the task's arrays (steps, slot_index),
+        # which the next reset overwrites while collected batches still hold them.
+        t = lambda x, dt=torch.float32: torch.tensor(np.asarray(x), dtype=dt).reshape(n, -1)  # noqa: E731
         out = {
             "observation": t(obs),
             "slot_index": t(self.task.slot_index, torch.int64),

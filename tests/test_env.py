@@ -142,3 +142,21 @@ def test_clearance_sets_slot_width_exactly():
     for c in (1.0, 3.0, 3.84):
         row = take(rows_for(cfg, 3, clearance_mm=c), 2)
         assert abs(shelf_layout(row, cfg.env)["slot_width"] - (0.034 + c / 1000)) < 1e-12
+
+
+def test_step_outputs_do_not_change_when_the_scene_is_reset():
+    cfg = make_cfg("env.num_envs=2", "env.num_workers=0")
+    env = make_env(cfg)
+    try:
+        td = env.reset()
+        td.set("action", torch.zeros(2, 6))
+        for _ in range(3):
+            td = env.step(td)
+        steps = td["next", "episode_steps"].clone()
+        slot = td["next", "slot_index"].clone()
+        td["next"].set("_reset", torch.ones(2, 1, dtype=torch.bool))
+        env.reset(td["next"].clone())
+        assert torch.equal(td["next", "episode_steps"], steps) and int(steps[0]) == 3
+        assert torch.equal(td["next", "slot_index"], slot)
+    finally:
+        env.close()
