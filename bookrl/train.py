@@ -260,6 +260,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
         collector.shutdown()
         path = save(last_path)
         env.close()
+    if not stop.stop and int(t.eval_n) > 0:
+        evaluate_policy(cfg, actor, env, logger, frames, run_episodes)
     summary = {"frames": frames, "wall_s": round(time.time() - t_start, 1), "transitions_per_s": round(tps, 1),
                **{k: v for k, v in stats.scalars().items() if k == "rollout/success_trailing"}}
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))
@@ -269,18 +271,18 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
 
 def evaluate_policy(cfg, actor, train_env, logger, frames, run_episodes):
     """Deterministic policy on a small frozen bank, normalised with the current (frozen copy of the) stats."""
-    import copy
-
     from torchrl.envs import TransformedEnv
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from bookrl import banks
+    from bookrl.policy import obs_normaliser
     from bookrl.scenario import take
 
     t = cfg.train
     rows, _ = banks.load(str(t.eval_bank), cfg.env, 7)
     rows = take(rows, slice(0, int(t.eval_n)))
-    norm = copy.deepcopy(train_env.transform)
+    norm = obs_normaliser(float(t.obs_clip))
+    norm.load_state_dict(train_env.transform.state_dict())
     norm[0].freeze()
     env = TransformedEnv(make_env(cfg, num_envs=min(int(t.eval_n), 64)), norm)
     try:

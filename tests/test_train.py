@@ -103,3 +103,24 @@ def test_untrained_residual_evaluates_exactly_like_nominal():
     for a, b in zip(nominal, learned):
         assert (a["success"], a["failure_mode"], a["steps"]) == (b["success"], b["failure_mode"], b["steps"])
         assert np.isclose(a["lead_depth_mm"], b["lead_depth_mm"], atol=1e-9)
+
+
+def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "bookrl.train", "+experiment=residual", *TINY, "train.total_frames=1000000",
+           "train.checkpoint_every_frames=100000000", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    deadline = time.time() + 120
+    log = tmp_path / "logs" / "scalars" / "rollout" / "success_trailing.csv"
+    while not log.exists() and time.time() < deadline:   # at least one batch trained
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0
+    last = out.strip().splitlines()[-1]
+    data = ckpt.load(last)
+    assert 0 < data["frames"] < 1000000 and last.endswith("last.pt")

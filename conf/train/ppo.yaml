@@ -26,7 +26,7 @@ curriculum:
 trailing_frames: 1_000_000 # window of the logged rollout success (the paper: last 1M transitions)
 log_every_batches: 1
 checkpoint_every_frames: 1_000_000
-eval_every_frames: 0       # 0 = only at the end
+eval_every_frames: 2_000_000  # deterministic policy on eval_n conditions of eval_bank; 0 = only at the end
 eval_bank: controller_3mm
 eval_n: 64
 torch_threads: 2           # intra-op threads for the PPO update (the env uses one while collecting)

@@ -4,5 +4,6 @@ defaults:
   - _self_
 total_frames: 3_000_000
 checkpoint_every_frames: 500_000
+eval_every_frames: 1_000_000
 curriculum:
   switch_frac: 0.2         # a short run spends most of its budget on the broad training range

@@ -8,4 +8,5 @@ total_frames: 1024
 minibatch_size: 64
 epochs: 2
 checkpoint_every_frames: 256
-eval_n: 4
+eval_n: 2
+eval_every_frames: 0
