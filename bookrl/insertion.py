@@ -16,19 +16,17 @@ from scipy.spatial.transform import Rotation
 
 from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
 from bookrl.control.nominal import NominalGains, nominal_action
+from bookrl.control.release import PHASE_GRASPED, PHASE_POST, PHASE_RELEASE, ReleaseScript
 from bookrl.control.targets import apply_increment, clamp_lead
 from bookrl.errors import require
 from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec, tool_rotation
 from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take, validate
 from bookrl.sim.pool import ScenePool
-from bookrl.sim.scene import GRIP_CLOSE, GRIP_HOLD, GRIP_OPEN
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import quat_to_rot, rot_to_quat, task_state
 from bookrl.task.success import FAILURE_MODES, SuccessThresholds, classify, evaluate_success
-
-PHASE_GRASPED, PHASE_RELEASE, PHASE_POST = 0.0, 0.5, 1.0
 
 
 
@@ -51,11 +49,7 @@ class InsertionTask:
         c = env_cfg.control
         self.unit = np.array(list(c.unit_m) + list(np.radians(list(c.unit_deg))))
         self.max_lead_m, self.max_lead_rad = float(c.max_lead_m), np.radians(float(c.max_lead_deg))
-        rel = c.release
-        self.rel_open = max(1, int(round(float(rel.open_s) * ctrl)))
-        self.rel_retreat = max(1, int(round(float(rel.retreat_s) * ctrl)))
-        self.rel_close = max(1, int(round(float(rel.close_s) * ctrl)))
-        self.retreat_step_m = float(rel.retreat_m) / self.rel_retreat
+        self.release = ReleaseScript.from_cfg(c.release, ctrl)
         self.gains = NominalGains.from_cfg(nominal_cfg)
         self.thresholds = SuccessThresholds.from_cfg(env_cfg.get("success"))
         self.reward_w = dict(env_cfg.reward)
@@ -252,13 +246,9 @@ class InsertionTask:
         self.phase_timer[release] = 0
         self.release_depth[release] = self.task.lead_depth[release]
         # Scripted open -> retreat -> reclose (phase 0.5): the policy has no say.
-        in_rel = self.phase == PHASE_RELEASE
-        t = self.phase_timer
+        in_rel, dx, grip = self.release.command(self.phase, self.phase_timer)
         delta[in_rel] = 0.0
-        retreating = in_rel & (t >= self.rel_open) & (t < self.rel_open + self.rel_retreat)
-        delta[retreating, 0] = -self.retreat_step_m
-        grip = np.where(self.phase == PHASE_GRASPED, GRIP_HOLD, GRIP_CLOSE)
-        grip[in_rel & (t < self.rel_open + self.rel_retreat)] = GRIP_OPEN
+        delta[:, 0] += dx
         tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, delta[:, :3], delta[:, 3], delta[:, 4],
                                            self.est_rot)
         self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot,
@@ -269,9 +259,7 @@ class InsertionTask:
         self.state = self.pool.step(q_cmd, grip, self.n_sub)
         self.timers["physics_and_ipc"] += time.perf_counter() - t0
         self.steps += 1
-        self.phase_timer += in_rel.astype(int)
-        done_rel = in_rel & (self.phase_timer >= self.rel_open + self.rel_retreat + self.rel_close)
-        self.phase[done_rel] = PHASE_POST
+        self.release.advance(self.phase, self.phase_timer, in_rel)
         return self._evaluate(policy_action if self.mode != "nominal" else np.zeros_like(policy_action))
 
     def _evaluate(self, residual):

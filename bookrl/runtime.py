@@ -31,10 +31,8 @@ What a ROS 2 node calls (pseudo-code; no rclpy here):
         gripper.send({"hold": SQUEEZE, "open": OPEN, "close": CLOSE}[cmd.gripper])
         if rt.phase == 1.0 and seated(state): break                  # success check is the node's
 
-Duplicated here because their originals live in modules that import PyBullet / OmegaConf (keep
-them in step with those): the gripper command codes (bookrl.sim.scene GRIP_*), the phase values and
-the release state machine + step counts (bookrl.insertion.InsertionTask.__init__ / .step), and the
-gripper-opening normalisation (InsertionTask.opening).
+The phases and the release script come from bookrl.control.release, shared with the simulation;
+the gripper-opening normalisation is InsertionTask.opening's (sum of fingers / twice the stroke).
 """
 from __future__ import annotations
 
@@ -47,13 +45,11 @@ import numpy as np
 
 from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
 from bookrl.control.nominal import NominalGains, nominal_action
+from bookrl.control.release import GRIPPER_COMMANDS, PHASE_GRASPED, PHASE_RELEASE, ReleaseScript
 from bookrl.errors import BookRLError, require
 from bookrl.task.observation import OBS_DIM, observation
 from bookrl.task.slot_frame import TaskState, rot_to_quat, task_state
 
-PHASE_GRASPED, PHASE_RELEASE, PHASE_POST = 0.0, 0.5, 1.0        # = bookrl.insertion
-GRIPPER_COMMANDS = ("hold", "open", "close")                     # index = bookrl.sim.scene GRIP_HOLD/OPEN/CLOSE
-GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2
 
 
 def _rot(r) -> np.ndarray:
@@ -132,10 +128,7 @@ class ResidualRuntime:
         self.seat_depth = np.array([float(m["seat_depth_m"])])
         # Release script step counts from the control rate (as InsertionTask computes them).
         self.control_hz = float(control_hz if control_hz is not None else m["rates"]["control_hz"])
-        rel = m["release"]
-        steps = lambda s: max(1, int(round(float(s) * self.control_hz)))  # noqa: E731
-        self.rel_open, self.rel_retreat, self.rel_close = steps(rel["open_s"]), steps(rel["retreat_s"]), steps(rel["close_s"])
-        self.retreat_step_m = float(rel["retreat_m"]) / self.rel_retreat
+        self.release = ReleaseScript.from_cfg(m["release"], self.control_hz)
         self.reset()
 
     @classmethod
@@ -185,21 +178,15 @@ class ResidualRuntime:
         release = self.phase == PHASE_GRASPED and act[0, 5] > self.threshold
         if release:
             self.phase, self.phase_timer = PHASE_RELEASE, 0
-        in_rel = self.phase == PHASE_RELEASE
-        t = self.phase_timer
-        if in_rel:   # scripted open -> retreat -> reclose: the policy has no say
+        phase, timer = np.array([self.phase]), np.array([self.phase_timer])
+        in_rel, dx, grip = self.release.command(phase, timer)   # scripted: the policy has no say
+        if in_rel[0]:
             delta[:] = 0.0
-            if self.rel_open <= t < self.rel_open + self.rel_retreat:
-                delta[0] = -self.retreat_step_m
-        grip = GRIP_HOLD if self.phase == PHASE_GRASPED else GRIP_CLOSE
-        if in_rel and t < self.rel_open + self.rel_retreat:
-            grip = GRIP_OPEN
-        cmd = Command(delta, bool(release), float(self.phase), GRIPPER_COMMANDS[grip], act[0].copy())
+        delta[0] += dx[0]
+        cmd = Command(delta, bool(release), float(self.phase), GRIPPER_COMMANDS[int(grip[0])], act[0].copy())
         self.steps += 1
-        if in_rel:
-            self.phase_timer += 1
-            if self.phase_timer >= self.rel_open + self.rel_retreat + self.rel_close:
-                self.phase = PHASE_POST
+        self.release.advance(phase, timer, in_rel)
+        self.phase, self.phase_timer = float(phase[0]), int(timer[0])
         return cmd
 
 

@@ -14,10 +14,8 @@ import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
+from bookrl.control.release import GRIP_HOLD, GRIP_OPEN
 from bookrl.robot import RobotSpec, collision_only_urdf
-
-# Gripper command per scene and control step.
-GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2
 
 # Largest neighbour box; smaller books are represented by moving it (see place_neighbours).
 NEIGH_BOX_THICKNESS_M = 0.040
