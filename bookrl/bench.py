@@ -14,11 +14,10 @@ import sys
 import time
 
 import hydra
-import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from bookrl.cli import check_group_overrides, make_env, positive_int
+from bookrl.cli import run_main, make_env, positive_int
 from bookrl.errors import cli_guard
 
 
@@ -92,5 +91,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    check_group_overrides()
-    main()
+    run_main(main)

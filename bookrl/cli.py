@@ -35,6 +35,17 @@ def check_group_overrides(argv=None) -> None:
                 sys.exit(2)
 
 
+def run_main(main) -> None:
+    """Entry point of every Hydra command: early override checks, then one-line errors for what the
+    in-function guard (errors.cli_guard) cannot catch (e.g. raised while Hydra composes)."""
+    check_group_overrides()
+    try:
+        main()
+    except BookRLError as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
 def hydra_output_dir() -> Path:
     from hydra.core.hydra_config import HydraConfig
 

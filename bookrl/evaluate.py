@@ -19,8 +19,8 @@ import torch
 from omegaconf import DictConfig
 
 from bookrl import banks
-from bookrl.cli import check_group_overrides, hydra_output_dir, make_env, positive_int
-from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
+from bookrl.errors import cli_guard, require
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES
 
@@ -50,7 +50,6 @@ def run_episodes(env, act, rows: dict, progress: bool = False, on_step=None) -> 
     Rows are fed to scenes as they free up; a row's outcome depends only on the row (each reset
     restores a pristine scene), so the assignment order does not change results.
     """
-    from tensordict import TensorDict  # noqa: F401  (keeps import cost off module import)
     from torchrl.envs.utils import step_mdp
 
     base = getattr(env, "base_env", env)   # a TransformedEnv (normalised observations) or the env itself
@@ -193,9 +192,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    check_group_overrides()
-    try:
-        main()
-    except BookRLError as err:  # raised before the guard (e.g. during config interpolation)
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    run_main(main)

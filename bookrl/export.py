@@ -28,7 +28,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from bookrl.cli import check_group_overrides, hydra_output_dir
+from bookrl.cli import run_main, hydra_output_dir
 from bookrl.errors import BookRLError, cli_guard, require
 
 META_FORMAT = "bookrl-policy-1"
@@ -228,9 +228,4 @@ def _argv_export_keys(argv: list[str]) -> list[str]:
 
 if __name__ == "__main__":
     sys.argv[1:] = _argv_export_keys(sys.argv[1:])
-    check_group_overrides()
-    try:
-        main()
-    except BookRLError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    run_main(main)

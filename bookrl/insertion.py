@@ -25,7 +25,7 @@ from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take
 from bookrl.sim.pool import ScenePool
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
-from bookrl.task.slot_frame import quat_to_rot, rot_to_quat, task_state
+from bookrl.task.slot_frame import rot_to_quat, task_state
 from bookrl.task.success import FAILURE_MODES, SuccessThresholds, classify, evaluate_success
 
 

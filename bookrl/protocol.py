@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from bookrl import banks
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
-from bookrl.cli import check_group_overrides, hydra_output_dir, make_env, positive_int
+from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
 from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.scenario import PERTURBATIONS, sample_row, stack_rows, take, validate
 
@@ -453,9 +453,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    check_group_overrides()
-    try:
-        main()
-    except BookRLError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    run_main(main)

@@ -22,8 +22,8 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, open_dict
 
-from bookrl.cli import check_group_overrides, hydra_output_dir, make_env
-from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.cli import hydra_output_dir, make_env, run_main
+from bookrl.errors import cli_guard, require
 from bookrl.scenario import take
 from bookrl.task.success import FAILURE_MODES
 
@@ -315,10 +315,5 @@ def with_rollout_defaults(argv: list[str]) -> list[str]:
 
 
 if __name__ == "__main__":
-    check_group_overrides()
     sys.argv = with_rollout_defaults(sys.argv)
-    try:
-        main()
-    except BookRLError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    run_main(main)

@@ -23,7 +23,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bookrl import checkpoint as ckpt
-from bookrl.cli import check_group_overrides, hydra_output_dir, make_env, positive_int
+from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
 from bookrl.errors import cli_guard, require
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
@@ -104,7 +104,6 @@ def make_logger(cfg, run_dir: Path):
 
 
 def train(cfg: DictConfig, run_dir: Path) -> Path:
-    from tensordict.nn import TensorDictModule  # noqa: F401
     from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
@@ -307,5 +306,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    check_group_overrides()
-    main()
+    run_main(main)
