@@ -145,8 +145,16 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "controller": controller, "robot": robot, "bank": bank, "n": n,
         "clearance_mm": float(clearance_mm), "perturbation_scale": float(scale),
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
-        "failures": failures, "wall_s": round(float(wall_s), 2), "results_path": str(results_path),
+        "failures": failures, "wall_s": round(float(wall_s), 2), "results_path": _display_path(results_path),
     }
+
+
+def _display_path(path) -> str:
+    """Relative to the working directory when below it (no machine paths in shared summaries)."""
+    import os
+
+    rel = os.path.relpath(path)
+    return str(path) if rel.startswith("..") else rel
 
 
 def write_results(path, results):
