@@ -61,14 +61,9 @@ def restore_policy(data: dict, action_spec):
 def load_policy(path, cfg, env):
     """(act, normaliser): act is td -> td with a deterministic "action"; the caller wraps its env in the
     frozen normaliser (a TorchRL transform) so observations are normalised exactly as in training."""
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from bookrl.policy import deterministic
 
     data = load(path)
     check_compatible(data, path, str(cfg.controller.mode))
     actor, norm = restore_policy(data, env.action_spec)
-
-    def act(td):
-        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-            return actor(td)
-
-    return act, norm
+    return deterministic(actor), norm

@@ -57,6 +57,17 @@ def make_actor(action_spec, hidden=(256, 256), init_std: float = 0.3, init_std_r
                               distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True)
 
 
+def deterministic(actor):
+    """td -> td with the policy's deterministic action (tanh of the mean), no gradients."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    def act(td):
+        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            return actor(td)
+
+    return act
+
+
 def make_critic(hidden=(256, 256), obs_dim: int = 12) -> ValueOperator:
     net = MLP(in_features=obs_dim, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
     return ValueOperator(net, in_keys=[OBS_KEY])

@@ -271,10 +271,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
 def evaluate_policy(cfg, actor, train_env, logger, frames, run_episodes):
     """Deterministic policy on a small frozen bank, normalised with the current (frozen copy of the) stats."""
     from torchrl.envs import TransformedEnv
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
     from bookrl import banks
-    from bookrl.policy import obs_normaliser
+    from bookrl.policy import deterministic, obs_normaliser
     from bookrl.scenario import take
 
     t = cfg.train
@@ -285,11 +283,7 @@ def evaluate_policy(cfg, actor, train_env, logger, frames, run_episodes):
     norm[0].freeze()
     env = TransformedEnv(make_env(cfg, num_envs=min(int(t.eval_n), 64)), norm)
     try:
-        def act(td):
-            with set_exploration_type(ExplorationType.DETERMINISTIC):
-                return actor(td)
-
-        res = run_episodes(env, act, rows)
+        res = run_episodes(env, deterministic(actor), rows)
     finally:
         env.close()
     rate = float(np.mean([r["success"] for r in res]))

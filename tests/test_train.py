@@ -8,7 +8,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from bookrl import checkpoint as ckpt
 from bookrl.cli import make_env
 from bookrl.evaluate import run_episodes
-from bookrl.policy import make_actor, obs_normaliser
+from bookrl.policy import deterministic, make_actor, obs_normaliser
 from bookrl.scenario import sample_scenarios
 from bookrl.train import train
 from tests.conftest import make_cfg
@@ -91,13 +91,7 @@ def test_untrained_residual_evaluates_exactly_like_nominal():
         nominal = run_episodes(env, zeros, rows)
         tenv = TransformedEnv(env, obs_normaliser())
         tenv.reset()
-        actor = make_actor(tenv.action_spec)
-
-        def act(td):
-            with set_exploration_type(ExplorationType.DETERMINISTIC):
-                return actor(td)
-
-        learned = run_episodes(tenv, act, rows)
+        learned = run_episodes(tenv, deterministic(make_actor(tenv.action_spec)), rows)
     finally:
         env.close()
     for a, b in zip(nominal, learned):
