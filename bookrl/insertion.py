@@ -26,7 +26,7 @@ from bookrl.sim.pool import ScenePool
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import rot_to_quat, task_state
-from bookrl.task.success import FAILURE_MODES, SuccessThresholds, classify, evaluate_success
+from bookrl.task.success import SuccessThresholds, classify, evaluate_success
 
 
 
@@ -82,6 +82,7 @@ class InsertionTask:
         self.slot_index = np.zeros(n, int)
         self.scenario: dict | None = None
         self.max_neigh_disp = z()
+        self.prev_book_pos = z(3)   # book centre at the previous control step (speed check)
 
     def _ik_table(self):
         """IK seeds for the nominal start pose across the row (start-pose IK then needs few iterations)."""
@@ -191,8 +192,6 @@ class InsertionTask:
         self.tgt_pos[idx] = self.tcp_pos[idx]
         self.tgt_rot[idx] = self.tcp_rot[idx]
         self.prev_depth = self.task.lead_depth.copy()
-        if not hasattr(self, "prev_book_pos"):
-            self.prev_book_pos = self.task.book_pos.copy()
         self.prev_book_pos[idx] = self.task.book_pos[idx]
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
@@ -311,5 +310,3 @@ class InsertionTask:
     def close(self):
         self.pool.close()
 
-
-FAILURES = FAILURE_MODES

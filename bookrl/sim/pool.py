@@ -9,8 +9,8 @@ W = 0 runs every scene in this process (tests, debugging).
 from __future__ import annotations
 
 import multiprocessing as mp
-from collections import defaultdict
 import os
+from collections import defaultdict
 
 import numpy as np
 
@@ -66,13 +66,9 @@ class _SceneGroup:
             i = self.lo + k
             if not a["reset_mask"][i]:
                 continue
-            tcp_q = a["q0"][i]
-            scene.reset(tcp_q, a["book_pos"][i], a["book_quat"][i], scene.robot.finger_max_m * 0.5, a["neigh"][i],
-                        a["walls_y"][i], a["book_size"][i], a["book_mass"][i], a["book_friction"][i])
-            touch = scene.grasp_finger_q(None, None, a["book_pos"][i], a["book_quat"][i])
-            a["finger_q"][i] = touch
-            scene.reset(tcp_q, a["book_pos"][i], a["book_quat"][i], touch, a["neigh"][i],
-                        a["walls_y"][i], a["book_size"][i], a["book_mass"][i], a["book_friction"][i])
+            a["finger_q"][i] = scene.reset(a["q0"][i], a["book_pos"][i], a["book_quat"][i], a["neigh"][i],
+                                           a["walls_y"][i], a["book_size"][i], a["book_mass"][i],
+                                           a["book_friction"][i])
             scene.read(a["state"][i])
 
     def step(self, n_substeps):
@@ -83,7 +79,7 @@ class _SceneGroup:
             scene.read(a["state"][i])
 
     def raw_step(self, n_substeps):
-        for k, scene in enumerate(self.scenes):
+        for scene in self.scenes:
             scene.raw_step(n_substeps)
 
     def close(self):

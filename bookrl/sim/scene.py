@@ -174,7 +174,7 @@ class BookScene:
         for j in self.finger_idx:
             c.resetJointState(self.body, j, float(finger_q), 0.0)
 
-    def grasp_finger_q(self, tcp_pos, tcp_quat, book_pos, book_quat) -> float:
+    def grasp_finger_q(self, book_pos, book_quat) -> float:
         """Finger position at which the pads just touch the book (bisection on the contact distance)."""
         c = self.c
         c.resetBasePositionAndOrientation(self.book, book_pos, book_quat)
@@ -188,8 +188,20 @@ class BookScene:
             lo, hi = (mid, hi) if touching else (lo, mid)
         return hi
 
-    def reset(self, q0, book_pos, book_quat, finger_q, neigh, walls_y, book_size, book_mass, book_friction):
-        """Place everything for a new episode. All geometry is computed by the caller (task code)."""
+    def reset(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction) -> float:
+        """Place everything for a new episode, fingers just touching the book; returns that finger position.
+
+        All geometry is computed by the caller (task code). The scene is placed twice: once to find the
+        touching finger position, then again from the pristine snapshot, so the collision queries of
+        that search leave nothing behind (outcomes must not depend on what ran before).
+        """
+        args = (q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction)
+        self._place(*args, finger_q=0.5 * self.robot.finger_max_m)
+        touch = self.grasp_finger_q(book_pos, book_quat)
+        self._place(*args, finger_q=touch)
+        return touch
+
+    def _place(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q):
         c = self.c
         for b in self.neighbours_dyn:   # dynamic neighbours are not part of the pristine snapshot
             c.removeBody(b)
