@@ -1,6 +1,7 @@
 """Frozen scenario banks: the same conditions for every controller, checked by content hash.
 
-A bank is generated deterministically from (name, seed, n, clearance, perturbation scale) and the
+A bank is generated deterministically from (name, seed, n, clearance, perturbation scale, fixed or
+random book) and the
 task's randomisation ranges in `conf/env`. `banks/manifest.json` (in git) records each bank's
 recipe and the SHA-256 of its content; the arrays themselves are regenerated on first use into
 `outputs/banks/` and verified against that hash on every load, so a change to the sampling code or
@@ -28,6 +29,8 @@ RECIPES = {
     **{f"perturbation_{s.replace('.', 'p')}": dict(seed=3004, n=500, clearance_mm=3.0, perturbation_scale=float(s))
        for s in ("0.0", "0.5", "1.0", "1.5")},
     "easy_5mm": dict(seed=3005, n=16, clearance_mm=5.0, perturbation_scale=0.0),
+    # Book variation (env.book.ranges): every condition its own book; the others use the default book.
+    "books_3mm": dict(seed=3007, n=500, clearance_mm=3.0, perturbation_scale=1.0, book_random=True),
 }
 
 
@@ -45,7 +48,8 @@ def content_hash(rows: dict) -> str:
 def generate(name: str, env_cfg, dof: int, recipe: dict | None = None) -> dict:
     recipe = recipe or recipe_of(name)
     return sample_scenarios(env_cfg, recipe["seed"], recipe["n"], recipe["clearance_mm"] / 1000.0,
-                            recipe["perturbation_scale"], "broad", dof)
+                            recipe["perturbation_scale"], "broad", dof,
+                            random_book=bool(recipe.get("book_random", False)))
 
 
 def recipe_of(name: str) -> dict:

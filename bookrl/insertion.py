@@ -25,7 +25,7 @@ from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take
 from bookrl.sim.pool import ScenePool
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
-from bookrl.task.slot_frame import rot_to_quat, task_state
+from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
 from bookrl.task.success import SuccessThresholds, classify, evaluate_success
 
 
@@ -93,16 +93,17 @@ class InsertionTask:
         bx = lead0 - float(book.depth_m) / 2
         bz = float(book.height_m) / 2 + float(self.cfg.grasp.hover_m)
         book_pos = np.stack([np.full(m, sh.mouth_x_m + bx), self.table_y, np.full(m, sh.board_top_z_m + bz)], 1)
-        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, np.tile(np.eye(3), (m, 1, 1)), np.zeros((m, 3)))
+        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, np.tile(np.eye(3), (m, 1, 1)), np.zeros((m, 3)),
+                                              np.full(m, float(self.cfg.book.depth_m)))
         q, pos_err, rot_err = self.kin.solve(np.tile(self.robot.ready_q, (m, 1)), tcp_pos, tcp_rot, iterations=200)
         require(float(pos_err.max()) < 1e-3 and float(rot_err.max()) < 1e-2,
                 f"robot '{self.robot.name}' cannot reach the pre-insertion pose (IK error {pos_err.max() * 1000:.1f} mm)")
         self.table_q = q
 
-    def _book_in_tcp(self, grasp):
-        """grasp (k,3) = [depth offset, vertical offset, in-hand pitch] -> book position/rotation in the TCP frame."""
-        depth = float(self.cfg.book.depth_m)
-        a = depth / 2 - float(self.cfg.grasp.rear_face_behind_tcp_m) + grasp[:, 0]
+    def _book_in_tcp(self, grasp, depth):
+        """grasp (k,3) = [depth offset, vertical offset, in-hand pitch], depth (k,) book depths (m)
+        -> book position/rotation in the TCP frame (the rear face a fixed distance behind the TCP)."""
+        a = np.asarray(depth) / 2 - float(self.cfg.grasp.rear_face_behind_tcp_m) + grasp[:, 0]
         up = self.book_in_tcp[:, 2]   # world up in the TCP frame (+-x)
         pos = np.stack([up[0] * grasp[:, 1], np.zeros(len(grasp)), a], 1)
         # In-hand pitch: rotation about the finger axis, same sense as a pitch of the book in the slot frame.
@@ -110,8 +111,8 @@ class InsertionTask:
         rot = self.book_in_tcp @ pitch
         return pos, rot
 
-    def _tcp_from_book(self, book_pos, book_rot, grasp):
-        p_tb, r_tb = self._book_in_tcp(grasp)
+    def _tcp_from_book(self, book_pos, book_rot, grasp, depth):
+        p_tb, r_tb = self._book_in_tcp(grasp, depth)
         tcp_rot = book_rot @ np.transpose(r_tb, (0, 2, 1))
         tcp_pos = book_pos - np.einsum("nij,nj->ni", tcp_rot, p_tb)
         return tcp_pos, tcp_rot
@@ -155,13 +156,13 @@ class InsertionTask:
         book_rot = est_rot @ Rotation.from_euler("ZYX", np.stack([rows["p_yaw"], rows["p_pitch"], rows["p_roll"]], 1)).as_matrix()
         book_pos = est_origin + np.einsum("nij,nj->ni", est_rot, np.stack([bx, by, bz], 1))
         grasp = np.stack([rows["g_depth"], rows["g_vertical"], rows["g_pitch"]], 1)
-        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, book_rot, grasp)
+        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, book_rot, grasp, size[:, 0])
         seed_q = np.stack([np.interp(tcp_pos[:, 1], self.table_y, self.table_q[:, j]) for j in range(self.robot.dof)], 1)
         q, _, _ = self.kin.solve(seed_q, tcp_pos, tcp_rot, iterations=4)
         q = np.clip(q + rows["joint_noise"], self.robot.joint_lower, self.robot.joint_upper)
         # Joint noise moves the tool; the book stays in the hand, so place it from the actual tool pose.
         tcp_pos, tcp_rot = self.kin.fk(q)
-        p_tb, r_tb = self._book_in_tcp(grasp)
+        p_tb, r_tb = self._book_in_tcp(grasp, size[:, 0])
         book_pos = tcp_pos + np.einsum("nij,nj->ni", tcp_rot, p_tb)
         book_rot = tcp_rot @ r_tb
         neigh = np.stack([self._neighbour_rows(take(rows, i), layouts[i]) for i in range(k)])
@@ -174,7 +175,7 @@ class InsertionTask:
         self.est_rot[idx] = est_rot
         self.slot_width[idx] = np.array([lay["slot_width"] for lay in layouts])
         self.slot_depth[idx] = float(sh.slot_depth_m)
-        self.seat_depth[idx] = float(env.seat_depth_m)
+        self.seat_depth[idx] = seated_lead_depth(size[:, 0], float(env.seat_depth_m), float(env.book.depth_m))
         self.book_size[idx] = size
         self.grasp_offset[idx] = p_tb
         self.slot_index[idx] = rows["slot_index"]

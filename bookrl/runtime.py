@@ -48,7 +48,7 @@ from bookrl.control.nominal import NominalGains, nominal_action
 from bookrl.control.release import GRIPPER_COMMANDS, PHASE_GRASPED, PHASE_RELEASE, ReleaseScript
 from bookrl.errors import BookRLError, require
 from bookrl.task.observation import OBS_DIM, observation
-from bookrl.task.slot_frame import TaskState, rot_to_quat, task_state
+from bookrl.task.slot_frame import TaskState, rot_to_quat, seated_lead_depth, task_state
 
 
 
@@ -125,7 +125,8 @@ class ResidualRuntime:
         self.unit = np.asarray(m["action"]["unit"], dtype=np.float64)
         self.threshold = float(m["action"].get("release_threshold", RELEASE_THRESHOLD))
         self.gains = NominalGains.from_cfg(m["nominal"])
-        self.seat_depth = np.array([float(m["seat_depth_m"])])
+        self.seat_depth_m = float(m["seat_depth_m"])          # for the default book (book_size_m)
+        self.default_book_depth_m = float(m["book_size_m"][0])
         # Release script step counts from the control rate (as InsertionTask computes them).
         self.control_hz = float(control_hz if control_hz is not None else m["rates"]["control_hz"])
         self.release = ReleaseScript.from_cfg(m["release"], self.control_hz)
@@ -152,9 +153,13 @@ class ResidualRuntime:
         self.steps = 0
 
     # ------------------------------------------------------------------ pieces
-    def observe(self, s: TaskState, opening: float) -> np.ndarray:
+    def seat_depth(self, state: RobotState) -> np.ndarray:
+        """(1,) target leading-face depth of this book (bookrl.task.slot_frame.seated_lead_depth)."""
+        return np.array([seated_lead_depth(float(state.book_size[0]), self.seat_depth_m, self.default_book_depth_m)])
+
+    def observe(self, s: TaskState, opening: float, seat_depth: np.ndarray) -> np.ndarray:
         """(1, 12) float64 observation (bookrl.task.observation), before the policy's own normalisation."""
-        return observation(s, np.array([self.phase]), np.array([float(opening)]), self.seat_depth)
+        return observation(s, np.array([self.phase]), np.array([float(opening)]), seat_depth)
 
     def policy_action(self, obs: np.ndarray) -> np.ndarray:
         """(1, 6) policy action in [-1, 1] (float32 network, as the TorchRL env feeds it)."""
@@ -171,8 +176,9 @@ class ResidualRuntime:
         """One control step (mirror of InsertionTask.step up to the commanded increment)."""
         s = task_state_of(state)
         phase = np.array([self.phase])
-        nominal = nominal_action(s, phase, self.seat_depth, self.unit, self.gains)
-        policy = self.policy_action(self.observe(s, state.opening)) if self.mode != "nominal" else np.zeros((1, 6))
+        seat = self.seat_depth(state)
+        nominal = nominal_action(s, phase, seat, self.unit, self.gains)
+        policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, 6))
         act = fuse(self.mode, nominal, policy)
         delta = act[0, :5] * self.unit
         release = self.phase == PHASE_GRASPED and act[0, 5] > self.threshold

@@ -34,8 +34,12 @@ def _uniform(rng, lo_hi, size=None):
     return rng.uniform(lo, hi, size)
 
 
-def sample_row(env_cfg, seed: int, index: int, clearance_m: float, scale: float, stage: str, dof: int) -> dict:
-    """One condition from (seed, index). Order of draws is fixed: changing it changes every bank hash."""
+def sample_row(env_cfg, seed: int, index: int, clearance_m: float, scale: float, stage: str, dof: int,
+               random_book: bool | None = None) -> dict:
+    """One condition from (seed, index). Order of draws is fixed: changing it changes every bank hash.
+
+    random_book: None = env_cfg.book.randomize; the book draws come last, so a fixed-book row is unchanged.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
     shelf, book = env_cfg.shelf, env_cfg.book
     n_loc = int(shelf.num_locations)
@@ -54,16 +58,18 @@ def sample_row(env_cfg, seed: int, index: int, clearance_m: float, scale: float,
     for name, (key, unit) in PERTURBATIONS.items():
         row[name] = np.float64(rng.uniform(-1.0, 1.0) * float(env_cfg.perturbation[key]) * unit * factor)
     row["joint_noise"] = rng.uniform(-1.0, 1.0, dof) * float(env_cfg.perturbation.joint_rad) * factor
-    # Book geometry and contact: the default book unless env.book asks for variation (randomise_book).
-    row["book_size"] = np.array([book.depth_m, book.thickness_m, book.height_m], dtype=np.float64)
-    row["book_mass"] = np.float64(book.mass_kg)
-    row["book_friction"] = np.float64(book.lateral_friction)
-    ranges = book.get("random", None) if hasattr(book, "get") else None
-    if ranges:
-        row["book_size"] = np.array([_uniform(rng, ranges.depth_m), _uniform(rng, ranges.thickness_m),
-                                     _uniform(rng, ranges.height_m)])
-        row["book_mass"] = np.float64(_uniform(rng, ranges.mass_kg))
-        row["book_friction"] = np.float64(_uniform(rng, ranges.lateral_friction))
+    # Book geometry and contact: the default book, or (env.book.randomize / a bank's book_random) drawn
+    # from env.book.ranges, with the mass from a drawn density so that it follows the size.
+    if bool(book.get("randomize", False)) if random_book is None else random_book:
+        r = book.ranges
+        size = np.array([_uniform(rng, r.depth_m), _uniform(rng, r.thickness_m), _uniform(rng, r.height_m)])
+        row["book_size"] = size
+        row["book_mass"] = np.float64(_uniform(rng, r.density_kg_m3) * np.prod(size))
+        row["book_friction"] = np.float64(_uniform(rng, r.lateral_friction))
+    else:
+        row["book_size"] = np.array([book.depth_m, book.thickness_m, book.height_m], dtype=np.float64)
+        row["book_mass"] = np.float64(book.mass_kg)
+        row["book_friction"] = np.float64(book.lateral_friction)
     row["gaps"][row["slot_index"]] = row["book_size"][1] + clearance_m
     return row
 
@@ -73,9 +79,10 @@ def stack_rows(rows: list[dict]) -> dict:
 
 
 def sample_scenarios(env_cfg, seed: int, n: int, clearance_m: float, scale: float, stage: str, dof: int,
-                     start: int = 0) -> dict:
+                     start: int = 0, random_book: bool | None = None) -> dict:
     validate(clearance_m, scale, stage)
-    return stack_rows([sample_row(env_cfg, seed, start + i, clearance_m, scale, stage, dof) for i in range(n)])
+    return stack_rows([sample_row(env_cfg, seed, start + i, clearance_m, scale, stage, dof, random_book)
+                       for i in range(n)])
 
 
 def validate(clearance_m: float, scale: float, stage: str) -> None:

@@ -106,7 +106,8 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     data = ckpt.load(path)
     env = make_env(cfg)
     task = env.task
-    rows = sample_scenarios(cfg.env, 11, 2, 0.003, 1.0, "broad", 7)
+    # Two different books (env.book.ranges): the runtime must seat each by its own size.
+    rows = sample_scenarios(cfg.env, 11, 2, 0.003, 1.0, "broad", 7, random_book=True)
     env.row_source = lambda k: rows
     actor, norm = ckpt.restore_policy(data, env.action_spec)
     tenv = TransformedEnv(env, norm)
@@ -126,7 +127,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
                 exp = scripted(raw)
             torch.testing.assert_close(exp, td["action"], rtol=0, atol=1e-5)
             for i, s in enumerate(states):   # the runtime's observation is the env's (before normalisation)
-                np.testing.assert_allclose(runtimes[i].observe(task_state_of(s), s.opening)[0], raw[i].double(),
+                np.testing.assert_allclose(runtimes[i].observe(task_state_of(s), s.opening, runtimes[i].seat_depth(s))[0], raw[i].double(),
                                            rtol=0, atol=1e-6)
             for i, rt in enumerate(nominal_rt):   # same phase as the sim scene: compare the nominal law itself
                 rt.phase, rt.phase_timer = float(task.phase[i]), int(task.phase_timer[i])

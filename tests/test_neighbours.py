@@ -67,3 +67,27 @@ def test_static_neighbours_never_move():
         assert all(len(b) == 0 for b in neighbour_bodies(task))
     finally:
         task.close()
+
+
+def test_dynamic_scene_rebuilt_after_many_resets_gives_the_same_episode(monkeypatch):
+    """PyBullet never frees a used collision shape, so a dynamic-neighbour client is rebuilt every
+    DYNAMIC_REBUILD_EVERY_RESETS resets; the rebuilt world must play an episode exactly as before."""
+    from bookrl.sim import scene as scene_mod
+
+    monkeypatch.setattr(scene_mod, "DYNAMIC_REBUILD_EVERY_RESETS", 2)
+    cfg, task = make("dynamic")
+    try:
+        rows = pushing_rows(cfg)
+        clients, finals = [], []
+        for _ in range(3):   # the third reset rebuilds both clients
+            task.reset(None, rows)
+            clients.append(task.pool.local.scenes[0].c)
+            for _ in range(60):
+                task.step(np.zeros((2, 6)))
+            finals.append(task.state.copy())
+        assert clients[0] is clients[1] and clients[2] is not clients[1]
+        assert task.state[:, task.L.neigh_disp].max() > 1e-4   # the neighbours were really pushed
+        np.testing.assert_array_equal(finals[0], finals[1])
+        np.testing.assert_array_equal(finals[1], finals[2])
+    finally:
+        task.close()

@@ -21,6 +21,9 @@ from bookrl.robot import RobotSpec, collision_only_urdf
 NEIGH_BOX_THICKNESS_M = 0.040
 NEIGH_BOX_HEIGHT_M = 0.300
 FAR_AWAY = (5.0, 5.0, -5.0)
+# Dynamic neighbours are new bodies every episode, and PyBullet never frees a collision shape once a
+# body used it (~0.1 MB per reset, measured): the client is rebuilt from scratch after this many resets.
+DYNAMIC_REBUILD_EVERY_RESETS = 200
 
 
 @contextlib.contextmanager
@@ -60,6 +63,10 @@ class BookScene:
         self.dof = robot.dof
         self.layout = StateLayout(self.dof)
         self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
+        self._build()
+
+    def _build(self):
+        env_cfg = self.cfg
         with _quiet_fds():   # PyBullet prints "argv[0]=" on every DIRECT connect
             c = bullet_client.BulletClient(connection_mode=p.DIRECT)
         self.c = c
@@ -72,6 +79,8 @@ class BookScene:
         self.book = None
         self.book_size = None
         self.neighbours_dyn: list[int] = []
+        self.pristine = None
+        self.resets_since_build = 0
         self._make_book(np.array([env_cfg["book"]["depth_m"], env_cfg["book"]["thickness_m"],
                                   env_cfg["book"]["height_m"]]))
 
@@ -114,11 +123,13 @@ class BookScene:
         c.changeDynamics(b, -1, lateralFriction=friction if friction is not None else self.cfg["shelf"]["lateral_friction"])
         return b
 
-    def _neighbour(self, half, side, pos, mass=0.0, rgba=(0.25, 0.35, 0.5, 1.0)):
+    def _neighbour(self, half, side, pos, mass=0.0, rgba=(0.25, 0.35, 0.5, 1.0), visual=True):
         """A neighbour book: a box whose slot-side front edge (its spine edge) is rounded with radius r.
 
         side = -1: the slot lies at +y of this book; +1: at -y. Local x points into the shelf, so the
         front (mouth) face is at -hx. Compound of two boxes and a cylinder, all exact primitives.
+        visual=False: no visual shape (dynamic neighbours are made anew every reset and PyBullet
+        frees no shape; only rendering needs them).
         """
         c = self.c
         hx, hy, hz = half
@@ -130,7 +141,7 @@ class BookScene:
             collisionFramePositions=[[r / 2, 0, 0], [-hx + r / 2, side * r / 2, 0], [-hx + r, -side * (hy - r), 0]],
         )
         col = c.createCollisionShapeArray(**shapes)
-        vis = c.createVisualShapeArray(shapeTypes=shapes["shapeTypes"], halfExtents=shapes["halfExtents"],
+        vis = -1 if not visual else c.createVisualShapeArray(shapeTypes=shapes["shapeTypes"], halfExtents=shapes["halfExtents"],
                                        radii=shapes["radii"], lengths=shapes["lengths"],
                                        visualFramePositions=shapes["collisionFramePositions"],
                                        rgbaColors=[list(rgba)] * 3)
@@ -162,7 +173,10 @@ class BookScene:
         self.book_size = np.array(size, dtype=np.float64)
         self._reset_robot(self.robot.ready_q, 0.0)
         self.c.performCollisionDetection()
-        # The pristine snapshot every reset starts from (bodies far apart, no contacts).
+        # The pristine snapshot every reset starts from (bodies far apart, no contacts); a new book
+        # (env.book.randomize) replaces it, and the old one is freed (snapshots live in the client).
+        if self.pristine is not None:
+            c.removeState(self.pristine)
         self.pristine = c.saveState()
         self.finger_touch_q = None
 
@@ -195,13 +209,18 @@ class BookScene:
         touching finger position, then again from the pristine snapshot, so the collision queries of
         that search leave nothing behind (outcomes must not depend on what ran before).
         """
-        args = (q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction)
-        self._place(*args, finger_q=0.5 * self.robot.finger_max_m)
+        if self.dynamic_neighbours and self.resets_since_build >= DYNAMIC_REBUILD_EVERY_RESETS:
+            self.close()
+            self._build()
+        self.resets_since_build += 1
+        self._restore(book_size)   # robot and book only: the search touches nothing else
+        self._reset_robot(q0, 0.5 * self.robot.finger_max_m)
         touch = self.grasp_finger_q(book_pos, book_quat)
-        self._place(*args, finger_q=touch)
+        self._place(q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q=touch)
         return touch
 
-    def _place(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q):
+    def _restore(self, book_size):
+        """Back to the pristine snapshot (with a book of this size), dynamic neighbours removed."""
         c = self.c
         for b in self.neighbours_dyn:   # dynamic neighbours are not part of the pristine snapshot
             c.removeBody(b)
@@ -209,6 +228,10 @@ class BookScene:
         if not np.allclose(book_size, self.book_size):
             self._make_book(book_size)
         c.restoreState(self.pristine)
+
+    def _place(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q):
+        c = self.c
+        self._restore(book_size)
         c.changeDynamics(self.book, -1, mass=float(book_mass), lateralFriction=float(book_friction))
         self._place_neighbours(neigh)
         sh = self.cfg["shelf"]
@@ -234,7 +257,8 @@ class BookScene:
                 # Front face at x_front (recessed up to 15 mm), rear face 1 mm off the back board: no initial contact.
                 half = ((back - x_front) / 2 - 0.0005, t / 2, h / 2)
                 pos = (x_front + half[0], y_face + side * t / 2, z0 + h / 2)
-                self.neighbours_dyn.append(self._neighbour(half, side, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"]))
+                self.neighbours_dyn.append(self._neighbour(half, side, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"],
+                                                           visual=self.cfg.get("visuals", False)))
             return
         # Static: a fixed-size box whose slot-side face and front face sit exactly where the book's
         # would; the unused thickness extends away from the slot (into the next static book) and the

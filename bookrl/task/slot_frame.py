@@ -47,6 +47,12 @@ def rot_to_quat(rot: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(rot).as_quat()
 
 
+def seated_lead_depth(book_depth_m, seat_depth_m: float, default_book_depth_m: float):
+    """Target leading-face depth of a book: seat_depth_m is the default book's; any other book is seated
+    with its rear face where the default book's would be (success bounds the rear face, SPEC)."""
+    return seat_depth_m + (np.asarray(book_depth_m, dtype=np.float64) - default_book_depth_m)
+
+
 def task_state(book_pos_w, book_quat_w, tcp_pos_w, tcp_rot_w, slot_origin_w, book_size, frame_rot=None) -> TaskState:
     """Batched: world poses -> slot-frame task quantities. book_size (N,3) = depth, thickness, height.
 

@@ -18,6 +18,13 @@ book:                      # target book (SPEC: 156 x 236 x 34 mm box)
   mass_kg: 0.65            # a 236 mm hardcover of this size weighs 0.5-0.8 kg
   lateral_friction: 0.6    # paper cover on wood: mu ~0.5-0.7 (PyBullet multiplies the two bodies' mu)
   spinning_friction: 0.0
+  randomize: false         # true: every condition draws its book from the ranges below (banks: books_3mm)
+  ranges:                  # uniform per condition; common hardcovers (trade 8.25-9.5 in tall, 5.5-6.75 in wide)
+    depth_m: [0.140, 0.175]      # cover width = insertion axis
+    height_m: [0.200, 0.260]     # inside the neighbours' 200-300 mm
+    thickness_m: [0.020, 0.050]  # the Panda's hand opens 80 mm, the xArm gripper 85 mm
+    density_kg_m3: [450.0, 800.0]  # mass = density x volume (the default book: 520 kg/m3)
+    lateral_friction: [0.4, 0.8]   # matte to glossy covers on wood
 
 shelf:
   slot_depth_m: 0.200      # mouth to back board (SPEC)
@@ -83,7 +90,8 @@ fault:
   drop_slip_m: 0.030       # grasped book displaced this far in the hand = grasp lost
   drop_below_m: 0.06       # book centre this far below its seated height = fell off
 
-seat_depth_m: 0.165        # target leading-face depth after seating (success needs >= 144.8 mm)
+seat_depth_m: 0.165        # target leading-face depth after seating the default book (success needs >= 144.8 mm);
+                           # another book is seated with its rear face at the same place (9 mm inside the mouth)
 
 success:                   # SPEC / paper, for 4 consecutive control updates
   rear_outside_max_m: 0.012

@@ -1,0 +1,79 @@
+"""Facts about book variation (env.book.randomize / the books_3mm bank): sizes, masses and frictions
+come from the documented ranges, each scene builds the row's book, grasps it at the same rear-face
+offset, seats it by its own depth, and the nominal controller inserts such books."""
+import numpy as np
+import pytest
+
+from bookrl import banks
+from bookrl.cli import make_task
+from bookrl.scenario import sample_scenarios
+from bookrl.task.success import FAILURE_MODES
+from tests.conftest import make_cfg, run_to_end
+
+
+def test_random_books_come_from_the_ranges_and_leave_the_rest_of_the_row_alone():
+    cfg = make_cfg()
+    r = cfg.env.book.ranges
+    rows = sample_scenarios(cfg.env, 21, 300, 0.003, 1.0, "broad", 7, random_book=True)
+    fixed = sample_scenarios(cfg.env, 21, 300, 0.003, 1.0, "broad", 7)
+    size = rows["book_size"]
+    for col, key in enumerate(("depth_m", "thickness_m", "height_m")):
+        lo, hi = r[key]
+        assert lo <= size[:, col].min() and size[:, col].max() <= hi
+        assert np.ptp(size[:, col]) > 0.8 * (hi - lo)          # the range is really used
+    density = rows["book_mass"] / np.prod(size, axis=1)
+    assert r.density_kg_m3[0] <= density.min() and density.max() <= r.density_kg_m3[1]
+    assert r.lateral_friction[0] <= rows["book_friction"].min() and rows["book_friction"].max() <= r.lateral_friction[1]
+    # Target gap = this book's thickness + the clearance, exactly.
+    np.testing.assert_allclose(rows["gaps"][np.arange(300), rows["slot_index"]], size[:, 1] + 0.003, rtol=0, atol=1e-15)
+    # The book draws come last: shelf and perturbations equal the fixed-book rows, which keep the default book.
+    for key in ("slot_index", "neigh_thickness", "p_lateral", "e_yaw", "joint_noise"):
+        np.testing.assert_array_equal(rows[key], fixed[key])
+    b = cfg.env.book
+    assert np.all(fixed["book_size"] == [b.depth_m, b.thickness_m, b.height_m])
+    # env.book.randomize=true is the same draw as random_book=True.
+    cfg_r = make_cfg("env.book.randomize=true")
+    np.testing.assert_array_equal(sample_scenarios(cfg_r.env, 21, 5, 0.003, 1.0, "broad", 7)["book_size"], size[:5])
+
+
+def test_books_bank_has_varied_books_and_the_other_banks_the_default_one():
+    cfg = make_cfg("env.book.randomize=true")   # frozen banks ignore the env switch: the recipe decides
+    books = banks.generate("books_3mm", cfg.env, 7, dict(banks.RECIPES["books_3mm"], n=20))
+    assert len(np.unique(books["book_size"][:, 1])) == 20
+    easy = banks.generate("easy_5mm", cfg.env, 7)
+    assert banks.content_hash(easy) == banks.read_manifest()["easy_5mm"]["sha256"]
+
+
+def extreme_books(cfg):
+    """Unperturbed, 5 mm clearance, the smallest and the largest book of the ranges."""
+    r = cfg.env.book.ranges
+    rows = sample_scenarios(cfg.env, 13, 2, 0.005, 0.0, "broad", 7, random_book=True)
+    rows["book_size"][:] = [[r.depth_m[0], r.thickness_m[0], r.height_m[0]], [r.depth_m[1], r.thickness_m[1], r.height_m[1]]]
+    rows["book_mass"][:] = [0.3, 1.2]
+    slots = rows["slot_index"]
+    rows["gaps"][np.arange(2), slots] = rows["book_size"][:, 1] + 0.005
+    return rows
+
+
+def test_each_scene_builds_grasps_and_seats_its_own_book():
+    cfg = make_cfg("+experiment=nominal", "env.num_envs=2", "env.num_workers=0")
+    rows = extreme_books(cfg)
+    task = make_task(cfg)
+    try:
+        task.reset(None, rows)
+        for scene, size, mass in zip(task.pool.local.scenes, rows["book_size"], rows["book_mass"]):
+            dims = np.array(scene.c.getCollisionShapeData(scene.book, -1)[0][3])
+            np.testing.assert_allclose(dims, size, rtol=0, atol=1e-9)
+            assert scene.c.getDynamicsInfo(scene.book, -1)[0] == pytest.approx(mass)
+        # The rear face is the configured distance behind the TCP whatever the book's depth.
+        s = task.task
+        rear_behind_tcp = s.tcp_pos[:, 0] - s.rear_depth
+        np.testing.assert_allclose(rear_behind_tcp, cfg.env.grasp.rear_face_behind_tcp_m, atol=1.5e-3)
+        # Seated: the rear face where the default book's would be.
+        np.testing.assert_allclose(task.seat_depth - rows["book_size"][:, 0],
+                                   cfg.env.seat_depth_m - cfg.env.book.depth_m, rtol=0, atol=1e-12)
+        modes, _, err = run_to_end(task, rows)
+    finally:
+        task.close()
+    assert all(FAILURE_MODES[m] == "success" for m in modes), [FAILURE_MODES[m] for m in modes]
+    assert np.all(err["rear_depth_mm"] > -cfg.env.success.rear_outside_max_m * 1000)
