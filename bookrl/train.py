@@ -96,7 +96,11 @@ def make_logger(cfg, run_dir: Path):
     backend = str(cfg.logger.backend)
     if backend == "csv":
         return CSVLogger(exp_name="logs", log_dir=str(run_dir))
-    require(backend == "wandb", f"logger '{backend}' unknown; allowed: csv, wandb")
+    if backend == "tensorboard":   # event files under RUN_DIR/tb: tensorboard --logdir outputs/runs
+        from torchrl.record.loggers import TensorboardLogger
+
+        return TensorboardLogger(exp_name="tb", log_dir=str(run_dir))
+    require(backend == "wandb", f"logger '{backend}' unknown; allowed: csv, tensorboard, wandb")
     from torchrl.record.loggers import WandbLogger
 
     return WandbLogger(exp_name=run_dir.name, save_dir=str(run_dir), project=str(cfg.logger.project),

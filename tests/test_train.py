@@ -118,3 +118,15 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     last = out.strip().splitlines()[-1]
     data = ckpt.load(last)
     assert 0 < data["frames"] < 1000000 and last.endswith("last.pt")
+
+
+@pytest.mark.parametrize("backend, pattern", [("csv", "logs/scalars/train/success.csv"), ("tensorboard", "tb/events.out.tfevents.*")])
+def test_each_logger_writes_the_scalars_into_the_run_dir(backend, pattern, tmp_path):
+    from bookrl.train import make_logger
+
+    logger = make_logger(make_cfg(f"logger={backend}"), tmp_path)
+    for step in range(3):
+        logger.log_scalar("train/success", 0.5 * step, step=step)
+    if hasattr(logger, "experiment") and hasattr(logger.experiment, "flush"):
+        logger.experiment.flush()
+    assert list(tmp_path.glob(pattern)), sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
