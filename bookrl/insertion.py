@@ -11,9 +11,9 @@ import time
 from collections import defaultdict
 
 import numpy as np
-from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
+from bookrl.configview import ConfigView
 from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
 from bookrl.control.nominal import NominalGains, nominal_action
 from bookrl.control.release import PHASE_GRASPED, PHASE_POST, PHASE_RELEASE, ReleaseScript
@@ -41,7 +41,9 @@ class InsertionTask:
                 f"env.physics_hz={phys} / env.control_hz={ctrl}: physics rate must be a positive multiple of the control rate")
         validate(float(env_cfg.clearance_mm) / 1000.0, float(env_cfg.perturbation_scale), str(env_cfg.curriculum_stage))
         set_single_thread()
-        self.robot, self.cfg, self.mode, self.n = robot, env_cfg, mode, n
+        # Plain read-only view: OmegaConf attribute access cost ~2.5 ms per reset row (measured), most of
+        # the main process's reset work.
+        self.robot, self.cfg, self.mode, self.n = robot, ConfigView.of(env_cfg), mode, n
         self.seed = int(seed)
         self.n_sub = phys // ctrl
         self.control_hz = ctrl
@@ -61,7 +63,7 @@ class InsertionTask:
         self.stage = str(env_cfg.curriculum_stage)
         self.sample_counter = 0
         self._ik_table()
-        self.pool = ScenePool(robot, OmegaConf.to_container(env_cfg, resolve=True), n, w)
+        self.pool = ScenePool(robot, self.cfg.plain(), n, w)
         self.L = self.pool.layout
         self.timers = defaultdict(float)   # seconds spent per stage (the benchmark reports them)
         self._alloc()

@@ -77,3 +77,16 @@ def test_each_scene_builds_grasps_and_seats_its_own_book():
         task.close()
     assert all(FAILURE_MODES[m] == "success" for m in modes), [FAILURE_MODES[m] for m in modes]
     assert np.all(err["rear_depth_mm"] > -cfg.env.success.rear_outside_max_m * 1000)
+
+
+def test_the_tasks_plain_config_view_samples_the_same_rows_as_the_hydra_config():
+    from bookrl.configview import ConfigView
+
+    cfg = make_cfg("env.book.randomize=true")
+    view = ConfigView.of(cfg.env)
+    assert view.shelf.mouth_x_m == cfg.env.shelf.mouth_x_m and view["book"].get("randomize") is True
+    with pytest.raises(TypeError):
+        view["seat_depth_m"] = 0.0
+    a = sample_scenarios(cfg.env, 5, 20, 0.003, 1.0, "broad", 7)
+    b = sample_scenarios(view, 5, 20, 0.003, 1.0, "broad", 7)
+    assert banks.content_hash(a) == banks.content_hash(b)
