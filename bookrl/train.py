@@ -269,6 +269,11 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
                **{k: v for k, v in stats.scalars().items() if k == "rollout/success_trailing"}}
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary), file=sys.stderr)
+    if str(cfg.logger.backend) == "csv":   # the paper's four panels from this run's logs
+        from bookrl.analysis.figures import load_csv_scalars, training_dynamics
+
+        png, _ = training_dynamics(load_csv_scalars(run_dir / "logs"), run_dir)
+        print(f"training dynamics: {png}", file=sys.stderr)
     return path
 
 

@@ -30,6 +30,7 @@ def test_tiny_run_trains_and_checkpoints(trained):
     assert data["frames"] == 1024 and data["meta"]["mode"] == "residual"
     assert (run / "checkpoints" / "frames_000000512.pt").exists()
     assert (run / "logs" / "scalars" / "ppo" / "loss_objective.csv").exists()
+    assert (run / "training_dynamics.png").stat().st_size > 0   # drawn from the run's own logs
     # the weights moved away from the zero-initialised residual head
     w = data["actor"]["module.0.module.0.0.4.weight"] if "module.0.module.0.0.4.weight" in data["actor"] else None
     moved = [v for k, v in data["actor"].items() if k.endswith("weight")]
@@ -130,3 +131,13 @@ def test_each_logger_writes_the_scalars_into_the_run_dir(backend, pattern, tmp_p
     if hasattr(logger, "experiment") and hasattr(logger.experiment, "flush"):
         logger.experiment.flush()
     assert list(tmp_path.glob(pattern)), sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+
+
+def test_training_dynamics_command_draws_from_run_dirs_and_rejects_a_dir_without_logs(trained, tmp_path, capsys):
+    from bookrl.analysis.figures import main
+
+    _, run, _ = trained
+    assert main([str(run), str(run), "--out", str(tmp_path)]) == 0   # two "seeds": mean +- SD
+    assert (tmp_path / "training_dynamics.png").stat().st_size > 0
+    assert main([str(tmp_path / "nothing")]) == 2
+    assert capsys.readouterr().err.startswith("error: ")

@@ -453,3 +453,27 @@ def qualitative_sequence(
             axes[r, 0].set_yticks([])
     fig.tight_layout()
     return save_figure(fig, out_dir, stem)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """python -m bookrl.analysis.figures RUN_DIR [RUN_DIR ...] [--out DIR]: training dynamics of one
+    training run, or mean +- sample SD over several (e.g. one per seed), from their CSV logs."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m bookrl.analysis.figures", description=main.__doc__)
+    ap.add_argument("runs", nargs="+", help="training run dirs (with logs/ from logger=csv)")
+    ap.add_argument("--out", default=None, help="output dir (default: the first run dir)")
+    args = ap.parse_args(argv)
+    try:
+        scalars = [load_csv_scalars(Path(r) / "logs") for r in args.runs]
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    png, pdf = training_dynamics(scalars[0] if len(scalars) == 1 else scalars, args.out or args.runs[0])
+    print(png)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
