@@ -90,3 +90,26 @@ def test_the_tasks_plain_config_view_samples_the_same_rows_as_the_hydra_config()
     a = sample_scenarios(cfg.env, 5, 20, 0.003, 1.0, "broad", 7)
     b = sample_scenarios(view, 5, 20, 0.003, 1.0, "broad", 7)
     assert banks.content_hash(a) == banks.content_hash(b)
+
+
+def test_a_books_episode_does_not_depend_on_the_book_before_it():
+    """A new size rebuilds the book body and the pristine snapshot; made from a used world, that
+    snapshot once carried the previous episode into the next (measured 34 % -> 9 % nominal success)."""
+    cfg = make_cfg("+experiment=nominal", "env.num_envs=1", "env.num_workers=0")
+    rows = sample_scenarios(cfg.env, 17, 2, 0.003, 1.0, "broad", 7, random_book=True)
+    one = [{k: v[i:i + 1] for k, v in rows.items()} for i in range(2)]
+    task = make_task(cfg)
+
+    def play(r, steps=90):
+        task.reset(None, r)
+        for _ in range(steps):
+            task.step(task.nominal() * 0.0)   # zero residual: the nominal controller
+        return task.state.copy()
+
+    try:
+        first = play(one[0])
+        play(one[1])            # another book in between
+        again = play(one[0])
+    finally:
+        task.close()
+    np.testing.assert_array_equal(first, again)

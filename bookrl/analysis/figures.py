@@ -62,7 +62,8 @@ def _mean_sd(values) -> tuple[float, float]:
     arr = np.asarray(list(values), dtype=float)
     if arr.size == 0:
         return float("nan"), float("nan")
-    return float(arr.mean()), float(arr.std(ddof=1)) if arr.size > 1 else 0.0
+    # one value (one seed, or the deterministic nominal): no spread to draw
+    return float(arr.mean()), float(arr.std(ddof=1)) if arr.size > 1 else float("nan")
 
 
 def save_figure(fig: Figure, out_dir, stem: str) -> tuple[Path, Path]:

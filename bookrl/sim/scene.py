@@ -225,9 +225,11 @@ class BookScene:
         for b in self.neighbours_dyn:   # dynamic neighbours are not part of the pristine snapshot
             c.removeBody(b)
         self.neighbours_dyn = []
-        if not np.allclose(book_size, self.book_size):
-            self._make_book(book_size)
         c.restoreState(self.pristine)
+        if not np.allclose(book_size, self.book_size):
+            # From the restored (clean) world, so the new snapshot is as clean as the first one: made
+            # after an episode instead, it kept that episode's state and outcomes depended on history.
+            self._make_book(book_size)
 
     def _place(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q):
         c = self.c
