@@ -104,11 +104,15 @@ def controller_bars(
     colors = [_color(n, i) for i, n in enumerate(names)]
     ax.bar(x, np.nan_to_num(means), yerr=sds, capsize=4, color=colors, edgecolor="black", linewidth=0.6,
            error_kw={"elinewidth": 1.0})
-    for xi, (m, s, k) in zip(x, stats):
+    for xi, name, (m, s, k) in zip(x, names, stats):
         if math.isnan(m):
             continue
         txt = f"{m:.1f}" if k < 2 else f"{m:.1f}±{s:.1f}"
-        ax.text(xi, min(m + s, 100.0) + 2.0, txt, ha="center", va="bottom", fontsize=8)
+        top = m + (s if k > 1 else 0.0)   # one value: no spread, label on the bar
+        ref = (paper or {}).get(name)
+        if ref is not None and abs(ref - top) < 6.0:   # keep clear of the paper marker
+            top = max(top, ref + 2.0)
+        ax.text(xi, min(top, 100.0) + 2.0, txt, ha="center", va="bottom", fontsize=8)
     if paper:
         px = [xi for xi, n in zip(x, names) if paper.get(n) is not None]
         py = [paper[n] for n in names if paper.get(n) is not None]
