@@ -191,6 +191,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
     next_ckpt = (frames // int(t.checkpoint_every_frames) + 1) * int(t.checkpoint_every_frames)
     eval_every = int(t.eval_every_frames)
     next_eval = (frames // eval_every + 1) * eval_every if eval_every > 0 else None
+    evaluated_at = None   # frame count of the last evaluation (the final one is skipped if it is this)
     bar = None
     try:
         from tqdm import tqdm
@@ -253,6 +254,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
                 next_ckpt += int(t.checkpoint_every_frames)
             if next_eval is not None and frames >= next_eval:
                 evaluate_policy(cfg, actor, env, logger, frames, run_episodes)
+                evaluated_at = frames
                 next_eval += eval_every
             if stop.stop:
                 break
@@ -263,7 +265,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
         collector.shutdown()
         path = save(last_path)
         env.close()
-    if not stop.stop and int(t.eval_n) > 0:
+    if not stop.stop and int(t.eval_n) > 0 and evaluated_at != frames:
         evaluate_policy(cfg, actor, env, logger, frames, run_episodes)
     summary = {"frames": frames, "wall_s": round(time.time() - t_start, 1), "transitions_per_s": round(tps, 1),
                **{k: v for k, v in stats.scalars().items() if k == "rollout/success_trailing"}}

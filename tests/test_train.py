@@ -141,3 +141,11 @@ def test_training_dynamics_command_draws_from_run_dirs_and_rejects_a_dir_without
     assert (tmp_path / "training_dynamics.png").stat().st_size > 0
     assert main([str(tmp_path / "nothing")]) == 2
     assert capsys.readouterr().err.startswith("error: ")
+
+
+def test_a_run_evaluates_once_at_its_final_frame_count(tmp_path):
+    """The periodic evaluation that falls on the last batch is the final one: it is not run again."""
+    cfg = make_cfg("+experiment=residual", *TINY, "train.eval_every_frames=1024")
+    train(cfg, tmp_path)
+    rows = (tmp_path / "logs" / "scalars" / "eval" / "success.csv").read_text().split()
+    assert [r.split(",")[0] for r in rows] == ["1024"]
