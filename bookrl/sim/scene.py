@@ -178,7 +178,6 @@ class BookScene:
         if self.pristine is not None:
             c.removeState(self.pristine)
         self.pristine = c.saveState()
-        self.finger_touch_q = None
 
     # ---------------------------------------------------------------- reset
     def _reset_robot(self, q, finger_q):
@@ -205,9 +204,10 @@ class BookScene:
     def reset(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction) -> float:
         """Place everything for a new episode, fingers just touching the book; returns that finger position.
 
-        All geometry is computed by the caller (task code). The scene is placed twice: once to find the
-        touching finger position, then again from the pristine snapshot, so the collision queries of
-        that search leave nothing behind (outcomes must not depend on what ran before).
+        All geometry is computed by the caller (task code). The pristine snapshot is restored twice:
+        first with only the robot and the book placed, to find the touching finger position, then again
+        before everything is placed, so the collision queries of that search leave nothing behind
+        (outcomes must not depend on what ran before).
         """
         if self.dynamic_neighbours and self.resets_since_build >= DYNAMIC_REBUILD_EVERY_RESETS:
             self.close()
