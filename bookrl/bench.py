@@ -6,6 +6,12 @@ Steps the batched env (zero residual on the nominal, partial resets as a collect
 steps the same scenes with stepSimulation alone in the same workers (no control, IK, IPC payload or
 TorchRL), and reports transitions/s of both, their ratio and where the env's time went. Last line:
 one JSON object.
+
+    python -m bookrl.bench env.num_envs=256 env.num_workers=2 bench.reference=[env.contact.static_maximal=false]
+
+also measures a reference configuration in the same run and reports both raw bounds and their
+ratio. The env runs as training runs it (no contact-fidelity metrics; bench.contact_metrics=true
+measures what they cost).
 """
 from __future__ import annotations
 
@@ -22,11 +28,43 @@ from bookrl.errors import cli_guard
 
 
 def bench(cfg) -> dict:
+    """The configured model, then (bench.reference non-empty) the same measurement of a reference
+    configuration in the same process: both raw bounds and their ratio come from one run."""
+    out = measure(cfg)
+    overrides = list(cfg.bench.reference or [])
+    if overrides:
+        ref_cfg = with_overrides(cfg, overrides)
+        print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
+        ref = measure(ref_cfg)
+        out["reference"] = {"overrides": overrides, **{k: ref[k] for k in ("env_tps", "raw_bound_tps", "ratio")}}
+        out["raw_bound_ratio_vs_reference"] = round(out["raw_bound_tps"] / ref["raw_bound_tps"], 3)
+        out["env_ratio_vs_reference"] = round(out["env_tps"] / ref["env_tps"], 3)
+    return out
+
+
+def with_overrides(cfg, overrides):
+    """A copy of cfg with dotted `key=value` overrides (values parsed as YAML, as on the command line)."""
+    import yaml
+    from omegaconf import OmegaConf
+
+    from bookrl.errors import require
+
+    out = cfg.copy()
+    for item in overrides:
+        require("=" in str(item), f"bench.reference entry '{item}' is not key=value")
+        key, value = str(item).split("=", 1)
+        require(OmegaConf.select(out, key, default="__missing__") != "__missing__",
+                f"bench.reference key '{key}' does not exist in the configuration")
+        OmegaConf.update(out, key, yaml.safe_load(value), merge=False)
+    return out
+
+
+def measure(cfg) -> dict:
     from torchrl.envs.utils import step_mdp
 
     n = positive_int(cfg.env.num_envs, "env.num_envs")
     t_build = time.perf_counter()
-    env = make_env(cfg, mode="residual")
+    env = make_env(cfg, mode="residual", contact_metrics=bool(cfg.bench.contact_metrics))
     build_s = time.perf_counter() - t_build
     task = env.task
     zeros = torch.zeros(n, 6)

@@ -52,13 +52,17 @@ def hydra_output_dir() -> Path:
     return Path(HydraConfig.get().runtime.output_dir)
 
 
-def make_task(cfg, num_envs: int | None = None, mode: str | None = None, seed: int | None = None):
+def make_task(cfg, num_envs: int | None = None, mode: str | None = None, seed: int | None = None,
+              contact_metrics: bool | None = None):
+    """contact_metrics overrides env.contact.metrics (training collects without them: they cost time)."""
     from bookrl.insertion import InsertionTask
 
     robot = robot_from_cfg(cfg.robot)
     env_cfg = cfg.env.copy()
     if num_envs is not None:
         env_cfg.num_envs = int(num_envs)
+    if contact_metrics is not None:
+        env_cfg.contact.metrics = bool(contact_metrics)
     return InsertionTask(robot, env_cfg, cfg.nominal, mode or str(cfg.controller.mode),
                          seed=int(cfg.seed if seed is None else seed))
 

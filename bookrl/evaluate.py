@@ -25,7 +25,8 @@ from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES
 
 RESULT_FIELDS = ("id", "slot", "success", "failure_mode", "steps", "lead_depth_mm", "rear_depth_mm", "lateral_mm",
-                 "vertical_mm", "yaw_deg", "upright", "release_depth_mm", "neighbour_disp_mm")
+                 "vertical_mm", "yaw_deg", "upright", "release_depth_mm", "neighbour_disp_mm",
+                 "lateral_overlap_mm", "vertical_overlap_mm", "peak_force_n")
 
 
 def scenario_rows(cfg, dof: int):
@@ -145,8 +146,24 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "controller": controller, "robot": robot, "bank": bank, "n": n,
         "clearance_mm": float(clearance_mm), "perturbation_scale": float(scale),
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
-        "failures": failures, "wall_s": round(float(wall_s), 2), "results_path": _display_path(results_path),
+        "failures": failures,
+        **{key: distribution([r[field] for r in results]) for key, field in CONTACT_SUMMARY.items()},
+        "wall_s": round(float(wall_s), 2), "results_path": _display_path(results_path),
     }
+
+
+# summary key -> results field: per-episode contact maxima, summarised over the run
+CONTACT_SUMMARY = {"overlap_mm": "lateral_overlap_mm", "vertical_overlap_mm": "vertical_overlap_mm",
+                   "peak_force_n": "peak_force_n"}
+
+
+def distribution(values) -> dict | None:
+    """median / p90 / max of per-episode values (None when they were not measured)."""
+    v = np.asarray(values, dtype=np.float64)
+    if len(v) == 0 or not np.all(np.isfinite(v)):
+        return None
+    return {"median": round(float(np.median(v)), 3), "p90": round(float(np.percentile(v, 90)), 3),
+            "max": round(float(v.max()), 3)}
 
 
 def _display_path(path) -> str:

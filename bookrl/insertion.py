@@ -257,12 +257,25 @@ class InsertionTask:
                                                 self.max_lead_m, self.max_lead_rad)
         q = self.state[:, self.L.q]
         q_cmd = self.kin.dls_step(q, self.tcp_pos, self.tcp_rot, self.J, self.tgt_pos, self.tgt_rot)
+        tau_max = self._servo_torque_limits()
         t0 = time.perf_counter()
-        self.state = self.pool.step(q_cmd, grip, self.n_sub)
+        self.state = self.pool.step(q_cmd, grip, self.n_sub, tau_max)
         self.timers["physics_and_ipc"] += time.perf_counter() - t0
         self.steps += 1
         self.release.advance(self.phase, self.phase_timer, in_rel)
         return self._evaluate(policy_action if self.mode != "nominal" else np.zeros_like(policy_action))
+
+    def _servo_torque_limits(self):
+        """Per-joint servo torque caps for env.control.drive.wrench_limit (None = the robot's vendor limits).
+
+        tau_j = sum_i |J_ij| w_i + floor: the torque joint j needs to produce the limiting wrench w along
+        every task axis at once. A conservative (loose) bound: the arm can push at least w along each
+        axis, and not much more than a few times w. Gravity is compensated separately in the scene.
+        """
+        drive = self.cfg.control.drive
+        if drive.wrench_limit is None:
+            return None
+        return np.einsum("nij,i->nj", np.abs(self.J), np.asarray(drive.wrench_limit, float)) + float(drive.torque_floor_nm)
 
     def _evaluate(self, residual):
         self._kinematics()
@@ -305,7 +318,15 @@ class InsertionTask:
             "lateral_mm": s.lateral * 1000, "vertical_mm": s.vertical * 1000,
             "yaw_deg": np.degrees(s.yaw), "upright": s.upright,
             "release_depth_mm": self.release_depth * 1000, "neighbour_disp_mm": self.max_neigh_disp * 1000,
+            **self.contact_maxima(),
         }
+
+    def contact_maxima(self) -> dict:
+        """Per-episode book contact fidelity so far (bookrl.sim.contacts; NaN when env.contact.metrics is off)."""
+        c = self.state[:, self.L.contact]
+        if not self.cfg.contact.metrics:
+            c = np.full_like(c, np.nan)
+        return {"lateral_overlap_mm": c[:, 0] * 1000, "vertical_overlap_mm": c[:, 1] * 1000, "peak_force_n": c[:, 2]}
 
     def render(self, i: int, **kwargs) -> np.ndarray:
         return self.pool.render(int(i), **kwargs)

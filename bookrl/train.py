@@ -137,7 +137,9 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
 
     torch.manual_seed(int(cfg.seed))
     np.random.seed(int(cfg.seed))
-    base = make_env(cfg, num_envs=num_envs)
+    # The collector does not pay for contact-fidelity metrics (a contact query per substep, ~7 % of a
+    # physics step); the periodic evaluation measures them.
+    base = make_env(cfg, num_envs=num_envs, contact_metrics=False)
     task = base.task
     env = TransformedEnv(base, obs_normaliser(float(t.obs_clip)))
     actor = make_actor(env.action_spec, hidden=tuple(t.hidden), init_std=float(t.init_std),

@@ -52,9 +52,9 @@ class SimRecorder:
                              "phase": task.phase.copy()})
             return orig_inc(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch, frame_rot)
 
-        def pool_step(q_cmd, grip, n_sub):
+        def pool_step(q_cmd, grip, n_sub, *args, **kwargs):
             self.log[-1]["grip"] = np.asarray(grip).copy()
-            return orig_step(q_cmd, grip, n_sub)
+            return orig_step(q_cmd, grip, n_sub, *args, **kwargs)
 
         monkeypatch.setattr(insertion_mod, "apply_increment", inc)
         monkeypatch.setattr(task.pool, "step", pool_step)

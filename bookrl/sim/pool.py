@@ -22,6 +22,7 @@ from bookrl.sim.scene import BookScene, StateLayout
 def _fields(dof):
     return {
         "q_cmd": ((dof,), np.float64),
+        "tau_max": ((dof,), np.float64),   # per-step arm servo torque limits (N m); 0 = the robot's vendor limits
         "grip_cmd": ((), np.int64),
         "state": ((StateLayout(dof).size,), np.float64),
         "reset_mask": ((), np.bool_),
@@ -75,7 +76,7 @@ class _SceneGroup:
         a = self.a
         for k, scene in enumerate(self.scenes):
             i = self.lo + k
-            scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps)
+            scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps, a["tau_max"][i])
             scene.read(a["state"][i])
 
     def raw_step(self, n_substeps):
@@ -180,9 +181,10 @@ class ScenePool:
             self._broadcast("reset")
         return a["state"].copy()
 
-    def step(self, q_cmd, grip_cmd, n_substeps: int) -> np.ndarray:
+    def step(self, q_cmd, grip_cmd, n_substeps: int, tau_max=None) -> np.ndarray:
         self.a["q_cmd"][:] = q_cmd
         self.a["grip_cmd"][:] = grip_cmd
+        self.a["tau_max"][:] = 0.0 if tau_max is None else tau_max
         if self.local is not None:
             self.local.step(n_substeps)
         else:

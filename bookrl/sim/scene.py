@@ -16,6 +16,7 @@ from pybullet_utils import bullet_client
 
 from bookrl.control.release import GRIP_HOLD, GRIP_OPEN
 from bookrl.robot import RobotSpec, collision_only_urdf
+from bookrl.sim.contacts import BookContactProbe
 
 # Largest neighbour box; smaller books are represented by moving it (see place_neighbours).
 NEIGH_BOX_THICKNESS_M = 0.040
@@ -42,8 +43,9 @@ def _quiet_fds():
 
 
 def state_size(dof: int) -> int:
-    """Per-scene state vector: q (dof), fingers (2), book pos (3), quat (4), neighbour displacement (1)."""
-    return dof + 2 + 3 + 4 + 1
+    """Per-scene state vector: q (dof), fingers (2), book pos (3), quat (4), neighbour displacement (1),
+    book contact maxima since reset (3: lateral overlap m, vertical overlap m, shelf force N)."""
+    return dof + 2 + 3 + 4 + 1 + 3
 
 
 class StateLayout:
@@ -53,6 +55,7 @@ class StateLayout:
         self.book_pos = slice(dof + 2, dof + 5)
         self.book_quat = slice(dof + 5, dof + 9)
         self.neigh_disp = dof + 9   # largest neighbour displacement since reset (dynamic mode), m
+        self.contact = slice(dof + 10, dof + 13)   # BookContactProbe maxima since reset (zeros if not measured)
         self.size = state_size(dof)
 
 
@@ -63,6 +66,7 @@ class BookScene:
         self.dof = robot.dof
         self.layout = StateLayout(self.dof)
         self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
+        self.measure_contacts = bool(env_cfg["contact"]["metrics"])
         self._build()
 
     def _build(self):
@@ -70,9 +74,14 @@ class BookScene:
         with _quiet_fds():   # PyBullet prints "argv[0]=" on every DIRECT connect
             c = bullet_client.BulletClient(connection_mode=p.DIRECT)
         self.c = c
+        contact = env_cfg["contact"]
         c.setPhysicsEngineParameter(fixedTimeStep=1.0 / env_cfg["physics_hz"],
                                     numSolverIterations=int(env_cfg["solver_iterations"]),
+                                    erp=float(contact["erp"]), contactERP=float(contact["contact_erp"]),
+                                    solverResidualThreshold=float(contact["solver_residual_threshold"]),
                                     deterministicOverlappingPairs=1)
+        if contact["engine"]:   # any other setPhysicsEngineParameter keyword (contactSlop, splitImpulse..., see conf)
+            c.setPhysicsEngineParameter(**{str(k): v for k, v in dict(contact["engine"]).items()})
         c.setGravity(0, 0, -9.81)
         self._load_robot()
         self._build_shelf()
@@ -101,6 +110,9 @@ class BookScene:
         for j in self.finger_idx:
             c.changeDynamics(self.body, j, lateralFriction=grasp["finger_lateral_friction"],
                              spinningFriction=grasp["finger_spinning_friction"])
+            if grasp["pad_stiffness"] is not None:   # the pybullet_data Panda URDF: 30000 N/m, 1000 N s/m
+                c.changeDynamics(self.body, j, contactStiffness=float(grasp["pad_stiffness"]),
+                                 contactDamping=float(grasp["pad_damping"]))
         # Couple the fingers (ratio -1 between the two prismatic joints): without it a side push
         # drives the finger pair to one limit and leaves the book off-centre. The Panda's spindle
         # drive is not back-drivable, so the coupling is stiff (a weak one let a 50 N side load walk
@@ -112,14 +124,29 @@ class BookScene:
         self.all_joint_idx = self.arm_idx + self.finger_idx
         self.grip_mode = -1
         self._arm_forces = list(r.joint_max_force)
+        # Gravity compensation (env.control.drive): joint torques for the arm's weight, from PyBullet's
+        # inverse dynamics once per control step, added to the position servo (which then only has to
+        # supply the task force, capped per step by InsertionTask when a wrench limit is set).
+        self.gravity_comp = bool(self.cfg["control"]["drive"]["gravity_compensation"])
+        movable = [j for j in range(c.getNumJoints(self.body)) if c.getJointInfo(self.body, j)[2] != p.JOINT_FIXED]
+        self._dof_all = movable   # inverse dynamics takes every movable joint, in index order
+        self._arm_in_dof = [movable.index(j) for j in self.arm_idx]
+        self._q_dof = None
         self._arm_gains = [float(self.cfg["control"]["position_gain"])] * self.dof
         self._squeeze = [-r.finger_force_n, -r.finger_force_n]
+
+    def _body(self, mass, col, vis, pos):
+        # Static shelf bodies as maximal-coordinate (rigid) bodies: the same contacts and bit-identical
+        # trajectories (tested), but stepSimulation skips them in the multibody pipeline (~13 % faster
+        # per step, measured; docs/contact_fidelity.md). env.contact.static_maximal=false: as before.
+        maximal = mass == 0.0 and bool(self.cfg["contact"]["static_maximal"])
+        return self.c.createMultiBody(mass, col, vis, basePosition=list(pos), useMaximalCoordinates=maximal)
 
     def _box(self, half, pos, mass=0.0, rgba=(0.6, 0.45, 0.3, 1.0), friction=None):
         c = self.c
         col = c.createCollisionShape(p.GEOM_BOX, halfExtents=list(half))
         vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba))
-        b = c.createMultiBody(mass, col, vis, basePosition=list(pos))
+        b = self._body(mass, col, vis, pos)
         c.changeDynamics(b, -1, lateralFriction=friction if friction is not None else self.cfg["shelf"]["lateral_friction"])
         return b
 
@@ -134,6 +161,12 @@ class BookScene:
         c = self.c
         hx, hy, hz = half
         r = float(self.cfg["shelf"]["spine_radius_m"])
+        if r == 0.0:   # square spine (env.shelf.spine_radius_m=0): one exact box
+            col = c.createCollisionShape(p.GEOM_BOX, halfExtents=list(half))
+            vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba)) if visual else -1
+            b = self._body(mass, col, vis, pos)
+            c.changeDynamics(b, -1, lateralFriction=self.cfg["shelf"]["lateral_friction"])
+            return b
         shapes = dict(
             shapeTypes=[p.GEOM_BOX, p.GEOM_BOX, p.GEOM_CYLINDER],
             halfExtents=[[hx - r / 2, hy, hz], [r / 2, hy - r / 2, hz], [0, 0, 0]],
@@ -145,7 +178,7 @@ class BookScene:
                                        radii=shapes["radii"], lengths=shapes["lengths"],
                                        visualFramePositions=shapes["collisionFramePositions"],
                                        rgbaColors=[list(rgba)] * 3)
-        b = c.createMultiBody(mass, col, vis, basePosition=list(pos))
+        b = self._body(mass, col, vis, pos)
         c.changeDynamics(b, -1, lateralFriction=self.cfg["shelf"]["lateral_friction"])
         return b
 
@@ -168,9 +201,27 @@ class BookScene:
         if self.book is not None:
             c.removeBody(self.book)
         half = [size[0] / 2, size[1] / 2, size[2] / 2]
-        self.book = self._box(half, FAR_AWAY, mass=self.cfg["book"]["mass_kg"], rgba=(0.75, 0.12, 0.1, 1.0),
-                              friction=self.cfg["book"]["lateral_friction"])
+        contact = self.cfg["contact"]
+        book = self.cfg["book"]
+        if contact["book_shape"] == "hull":
+            # A convex hull of the box shrunk by the margin, with that margin: the same faces, edges
+            # rounded by the margin, and GJK contacts that exist before touching (the box-box detector
+            # makes none until the boxes penetrate).
+            m = float(contact["book_margin_m"])
+            inner = np.asarray(half) - m
+            verts = [list(inner * np.array(corner)) for corner in np.ndindex(2, 2, 2) for corner in [np.array(corner) * 2 - 1]]
+            col = c.createCollisionShape(p.GEOM_MESH, vertices=verts)
+            vis = c.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.75, 0.12, 0.1, 1.0])
+            self.book = self._body(book["mass_kg"], col, vis, FAR_AWAY)
+            c.changeDynamics(self.book, -1, lateralFriction=book["lateral_friction"], collisionMargin=m)
+        else:
+            self.book = self._box(half, FAR_AWAY, mass=book["mass_kg"], rgba=(0.75, 0.12, 0.1, 1.0),
+                                  friction=book["lateral_friction"])
+        if contact["book_stiffness"] is not None:   # per-body contact spring: erp = dt k / (dt k + d), cfm = 1 / (dt k + d)
+            c.changeDynamics(self.book, -1, contactStiffness=float(contact["book_stiffness"]),
+                             contactDamping=float(contact["book_damping"]))
         self.book_size = np.array(size, dtype=np.float64)
+        self.probe = BookContactProbe(c, self.book, self.body) if self.measure_contacts else None
         self._reset_robot(self.robot.ready_q, 0.0)
         self.c.performCollisionDetection()
         # The pristine snapshot every reset starts from (bodies far apart, no contacts); a new book
@@ -244,10 +295,13 @@ class BookScene:
         for w, y in zip(self.walls, walls_y):
             c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + 0.18), (0, 0, 0, 1))
         self._reset_robot(q0, finger_q)
+        self._q_dof = None
         c.resetBasePositionAndOrientation(self.book, list(book_pos), list(book_quat))
         c.resetBaseVelocity(self.book, [0, 0, 0], [0, 0, 0])
         self._hold()
         self.neigh_start = [c.getBasePositionAndOrientation(b)[0] for b in self.neighbours_dyn]
+        if self.probe is not None:
+            self.probe.reset()
 
     def _place_neighbours(self, neigh):
         """neigh: (11, 6) rows of [x_front, y_slot_side_face, side(+1 right of slot / -1 left), thickness, height, z_bottom]."""
@@ -298,27 +352,39 @@ class BookScene:
                                          forces=[r.finger_force_n] * 2, positionGains=[0.05, 0.05])
         self.grip_mode = mode
 
-    def step(self, q_target, grip_mode: int, n_substeps: int):
+    def step(self, q_target, grip_mode: int, n_substeps: int, tau_max=None):
         c = self.c
+        forces = self._arm_forces if tau_max is None or not np.any(tau_max) else np.minimum(tau_max, self._arm_forces)
         c.setJointMotorControlArray(self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target,
-                                    forces=self._arm_forces, positionGains=self._arm_gains)
+                                    forces=list(forces), positionGains=self._arm_gains)
         self.set_gripper(grip_mode)
-        if self.grip_mode == GRIP_HOLD:
-            for _ in range(n_substeps):
-                c.setJointMotorControlArray(self.body, self.finger_idx, p.TORQUE_CONTROL, forces=self._squeeze)
-                c.stepSimulation()
-        else:
-            for _ in range(n_substeps):
-                c.stepSimulation()
+        hold, probe = self.grip_mode == GRIP_HOLD, self.probe
+        idx, torque = (self.finger_idx, self._squeeze) if hold else (None, None)
+        if self.gravity_comp:
+            if self._q_dof is None:
+                self._q_dof = [s[0] for s in c.getJointStates(self.body, self._dof_all)]
+            g = c.calculateInverseDynamics(self.body, self._q_dof, [0.0] * len(self._q_dof), [0.0] * len(self._q_dof))
+            g_arm = [g[k] for k in self._arm_in_dof]
+            idx, torque = (self.arm_idx + self.finger_idx, g_arm + self._squeeze) if hold else (self.arm_idx, g_arm)
+        for _ in range(n_substeps):
+            if idx is not None:
+                c.setJointMotorControlArray(self.body, idx, p.TORQUE_CONTROL, forces=torque)
+            c.stepSimulation()
+            if probe is not None:
+                probe.sample()
 
     def read(self, out: np.ndarray):
         c, L = self.c, self.layout
         js = c.getJointStates(self.body, self.all_joint_idx)
         out[L.q] = [s[0] for s in js[: self.dof]]
+        if self.gravity_comp:
+            self._q_dof = [s[0] for s in c.getJointStates(self.body, self._dof_all)]
         out[L.fingers] = [s[0] for s in js[self.dof:]]
         pos, quat = c.getBasePositionAndOrientation(self.book)
         out[L.book_pos] = pos
         out[L.book_quat] = quat
+        if self.probe is not None:
+            self.probe.write(out[L.contact])
         if self.neighbours_dyn:
             disp = 0.0
             for b, start in zip(self.neighbours_dyn, self.neigh_start):

@@ -11,6 +11,18 @@ neighbours: static         # static (the paper) | dynamic (movable neighbour boo
 visuals: false             # load the robot's visual meshes (rendering only; ~60 MB per scene in PyBullet)
 solver_iterations: 50      # PyBullet numSolverIterations; more iterations = stiffer contacts
 
+contact:                   # contact model and its measurement (bookrl/sim/contacts.py, docs/contact_fidelity.md)
+  metrics: true            # book overlap + shelf force after every substep (evaluation); training turns it off
+  erp: 0.2                 # PyBullet erp (non-contact constraints); pybullet's default
+  contact_erp: 0.08        # PyBullet contactERP: share of a multibody contact's depth corrected per step (default)
+  solver_residual_threshold: 1.0e-7   # PyBullet default
+  engine: {}               # further setPhysicsEngineParameter keywords, e.g. {contactSlop: 0.0}
+  static_maximal: true     # shelf and static neighbours as rigid (maximal-coordinate) bodies: identical physics, faster
+  book_shape: box          # box (exact, box-box contacts) | hull (convex hull + margin: contacts before touching)
+  book_margin_m: 0.001     # hull only: edge rounding and contact margin
+  book_stiffness: null     # per-body contact spring of the book, N/m (null = solver ERP); needs book_damping
+  book_damping: null       # N s/m
+
 book:                      # target book (SPEC: 156 x 236 x 34 mm box)
   depth_m: 0.156           # along the insertion axis
   height_m: 0.236
@@ -48,6 +60,8 @@ grasp:
   finger_spinning_friction: 0.01
   hover_m: 0.002                 # book bottom held this far above the base board while grasped
   finger_coupling_max_force_n: 1000.0  # gear coupling of the two fingers (a non-back-drivable drive)
+  pad_stiffness: null            # finger-pad contact spring, N/m (null = the URDF's: Panda 30000 N/m, 1000 N s/m)
+  pad_damping: null              # N s/m
 
 start:
   standoff_m: 0.030        # leading face this far before the mouth (SPEC: about 30 mm)
@@ -78,6 +92,10 @@ control:
   max_lead_deg: 3.0
   ik_damping: 0.02         # damped least squares lambda
   position_gain: 0.3       # PyBullet POSITION_CONTROL gain of the arm joints
+  drive:                   # the arm's position servo (PyBullet POSITION_CONTROL at the vendor torque limits)
+    gravity_compensation: false   # add gravity torques (inverse dynamics) so a torque cap limits only the task force
+    wrench_limit: null       # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits)
+    torque_floor_nm: 0.0     # added to every joint's cap (friction, arm inertia)
   release:                 # scripted open-retreat-reclose transition (phase 0.5), in control steps at 60 Hz
     open_s: 0.15
     retreat_s: 0.25

@@ -1,0 +1,159 @@
+"""Contact fidelity: the probe measures what the geometry says, measuring changes nothing, and the
+physics facts a clearance result rests on (two of them do not hold yet: strict xfail, issue 9)."""
+import numpy as np
+import pytest
+
+from bookrl import banks
+from bookrl.cli import make_task
+from bookrl.configview import ConfigView
+from bookrl.robot import robot_from_cfg
+from bookrl.scenario import take
+from bookrl.sim.scene import BookScene
+from tests.conftest import make_cfg, run_to_end
+
+
+def _scene(*overrides):
+    cfg = make_cfg(*overrides)
+    return BookScene(robot_from_cfg(cfg.robot), ConfigView.of(cfg.env).plain()), cfg
+
+
+def _one_neighbour(scene, cfg):
+    """A single static neighbour at the mouth whose slot-side face is the plane y = 0 (book side y < 0)."""
+    sh = cfg.env.shelf
+    neigh = np.zeros((11, 6))
+    for j in range(11):
+        neigh[j] = [5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0]   # unused: far away
+    neigh[0] = [sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m]
+    scene._restore(scene.book_size)
+    scene._place_neighbours(neigh)
+
+
+@pytest.mark.parametrize("lateral_mm,vertical_mm", [(0.5, 0.0), (0.0, 0.3), (1.2, 0.4)])
+def test_probe_reports_the_geometric_overlap(lateral_mm, vertical_mm):
+    scene, cfg = _scene()
+    try:
+        _one_neighbour(scene, cfg)
+        t, h = scene.book_size[1], scene.book_size[2]
+        sh = cfg.env.shelf
+        pos = [sh.mouth_x_m + 0.1, -t / 2 + lateral_mm / 1000, sh.board_top_z_m + h / 2 - vertical_mm / 1000]
+        scene.c.resetBasePositionAndOrientation(scene.book, pos, [0, 0, 0, 1])
+        scene.c.performCollisionDetection()
+        scene.probe.reset()
+        scene.probe.sample()
+        assert scene.probe.lateral_m * 1000 == pytest.approx(lateral_mm, abs=1e-4)
+        assert scene.probe.vertical_m * 1000 == pytest.approx(vertical_mm, abs=1e-4)
+    finally:
+        scene.close()
+
+
+def test_probe_ignores_the_robot_and_keeps_the_episode_maximum():
+    scene, cfg = _scene()
+    try:
+        _one_neighbour(scene, cfg)
+        t, h = scene.book_size[1], scene.book_size[2]
+        sh = cfg.env.shelf
+        for lateral_mm in (0.8, 0.2):   # deeper first: the maximum stays
+            pos = [sh.mouth_x_m + 0.1, -t / 2 + lateral_mm / 1000, sh.board_top_z_m + h / 2 + 0.01]
+            scene.c.resetBasePositionAndOrientation(scene.book, pos, [0, 0, 0, 1])
+            scene.c.performCollisionDetection()
+            scene.probe.sample()
+        assert scene.probe.lateral_m * 1000 == pytest.approx(0.8, abs=1e-4)
+        # the book pushed into the robot's hand, away from the shelf: robot contacts are not shelf contacts
+        scene.probe.reset()
+        scene._reset_robot(scene.robot.ready_q, 0.0)
+        tcp = scene.c.getLinkState(scene.body, scene.tcp_idx)[4]
+        scene.c.resetBasePositionAndOrientation(scene.book, tcp, [0, 0, 0, 1])
+        scene.c.performCollisionDetection()
+        assert any(pt[2] == scene.body for pt in scene.c.getContactPoints(bodyA=scene.book))
+        scene.probe.sample()
+        assert scene.probe.lateral_m == 0.0 and scene.probe.vertical_m == 0.0 and scene.probe.force_n == 0.0
+    finally:
+        scene.close()
+
+
+def _states(*overrides, steps=150):
+    cfg = make_cfg("env.num_envs=3", "env.num_workers=0", *overrides)
+    rows, _ = banks.load("clearance_1mm", cfg.env, 7)
+    task = make_task(cfg, mode="nominal")
+    try:
+        task.reset(None, take(rows, slice(0, 3)))
+        out = []
+        for _ in range(steps):
+            task.step(np.zeros((3, 6)))
+            out.append(task.state.copy())
+        return np.stack(out), task.final_errors()
+    finally:
+        task.close()
+
+
+def test_measuring_contacts_changes_nothing_and_static_maximal_bodies_are_bit_identical():
+    on, err_on = _states()
+    off, err_off = _states("env.contact.metrics=false", "env.contact.static_maximal=false")
+    L = slice(0, on.shape[2] - 3)   # everything but the contact maxima
+    np.testing.assert_array_equal(on[:, :, L], off[:, :, L])
+    assert np.all(np.isfinite(err_on["lateral_overlap_mm"])) and np.all(np.isnan(err_off["lateral_overlap_mm"]))
+    # at 1 mm clearance the nominal touches the neighbours within 150 steps: the maxima are measured
+    assert err_on["lateral_overlap_mm"].max() > 0.0 and err_on["peak_force_n"].max() > 0.0
+
+
+def _zero_perturbation_rows(cfg, k=1):
+    rows, _ = banks.load("perturbation_0p0", cfg.env, 7)
+    return take(rows, slice(0, k))
+
+
+@pytest.mark.xfail(strict=True, reason="issue 9: the position servo pushes the book 0.27 mm into a fixed "
+                                       "neighbour (measured); fails loudly once a contact model keeps it out")
+def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
+    """The largest lateral push the controller can command (residual a_y = +1 on the nominal, the
+    commanded pose leading by up to max_lead_m) with the book 40 mm deep in a 3 mm slot."""
+    cfg = make_cfg("+experiment=residual", "env.num_envs=1", "env.num_workers=0")
+    task = make_task(cfg)
+    try:
+        task.reset(None, _zero_perturbation_rows(cfg))
+        for _ in range(240):
+            a = np.zeros((1, 6))
+            if task.task.lead_depth[0] > 0.04:
+                a[0, 0], a[0, 1] = -1.0, 1.0   # hold the depth, push sideways with everything the action allows
+            task.step(a)
+        overlap_mm = task.contact_maxima()["lateral_overlap_mm"][0]
+        assert overlap_mm > 0.05   # it did press on the neighbour
+        assert overlap_mm <= 0.2
+    finally:
+        task.close()
+
+
+@pytest.mark.xfail(strict=True, reason="issue 9: a book 1 mm thicker than its gap is pushed 146 mm deep and "
+                                       "counted a success (1.9 mm overlap, 333 N); fails loudly once contacts hold")
+def test_book_thicker_than_the_gap_does_not_enter():
+    """Interference of 1 mm (gap = thickness - 1 mm), perfectly aligned: rigid neighbours must stop it at
+    the mouth (the 4 mm rounded spines let the leading edge just start in)."""
+    cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
+    rows = _zero_perturbation_rows(cfg)
+    k = int(rows["slot_index"][0])
+    rows["gaps"][0, k] = rows["book_size"][0, 1] - 0.001
+    task = make_task(cfg, mode="nominal")
+    try:
+        run_to_end(task, rows, max_steps=300)
+        assert task.final_errors()["lead_depth_mm"][0] < 10.0
+    finally:
+        task.close()
+
+
+def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
+    import csv
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "bookrl.evaluate", "+experiment=nominal", "eval.bank=clearance_1mm", "eval.n=3",
+           "env.num_envs=3", "env.num_workers=0", "eval.progress=false", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    with open(tmp_path / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    overlaps = sorted(float(r["lateral_overlap_mm"]) for r in rows)
+    assert summary["overlap_mm"]["max"] == pytest.approx(overlaps[-1], abs=1e-3)
+    assert summary["overlap_mm"]["median"] == pytest.approx(overlaps[1], abs=1e-3)
+    assert set(summary["peak_force_n"]) == {"median", "p90", "max"} and summary["peak_force_n"]["max"] > 0
+    assert "vertical_overlap_mm" in summary and all(float(r["peak_force_n"]) >= 0 for r in rows)
