@@ -28,15 +28,26 @@ from bookrl.errors import cli_guard
 
 
 def bench(cfg) -> dict:
-    """The configured model, then (bench.reference non-empty) the same measurement of a reference
-    configuration in the same process: both raw bounds and their ratio come from one run."""
-    out = measure(cfg)
+    """The configured model and (bench.reference non-empty) a reference configuration, measured
+    alternately bench.repeats times each in this run; each figure is the best of its repeats (the
+    least disturbed by other load), so both raw bounds and their ratio come from one run."""
     overrides = list(cfg.bench.reference or [])
-    if overrides:
-        ref_cfg = with_overrides(cfg, overrides)
-        print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
-        ref = measure(ref_cfg)
-        out["reference"] = {"overrides": overrides, **{k: ref[k] for k in ("env_tps", "raw_bound_tps", "ratio")}}
+    repeats = positive_int(cfg.bench.repeats, "bench.repeats")
+    ref_cfg = with_overrides(cfg, overrides) if overrides else None
+    runs, ref_runs = [], []
+    for _ in range(repeats):
+        runs.append(measure(cfg))
+        if ref_cfg is not None:
+            print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
+            ref_runs.append(measure(ref_cfg))
+    best = lambda rs, key: max(r[key] for r in rs)  # noqa: E731
+    out = max(runs, key=lambda r: r["env_tps"])
+    out["raw_bound_tps"] = best(runs, "raw_bound_tps")
+    out["ratio"] = round(out["env_tps"] / out["raw_bound_tps"], 3)
+    out["repeats"] = repeats
+    if ref_runs:
+        ref = {"env_tps": best(ref_runs, "env_tps"), "raw_bound_tps": best(ref_runs, "raw_bound_tps")}
+        out["reference"] = {"overrides": overrides, **ref}
         out["raw_bound_ratio_vs_reference"] = round(out["raw_bound_tps"] / ref["raw_bound_tps"], 3)
         out["env_ratio_vs_reference"] = round(out["env_tps"] / ref["env_tps"], 3)
     return out

@@ -146,10 +146,22 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "controller": controller, "robot": robot, "bank": bank, "n": n,
         "clearance_mm": float(clearance_mm), "perturbation_scale": float(scale),
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
+        # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
+        "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
         **{key: distribution([r[field] for r in results]) for key, field in CONTACT_SUMMARY.items()},
         "wall_s": round(float(wall_s), 2), "results_path": _display_path(results_path),
     }
+
+
+FIDELITY_MAX_OVERLAP_MM = 0.5   # deepest lateral overlap a success may have and still count as physical
+
+
+def _within_overlap(results, n):
+    overlaps = [r.get("lateral_overlap_mm", float("nan")) for r in results]
+    if not results or not np.all(np.isfinite(overlaps)):
+        return None
+    return sum(r["success"] and o <= FIDELITY_MAX_OVERLAP_MM for r, o in zip(results, overlaps)) / n
 
 
 # summary key -> results field: per-episode contact maxima, summarised over the run

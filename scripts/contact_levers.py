@@ -16,8 +16,34 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
-from bookrl.cli import CONF_DIR
+from bookrl import banks
+from bookrl.cli import CONF_DIR, make_task
 from bookrl.evaluate import evaluate
+from bookrl.scenario import take
+
+
+def physics_cost_us(cfg, bank: str, scenes: int = 16, settle_steps: int = 60, rounds: int = 40) -> float:
+    """Microseconds of physics per control step and scene (stepSimulation x substeps, no control):
+    `scenes` in-process scenes reset to the bank's first rows, `settle_steps` nominal steps into
+    contact, then `rounds` timed raw steps. Measured in this process, so compare settings of one run."""
+    import time
+
+    import numpy as np
+
+    cfg = cfg.copy()
+    cfg.env.num_workers = 0   # physics alone, no IPC
+    task = make_task(cfg, num_envs=scenes, mode="nominal", contact_metrics=False)
+    try:
+        rows, _ = banks.load(bank, cfg.env, task.robot.dof)
+        task.reset(None, take(rows, slice(0, scenes)))
+        for _ in range(settle_steps):
+            task.step(np.zeros((scenes, 6)))
+        t0 = time.perf_counter()
+        for _ in range(rounds):
+            task.pool.raw_step(task.n_sub)
+        return (time.perf_counter() - t0) / rounds / scenes * 1e6
+    finally:
+        task.close()
 
 
 def main():
@@ -29,10 +55,11 @@ def main():
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--num-envs", type=int, default=32)
     ap.add_argument("--num-workers", type=int, default=2)
+    ap.add_argument("--cost", action="store_true", help="also time the physics per control step (in-process)")
     args = ap.parse_args()
     rows = []
-    print("| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) | wall (s) |")
-    print("|---|---|---|---|---|---|")
+    print("| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) | physics us/step/scene | wall (s) |")
+    print("|---|---|---|---|---|---|---|")
     for setting in args.settings:
         overrides = [f"+experiment={args.experiment}", f"eval.bank={args.bank}", f"eval.n={args.n}",
                      "eval.progress=false", f"env.num_envs={args.num_envs}", f"env.num_workers={args.num_workers}"]
@@ -43,12 +70,14 @@ def main():
             cfg = compose(config_name="config", overrides=overrides)
         with tempfile.TemporaryDirectory() as tmp:
             s = evaluate(cfg, Path(tmp))
+        cost = physics_cost_us(cfg, args.bank) if args.cost else float("nan")
         o, v, f = s["overlap_mm"], s["vertical_overlap_mm"], s["peak_force_n"]
         print(f"| `{setting or 'as configured'}` | {s['success_rate']:.1%} | {o['median']:.2f} / {o['p90']:.2f} / "
               f"{o['max']:.2f} | {v['p90']:.2f} / {v['max']:.2f} | {f['median']:.0f} / {f['p90']:.0f} / {f['max']:.0f} "
-              f"| {s['wall_s']:.1f} |", flush=True)
-        rows.append({"setting": setting, **{k: s[k] for k in ("success_rate", "failures", "overlap_mm",
-                                                              "vertical_overlap_mm", "peak_force_n", "wall_s")}})
+              f"| {cost:.0f} | {s['wall_s']:.1f} |", flush=True)
+        rows.append({"setting": setting, "physics_us": round(cost, 1),
+                     **{k: s[k] for k in ("success_rate", "failures", "overlap_mm", "vertical_overlap_mm",
+                                          "peak_force_n", "wall_s")}})
     print(json.dumps(rows))
 
 

@@ -157,3 +157,5 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
     assert summary["overlap_mm"]["median"] == pytest.approx(overlaps[1], abs=1e-3)
     assert set(summary["peak_force_n"]) == {"median", "p90", "max"} and summary["peak_force_n"]["max"] > 0
     assert "vertical_overlap_mm" in summary and all(float(r["peak_force_n"]) >= 0 for r in rows)
+    within = sum(r["success"] == "True" and float(r["lateral_overlap_mm"]) <= 0.5 for r in rows) / len(rows)
+    assert summary["success_rate_within_overlap"] == pytest.approx(within)

@@ -16,7 +16,7 @@ contact:                   # contact model and its measurement (bookrl/sim/conta
   erp: 0.2                 # PyBullet erp (non-contact constraints); pybullet's default
   contact_erp: 0.08        # PyBullet contactERP: share of a multibody contact's depth corrected per step (default)
   solver_residual_threshold: 1.0e-7   # PyBullet default
-  engine: {}               # further setPhysicsEngineParameter keywords, e.g. {contactSlop: 0.0}
+  engine: {}               # further setPhysicsEngineParameter keywords: +env.contact.engine.contactSlop=0.0
   static_maximal: true     # shelf and static neighbours as rigid (maximal-coordinate) bodies: identical physics, faster
   book_shape: box          # box (exact, box-box contacts) | hull (convex hull + margin: contacts before touching)
   book_margin_m: 0.001     # hull only: edge rounding and contact margin
