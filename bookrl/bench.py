@@ -85,7 +85,7 @@ def bench(cfg) -> dict:
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
-@cli_guard
+@cli_guard(frozen_bank=False)
 def main(cfg: DictConfig) -> None:
     print(json.dumps(bench(cfg)))
 

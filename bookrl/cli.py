@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bookrl import config_schema  # noqa: F401  (registers the typed schema before any composition)
 from bookrl.errors import BookRLError, require
 from bookrl.robot import REPO_ROOT, robot_from_cfg
 
@@ -36,14 +37,144 @@ def check_group_overrides(argv=None) -> None:
 
 
 def run_main(main) -> None:
-    """Entry point of every Hydra command: early override checks, then one-line errors for what the
-    in-function guard (errors.cli_guard) cannot catch (e.g. raised while Hydra composes)."""
+    """Entry point of every Hydra command: early override checks (group choices, then the whole
+    config composed once and validated, so that a bad value is one line before Hydra starts a run),
+    then one-line errors for what the in-function guard (errors.cli_guard) cannot catch."""
     check_group_overrides()
     try:
+        precheck(sys.argv[1:], frozen_bank=getattr(main, "frozen_bank", True))
         main()
     except BookRLError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+
+
+OPTION_FLAGS = ("-m", "--multirun")
+
+
+def precheck(argv, frozen_bank: bool = True):
+    """Compose the config the command will get (first value of each sweep), check the override types
+    and validate it. Hydra's own messages for these are several lines; this raises BookRLError (one
+    line). Returns the composed config, or None when argv has Hydra options other than -m."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from bookrl.config_schema import validate
+
+    if any(a.startswith("-") and a not in OPTION_FLAGS for a in argv):
+        return None   # --cfg, --help, -cn ...: Hydra's own business
+    overrides = first_of_sweeps([a for a in argv if a not in OPTION_FLAGS])
+    if GlobalHydra.instance().is_initialized():   # called from inside a Hydra app (tests): nothing to add
+        return None
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides)
+    except BookRLError:
+        raise
+    except Exception as err:  # noqa: BLE001  (Hydra / OmegaConf composition errors -> one line)
+        raise BookRLError(composition_message(err)) from None
+    check_override_types(cfg, overrides)
+    validate(cfg, explicit=override_keys(overrides), frozen_bank=frozen_bank)
+    return cfg
+
+
+def _parse(overrides):
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        return OverridesParser.create().parse_overrides(list(overrides))
+    except Exception as err:  # noqa: BLE001  (OverrideParseException)
+        raise BookRLError(f"cannot parse the overrides: {_first_line(err)}") from None
+
+
+def first_of_sweeps(overrides):
+    out = []
+    for arg, ov in zip(overrides, _parse(overrides)):
+        if ov.is_sweep_override():
+            first = next(iter(ov.sweep_string_iterator()), None)
+            prefix = arg.split("=", 1)[0]
+            out.append(f"{prefix}={first}" if first is not None else arg)
+        else:
+            out.append(arg)
+    return out
+
+
+def override_keys(overrides) -> set[str]:
+    """Dotted config keys set by command-line overrides (group choices and hydra.* left out)."""
+    keys = set()
+    for ov in _parse(overrides):
+        key = ov.key_or_group
+        if key in GROUPS or "/" in key or key.startswith("hydra") or ov.is_delete():
+            continue
+        keys.add(key)
+    return keys
+
+
+def check_override_types(cfg, overrides) -> None:
+    """Booleans must be given as true / false: OmegaConf would read `no`, `off` or `0` as false and
+    `2` as true, and a user who wrote `env.book.randomize=no` may have meant something else."""
+    from omegaconf.nodes import BooleanNode
+
+    for ov in _parse(overrides):
+        key = ov.key_or_group
+        if key in GROUPS or "/" in key or key.startswith("hydra") or ov.is_delete():
+            continue
+        node = _node(cfg, key)
+        if not isinstance(node, BooleanNode):
+            continue
+        values = list(ov.sweep_iterator()) if ov.is_sweep_override() else [ov.value()]
+        for v in values:
+            if not (isinstance(v, bool) or (v is None and node._is_optional())):
+                shown = v if not isinstance(v, str) else repr(v)
+                raise BookRLError(f"{key}={shown} not allowed; must be true or false")
+
+
+def _node(cfg, key):
+    node = cfg
+    try:
+        for part in key.split("."):
+            node = node._get_node(part)
+            if node is None:
+                return None
+    except Exception:  # noqa: BLE001  (list indices, interpolations: no node to type-check)
+        return None
+    return node
+
+
+def _first_line(err) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+_TYPE_WORDS = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false", "String": "a string"}
+
+
+def composition_message(err) -> str:
+    """One line from a Hydra composition error: the key, the value and what is allowed."""
+    import re
+
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
+
+    cause = err.__cause__ or err.__context__ or err
+    full_key = getattr(cause, "full_key", None)
+    if isinstance(cause, ValidationError) and full_key:
+        msg = getattr(cause, "msg", str(cause))
+        m = re.search(r"could not be converted to (\w+)", msg) or re.search(r"is not a valid (bool)", msg)
+        if m:
+            want = _TYPE_WORDS.get(m.group(1), "true or false" if m.group(1) == "bool" else m.group(1))
+            return f"{full_key}={_show(cause.value)} not allowed; must be {want}"
+        return f"{full_key}={_show(cause.value)} not allowed; {_first_line(msg)}"
+    if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and full_key:
+        from bookrl.config_schema import unknown_key_message
+
+        return unknown_key_message(full_key)
+    return _first_line(err)
+
+
+def _show(value) -> str:
+    from bookrl.config_schema import _show as show
+
+    return show(value)
 
 
 def hydra_output_dir() -> Path:

@@ -213,7 +213,7 @@ def export(cfg, out_dir: Path) -> dict:
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
-@cli_guard
+@cli_guard(frozen_bank=False)
 def main(cfg: DictConfig) -> None:
     out = OmegaConf.select(cfg, "export.out")
     out_dir = Path(str(out)) if out is not None else hydra_output_dir()

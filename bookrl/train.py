@@ -304,7 +304,7 @@ def evaluate_policy(cfg, actor, train_env, logger, frames, run_episodes):
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
-@cli_guard
+@cli_guard(frozen_bank=False)
 def main(cfg: DictConfig) -> None:
     path = train(cfg, hydra_output_dir())
     print(str(path))

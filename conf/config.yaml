@@ -1,5 +1,6 @@
 # Root config. Compose with an experiment: python -m bookrl.evaluate +experiment=nominal
 defaults:
+  - bookrl_schema   # typed schema of every group (bookrl/config_schema.py); values come from the YAML files
   - robot: panda
   - env: default
   - nominal: geometric

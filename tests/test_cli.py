@@ -6,7 +6,7 @@ import pytest
 
 CASES = [
     (["robot=ur5"], "unknown robot 'ur5'"),
-    (["env.clearance_mm=-1"], "clearance -1 mm"),
+    (["env.clearance_mm=-1"], "env.clearance_mm=-1 not allowed"),
     (["eval.bank=nope"], "bank 'nope' not found"),
     (["env.num_envs=0"], "env.num_envs=0"),
     (["+experiment=residual", "checkpoint=outputs/does_not_exist.pt"], "does_not_exist.pt"),

@@ -1,0 +1,160 @@
+"""Reliability (issue 11): every bad value is one line before work starts, nothing hangs, no worker
+outlives its parent, a bad bank cache heals itself, the env API checks its inputs."""
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from bookrl import banks
+from bookrl import checkpoint as ckpt
+from bookrl.errors import BookRLError
+from tests.conftest import make_cfg
+
+linux_only = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+
+
+def error_lines(text: str) -> list[str]:
+    return [l for l in text.strip().splitlines() if l.strip() and not l.startswith("pybullet build time")]
+
+
+def run_cli(module, args, monkeypatch, capsys, tmp_path):
+    """The command's real entry point (bookrl.cli.run_main + its Hydra main) in this process."""
+    import importlib
+
+    from bookrl.cli import run_main
+
+    mod = importlib.import_module(module)
+    monkeypatch.setattr(sys, "argv", [module, *args, f"hydra.run.dir={tmp_path}"])
+    with pytest.raises(SystemExit) as exc:
+        run_main(mod.main)
+    return exc.value.code, error_lines(capsys.readouterr().err)
+
+
+# ------------------------------------------------------------------ one line before any work
+
+EVAL = ["+experiment=nominal", "eval.n=1", "env.num_envs=1", "env.num_workers=0", "eval.progress=false"]
+EVAL_CASES = [
+    (["env.book.randomize=no"], "env.book.randomize='no' not allowed; must be true or false"),
+    (["env.book.randomize=1"], "env.book.randomize=1 not allowed; must be true or false"),
+    (["eval.n=1.5"], "eval.n=1.5 not allowed; must be an integer"),
+    (["eval.n=true"], "eval.n=true not allowed; must be an integer"),
+    (["env.control_hz=60.5"], "env.control_hz=60.5 not allowed; must be an integer"),
+    (["env.control_hz=abc"], "env.control_hz='abc' not allowed; must be an integer"),
+    (["env.control_hz=7"], "env.control_hz=7 not allowed with env.physics_hz=120"),
+    (["env.clearance_mm=abc"], "env.clearance_mm='abc' not allowed; must be a number"),
+    (["env.episode_s=0"], "env.episode_s=0 not allowed"),
+    (["env.episode_s=0.001"], "at least one control step"),
+    (["seed=-1"], "seed=-1 not allowed; seeds are integers in [0, 2^32)"),
+    (["seed=4294967296"], "seed=4294967296 not allowed"),
+    (["env.num_envz=2"], "unknown key 'env.num_envz'; did you mean 'env.num_envs'?"),
+    (["+env.foo=1"], "unknown key 'env.foo'"),
+    (["eval.bank=nope"], "bank 'nope' not found"),
+    (["eval.n=3000"], "bank 'controller_3mm' has 2000 conditions"),
+    (["eval.policy=best"], "eval.policy='best' not allowed"),
+    (["env.book.ranges.depth_m=[0.2,0.1]"], "env.book.ranges.depth_m=[0.2, 0.1] not allowed"),
+    (["env.narrow_factor=1.5"], "env.narrow_factor=1.5 not allowed; must be a fraction in [0, 1]"),
+    # a frozen bank fixes its conditions
+    (["env.clearance_mm=5"], "env.clearance_mm=5 conflicts with frozen bank 'controller_3mm' (eval.bank), which "
+                             "fixes clearance_mm=3; use eval.bank=clearance_5mm"),
+    (["env.perturbation_scale=1.5"], "fixes perturbation_scale=1; use eval.bank=perturbation_1p5"),
+    (["env.book.randomize=true"], "fixes book_random=false; use eval.bank=books_3mm"),
+    (["env.clearance_mm=3", "eval.bank=deploy_3p84mm"], "fixes clearance_mm=3.84"),
+    (["env.perturbation.yaw_deg=5"], "env.perturbation.yaw_deg=5 conflicts with frozen bank 'controller_3mm'"),
+    (["env.book.mass_kg=1.0"], "env.book.mass_kg=1 conflicts with frozen bank"),
+    (["+protocol=robustness_clearance", "env.clearance_mm=2"], "conflicts with frozen bank 'clearance_1mm'"),
+]
+
+
+@pytest.mark.parametrize("args,needle", EVAL_CASES, ids=[" ".join(c[0]) for c in EVAL_CASES])
+def test_evaluate_rejects_bad_values_in_one_line(args, needle, monkeypatch, capsys, tmp_path):
+    module = "bookrl.protocol" if any(a.startswith("+protocol") for a in args) else "bookrl.evaluate"
+    code, lines = run_cli(module, [*EVAL, *args], monkeypatch, capsys, tmp_path)
+    assert code == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("error: ") and needle in lines[0], lines[0]
+    assert not list(tmp_path.glob("*.csv")) and not (tmp_path / "summary.json").exists()   # nothing ran
+
+
+TRAIN = ["+experiment=residual", "train=tiny", "env.num_workers=0"]
+TRAIN_CASES = [
+    (["train.lr=-1"], "train.lr=-1 not allowed; must be > 0"),
+    (["logger.backend=foo"], "logger.backend='foo' not allowed; allowed: csv, tensorboard, wandb"),
+    (["train.checkpoint_every_frames=0"], "train.checkpoint_every_frames=0 not allowed"),
+    (["train.curriculum.switch_frac=nan"], "train.curriculum.switch_frac=nan not allowed; must be a fraction in [0, 1]"),
+    (["train.total_frames=100"], "train.total_frames=100 not allowed; must be at least one batch (train.frames_per_batch = 8 x 16 = 128)"),
+    (["train.epochs=0"], "train.epochs=0 not allowed"),
+    (["train.log_every_batches=0"], "train.log_every_batches=0 not allowed"),
+    (["train.eval_bank=nope"], "train.eval_bank='nope': bank 'nope' not found"),
+    (["train.eval_n=5000"], "train.eval_n=5000 not allowed; bank 'controller_3mm' has 2000 conditions"),
+    (["train.hidden=[]"], "train.hidden=[] not allowed"),
+    (["seed=-1"], "seed=-1 not allowed"),
+]
+
+
+@pytest.mark.parametrize("args,needle", TRAIN_CASES, ids=[" ".join(c[0]) for c in TRAIN_CASES])
+def test_train_rejects_bad_values_before_building_the_env(args, needle, monkeypatch, capsys, tmp_path):
+    import bookrl.cli
+
+    built = []
+    monkeypatch.setattr(bookrl.cli, "make_task", lambda *a, **k: built.append(1))
+    code, lines = run_cli("bookrl.train", [*TRAIN, *args], monkeypatch, capsys, tmp_path)
+    assert code == 2 and len(lines) == 1 and needle in lines[0], lines
+    assert not built
+
+
+def test_bench_rejects_negative_steps(monkeypatch, capsys, tmp_path):
+    code, lines = run_cli("bookrl.bench", ["bench.steps=-5", "env.num_envs=1", "env.num_workers=0"],
+                          monkeypatch, capsys, tmp_path)
+    assert code == 2 and lines == ["error: bench.steps=-5 not allowed; must be an integer >= 1"]
+
+
+@pytest.mark.parametrize("args", [
+    [],
+    ["eval.bank=deploy_3p84mm"],                                # the bank's own clearance, env default untouched
+    ["env.clearance_mm=5", "eval.bank=clearance_5mm"],          # the override agrees with the bank
+    ["env.clearance_mm=5", "env.book.randomize=true", "eval.bank=sampled"],
+    ["env.book.randomize=true", "eval.bank=books_3mm"],
+    ["+protocol=paired"],
+    ["+protocol=robustness_perturbation", "protocol.point=0.5"],
+    ["+rollout=default", "rollout.ids=[0,1]"],
+    ["++export.out=somewhere"],
+    ["logger=wandb"],
+    ["robot=xarm7"],
+    ["-m", "seed=0,1"],
+])
+def test_valid_configs_pass_the_checks(args):
+    from bookrl.cli import precheck
+
+    cfg = precheck(args)
+    assert cfg is not None and cfg.seed == 0
+
+
+def test_train_may_train_at_another_clearance_than_the_eval_bank():
+    from bookrl.cli import precheck
+
+    assert precheck(["+experiment=residual", "env.clearance_mm=5"], frozen_bank=False).env.clearance_mm == 5.0
+    with pytest.raises(BookRLError, match="frozen bank"):
+        precheck(["+experiment=nominal", "env.clearance_mm=5"])
+
+
+def test_schema_declares_the_contact_and_drive_keys():
+    """env.contact / env.control.drive (contact-physics work) are typed before the YAML has them."""
+    from bookrl.cli import precheck
+
+    cfg = precheck(["env.contact.erp=0.2", "env.contact.book_stiffness=3000", "env.control.drive.wrench_limit=[1,1,1,1,1,1]",
+                    "env.control.drive.gravity_compensation=true", "++env.contact.engine.numSubSteps=2"])
+    assert cfg.env.contact.erp == 0.2 and cfg.env.control.drive.gravity_compensation is True
+    assert cfg.env.contact.engine.numSubSteps == 2
+    with pytest.raises(BookRLError, match="env.contact.metrics='maybe' not allowed; must be true or false"):
+        precheck(["env.contact.metrics=maybe"])
+    with pytest.raises(BookRLError, match="env.control.drive.wrench_limit=.* must be a list of 6"):
+        precheck(["env.control.drive.wrench_limit=[1,2]"])
