@@ -27,6 +27,10 @@ def save(path, payload: dict) -> Path:
 
 def load(path) -> dict:
     path = Path(path)
+    if path.is_dir():
+        inside = [p for p in (path / "checkpoints" / "last.pt", path / "last.pt") if p.is_file()]
+        raise BookRLError(f"checkpoint '{path}' is a directory; pass a checkpoint file"
+                          + (f", e.g. {inside[0]}" if inside else " (a run's <run dir>/checkpoints/last.pt)"))
     require(path.is_file(), f"checkpoint '{path}' not found")
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)
@@ -34,15 +38,30 @@ def load(path) -> dict:
         raise BookRLError(f"checkpoint '{path}' is corrupt or not a bookrl checkpoint ({type(err).__name__})") from None
     require(isinstance(data, dict) and data.get("format") == FORMAT,
             f"checkpoint '{path}' is not a bookrl checkpoint (format {data.get('format') if isinstance(data, dict) else '?'}; expected {FORMAT})")
+    meta = data.get("meta")
+    require(isinstance(meta, dict), f"checkpoint '{path}' has no 'meta' (controller, sizes); it was not written by bookrl.train")
+    missing = [k for k in META_KEYS if k not in meta]
+    require(not missing, f"checkpoint '{path}' meta lacks {', '.join(missing)}; it was not written by bookrl.train")
     return data
 
 
-def check_compatible(data: dict, path, mode: str, obs_dim: int = 12, act_dim: int = 6) -> None:
-    saved = data["meta"]
+META_KEYS = ("mode", "obs_dim", "act_dim", "hidden", "obs_clip")
+
+
+def check_compatible(data: dict, path, mode: str, obs_dim: int = 12, act_dim: int = 6, hidden=None) -> None:
+    """The checkpoint fits this controller and env (and, to resume training, train.hidden)."""
+    saved = data.get("meta")
+    require(isinstance(saved, dict) and all(k in saved for k in META_KEYS),
+            f"checkpoint '{path}' has no complete 'meta'; it was not written by bookrl.train")
     require(saved["mode"] == mode,
             f"checkpoint '{path}' was trained as controller '{saved['mode']}', not '{mode}'; use +experiment={saved['mode']}")
     require(saved["obs_dim"] == obs_dim and saved["act_dim"] == act_dim,
             f"checkpoint '{path}' has observation/action size {saved['obs_dim']}/{saved['act_dim']}; this env has {obs_dim}/{act_dim}")
+    if hidden is not None:
+        have = [int(h) for h in saved["hidden"]]
+        require(have == [int(h) for h in hidden],
+                f"train.hidden={list(hidden)} does not match checkpoint '{path}' (hidden {have}); "
+                f"resume with train.hidden=[{','.join(map(str, have))}] or start a new run")
 
 
 def restore_policy(data: dict, action_spec):

@@ -158,3 +158,140 @@ def test_schema_declares_the_contact_and_drive_keys():
         precheck(["env.contact.metrics=maybe"])
     with pytest.raises(BookRLError, match="env.control.drive.wrench_limit=.* must be a list of 6"):
         precheck(["env.control.drive.wrench_limit=[1,2]"])
+
+
+# ------------------------------------------------------------------ checkpoints
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    from bookrl.train import train
+
+    run = tmp_path_factory.mktemp("rel_run")
+    return train(make_cfg(*TRAIN, "train.total_frames=128", "train.eval_n=0"), run)
+
+
+def test_resume_with_other_hidden_sizes_is_one_line_before_the_env(tiny_checkpoint, tmp_path):
+    cmd = [sys.executable, "-m", "bookrl.train", *TRAIN[:2], "env.num_workers=2", f"resume={tiny_checkpoint}",
+           "train.hidden=[64,64]", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    lines = error_lines(proc.stderr)
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr[-2000:]
+    assert "train.hidden=[64, 64] does not match checkpoint" in lines[0] and "hidden [256, 256]" in lines[0]
+    assert "run dir:" not in proc.stdout   # refused before the env (and its workers) were built
+
+
+def test_a_directory_as_checkpoint_has_its_own_message(tiny_checkpoint):
+    run_dir = Path(tiny_checkpoint).parent.parent
+    with pytest.raises(BookRLError, match=r"is a directory; pass a checkpoint file, e\.g\. .*checkpoints/last\.pt"):
+        ckpt.load(run_dir)
+
+
+def test_a_checkpoint_without_meta_is_one_line(tiny_checkpoint, tmp_path):
+    data = torch.load(tiny_checkpoint, weights_only=False)
+    data.pop("meta")
+    bad = tmp_path / "nometa.pt"
+    torch.save(data, bad)
+    with pytest.raises(BookRLError, match="has no 'meta'") as err:
+        ckpt.load(bad)
+    assert "\n" not in str(err.value)
+    with pytest.raises(BookRLError, match="has no complete 'meta'"):
+        ckpt.check_compatible(data, bad, "residual")
+
+
+# ------------------------------------------------------------------ workers never outlive or block their parent
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")   # a zombie has exited (only its parent has not collected it)
+
+
+def _wait_for_workers(proc, count, timeout=90.0) -> list[int]:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        kids = _children(proc.pid)
+        if len(kids) >= count:
+            return kids
+        assert proc.poll() is None, "command ended before its workers started"
+        time.sleep(0.2)
+    raise AssertionError("workers did not start")
+
+
+@linux_only
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_workers_exit_when_the_evaluation_is_killed(sig, tmp_path):
+    cmd = [sys.executable, "-m", "bookrl.evaluate", "+experiment=nominal", "eval.n=64", "env.num_envs=4",
+           "env.num_workers=2", "eval.progress=false", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers = _wait_for_workers(proc, 2)
+    time.sleep(1.0)   # stepping
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    time.sleep(5.0)
+    alive = [w for w in workers if _alive(w)]
+    for w in alive:   # do not leave them behind when the test fails
+        os.kill(w, signal.SIGKILL)
+    assert not alive
+
+
+@linux_only
+@pytest.mark.slow
+def test_an_error_inside_training_with_workers_exits_within_30s_with_one_line(tmp_path):
+    """A worker dies in the middle of training: the parent reports it in one line, writes its
+    checkpoint, closes the other worker and exits with code 2 (it used to wait forever)."""
+    cmd = [sys.executable, "-m", "bookrl.train", *TRAIN[:2], "env.num_workers=2", "train.total_frames=1000000",
+           "train.checkpoint_every_frames=100000000", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    workers = _wait_for_workers(proc, 2)
+    log = tmp_path / "logs" / "scalars" / "rollout" / "success_trailing.csv"
+    deadline = time.time() + 120
+    while not log.exists() and time.time() < deadline:   # training is under way
+        time.sleep(0.2)
+    os.kill(workers[0], signal.SIGKILL)
+    t0 = time.time()
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+        raise
+    assert time.time() - t0 < 30 and proc.returncode == 2
+    errors = [l for l in err.splitlines() if "error" in l.lower() or "Traceback" in l]
+    assert len(errors) == 1 and errors[0].startswith("error: scene worker 0"), err[-2000:]
+    assert not any(_alive(w) for w in workers)
+    assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["frames"] > 0
+
+
+def test_an_error_after_the_env_is_built_closes_the_workers(tmp_path):
+    """train() itself (no command-line checks): a failure between building the env and the loop."""
+    from bookrl.train import train
+
+    cfg = make_cfg(*TRAIN[:2], "env.num_workers=2", "logger.backend=foo")
+    with pytest.raises(BookRLError, match="logger 'foo' unknown"):
+        train(cfg, tmp_path)
+    assert multiprocessing.active_children() == []
+
+
+def test_a_script_that_never_closes_its_env_exits_promptly():
+    code = ("from tests.conftest import make_cfg; from bookrl.cli import make_env;"
+            "env = make_env(make_cfg('+experiment=nominal', 'env.num_envs=2', 'env.num_workers=2')); env.reset();"
+            "raise SystemExit(3)")
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 3 and time.time() - t0 < 90

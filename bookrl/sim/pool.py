@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import time
+import weakref
 from collections import defaultdict
 
 import numpy as np
 
+from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
 from bookrl.scenario import NUM_NEIGHBOURS
 from bookrl.sim.scene import BookScene, StateLayout
@@ -87,42 +90,119 @@ class _SceneGroup:
             s.close()
 
 
-def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields):
-    import os
+# Parent ends of every live pool's pipes in this process. A forked worker inherits copies of all of them;
+# it closes them at once, so that the death of the parent is seen (EOF) by every worker of every pool.
+_PARENT_ENDS: "weakref.WeakSet" = weakref.WeakSet()
+PARENT_POLL_S = 1.0   # a worker checks this often whether its parent still exists
+CLOSE_TIMEOUT_S = 5.0
 
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    group = _SceneGroup(robot, env_cfg, lo, hi, _view(raws, n, fields))
-    conn.send("ready")
+
+def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields, parent_pid, inherited=()):
+    import os
     import signal
     import time
 
-    # Ctrl-C / SIGTERM reach the whole process group: the parent decides when workers stop (it may
-    # still need them to finish a batch and write a checkpoint). A vanished parent closes the pipe.
+    # Inherited descriptors first: with fork, this process holds the parent's end of its own pipe
+    # (and of every other worker's); while it does, EOF never arrives when the parent dies.
+    for c in inherited:
+        try:
+            c.close()
+        except OSError:
+            pass
+    # Ctrl-C and a SIGTERM sent to the terminal's process group are for the parent, which decides when
+    # workers stop (it may still need them to finish a batch and write a checkpoint): a process group of
+    # its own keeps this worker out of them. A SIGTERM sent to this process (multiprocessing's exit
+    # cleanup, `kill PID`) ends it.
+    if hasattr(os, "setpgid"):
+        try:
+            os.setpgid(0, 0)
+        except OSError:
+            pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        group = _SceneGroup(robot, env_cfg, lo, hi, _view(raws, n, fields))
+    except Exception as err:  # noqa: BLE001  (reported to the parent as one line)
+        conn.send(("error", f"{type(err).__name__}: {err}"))
+        return
+    conn.send("ready")
     while True:
         try:
+            # Poll with a timeout: a parent killed while another process still holds a copy of this
+            # pipe (a fork of the parent outside this module) is noticed through its pid.
+            while not conn.poll(PARENT_POLL_S):
+                if os.getppid() != parent_pid:
+                    group.close()
+                    return
             cmd, arg = conn.recv()
         except (EOFError, OSError):
             group.close()
             return
         t0 = time.perf_counter()
-        if cmd == "step":
-            group.step(arg)
-            conn.send(time.perf_counter() - t0)
-        elif cmd == "reset":
-            group.reset()
-            conn.send(time.perf_counter() - t0)
-        elif cmd == "raw":
-            group.raw_step(arg)
-            conn.send(time.perf_counter() - t0)
-        elif cmd == "render":
-            i, kwargs = arg
-            conn.send(group.scenes[i - lo].render(**kwargs))
-        elif cmd == "close":
+        try:
+            if cmd == "step":
+                group.step(arg)
+                reply = time.perf_counter() - t0
+            elif cmd == "reset":
+                group.reset()
+                reply = time.perf_counter() - t0
+            elif cmd == "raw":
+                group.raw_step(arg)
+                reply = time.perf_counter() - t0
+            elif cmd == "render":
+                i, kwargs = arg
+                reply = group.scenes[i - lo].render(**kwargs)
+            elif cmd == "close":
+                group.close()
+                conn.send(None)
+                return
+            else:
+                reply = ("error", f"unknown command {cmd!r}")
+        except Exception as err:  # noqa: BLE001  (the parent raises it; this worker stays usable)
+            reply = ("error", f"{type(err).__name__}: {err}")
+        try:
+            conn.send(reply)
+        except (BrokenPipeError, OSError):
             group.close()
-            conn.send(None)
             return
+
+
+class WorkerError(BookRLError):
+    """A scene worker failed or vanished (one line at the command line, like every bookrl error)."""
+
+
+def _is_error(msg) -> bool:
+    return isinstance(msg, tuple) and len(msg) == 2 and msg[0] == "error"
+
+
+def _shutdown(conns, procs, timeout: float = CLOSE_TIMEOUT_S) -> None:
+    """Close workers: ask, wait up to `timeout`, then SIGTERM, then SIGKILL. Never blocks longer."""
+    for c in conns:
+        try:
+            c.send(("close", None))
+        except (BrokenPipeError, OSError, ValueError):
+            pass
+    deadline = time.monotonic() + timeout
+    for c in conns:
+        try:
+            if c.poll(max(0.0, deadline - time.monotonic())):
+                c.recv()
+        except (EOFError, OSError, ValueError):
+            pass
+    for proc in procs:
+        proc.join(timeout=max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=1.0)
+    for c in conns:
+        try:
+            c.close()
+        except OSError:
+            pass
 
 
 class ScenePool:
@@ -144,20 +224,49 @@ class ScenePool:
         if w == 0:
             self.local = _SceneGroup(robot, env_cfg, 0, self.n, self.a)
             return
+        start = ctx.get_start_method()
         for lo, hi in self.bounds:
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_worker, args=(child, robot, env_cfg, self.n, lo, hi, raws, fields), daemon=True)
+            # fork: the child closes its copies of the parent ends (its own and other pools'); spawn
+            # inherits no descriptors.
+            inherited = (list(_PARENT_ENDS) + self.conns + [parent]) if start == "fork" else []
+            proc = ctx.Process(target=_worker, args=(child, robot, env_cfg, self.n, lo, hi, raws, fields, os.getpid(),
+                                                     inherited), daemon=True)
             proc.start()
+            child.close()   # only the worker holds it now: a worker that dies gives EOF here, not a hang
             self.conns.append(parent)
             self.procs.append(proc)
-        for c in self.conns:
-            msg = c.recv()
-            assert msg == "ready", msg
+            _PARENT_ENDS.add(parent)
+        # Closed at interpreter exit or when garbage collected, if the user never calls close().
+        self._finalizer = weakref.finalize(self, _shutdown, self.conns, self.procs)
+        try:
+            for k, c in enumerate(self.conns):
+                msg = self._recv(k)
+                if msg != "ready":
+                    raise WorkerError(f"scene worker {k} did not start: {msg!r}")
+        except BaseException:
+            self.close()
+            raise
+
+    def _recv(self, k: int):
+        """Reply of worker k; a worker error or a vanished worker raises WorkerError (one line)."""
+        try:
+            msg = self.conns[k].recv()
+        except (EOFError, OSError):
+            proc = self.procs[k]
+            proc.join(timeout=1.0)
+            raise WorkerError(f"scene worker {k} (pid {proc.pid}) exited unexpectedly (exit code {proc.exitcode})") from None
+        if _is_error(msg):
+            raise WorkerError(f"scene worker {k}: {msg[1]}")
+        return msg
 
     def _broadcast(self, cmd, arg=None):
-        for c in self.conns:
-            c.send((cmd, arg))
-        busy = [c.recv() for c in self.conns]
+        for k, c in enumerate(self.conns):
+            try:
+                c.send((cmd, arg))
+            except (BrokenPipeError, OSError):
+                self._recv(k)   # raises: the worker is gone
+        busy = [self._recv(k) for k in range(len(self.conns))]
         # Worker compute time (max = the slowest worker, the one the batch waits for).
         self.busy[cmd + "_max"] += max(busy)
         self.busy[cmd + "_mean"] += sum(busy) / len(busy)
@@ -201,18 +310,16 @@ class ScenePool:
         for k, (lo, hi) in enumerate(self.bounds):
             if lo <= i < hi:
                 self.conns[k].send(("render", (i, kwargs)))
-                return self.conns[k].recv()
+                return self._recv(k)
         raise IndexError(i)
 
     def close(self):
         if self.local is not None:
             self.local.close()
             self.local = None
-        for c, proc in zip(self.conns, self.procs):
-            try:
-                c.send(("close", None))
-                c.recv()
-            except (EOFError, BrokenPipeError, OSError):
-                pass
-            proc.join(timeout=5)
+        finalizer = getattr(self, "_finalizer", None)
+        if finalizer is not None and finalizer.alive:
+            finalizer()   # _shutdown(conns, procs), once
+        else:
+            _shutdown(self.conns, self.procs)
         self.conns, self.procs = [], []
