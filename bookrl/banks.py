@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import tempfile
+import zipfile
 
 import numpy as np
 
@@ -57,13 +60,39 @@ def recipe_of(name: str) -> dict:
     return RECIPES[name]
 
 
+FIX_MANIFEST = "restore it with git checkout banks/manifest.json (or, after an intended change, python -m bookrl.banks --write)"
+
+
 def read_manifest() -> dict:
-    return json.loads(MANIFEST.read_text()) if MANIFEST.exists() else {}
+    if not MANIFEST.exists():
+        return {}
+    try:
+        data = json.loads(MANIFEST.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        where = f" (line {err.lineno}, column {err.colno}: {err.msg})" if isinstance(err, json.JSONDecodeError) else ""
+        raise BookRLError(f"banks/manifest.json is not valid JSON{where}; {FIX_MANIFEST}") from None
+    require(isinstance(data, dict), f"banks/manifest.json is not a JSON object of banks; {FIX_MANIFEST}")
+    return data
+
+
+def check_entry(name: str, entry, recipe: dict) -> str:
+    """The manifest's record of a bank agrees with the recipe in this file; returns its hash."""
+    require(isinstance(entry, dict) and isinstance(entry.get("sha256"), str),
+            f"bank '{name}' has no hash in banks/manifest.json; run python -m bookrl.banks --write")
+    for key in ("seed", "n", "clearance_mm", "perturbation_scale", "book_random"):
+        want = recipe.get(key, False if key == "book_random" else None)
+        got = entry.get(key, False if key == "book_random" else None)
+        require(got == want, f"banks/manifest.json says bank '{name}' has {key}={got}, but its recipe "
+                             f"(bookrl/banks.py) has {key}={want}; {FIX_MANIFEST}")
+    return entry["sha256"]
 
 
 def write_manifest(env_cfg, dof: int, names=None) -> dict:
     """Regenerate banks and record their hashes (run after an intended change to sampling)."""
-    manifest = read_manifest()
+    try:
+        manifest = read_manifest()
+    except BookRLError:   # an unreadable manifest is rewritten from the recipes
+        manifest = {}
     for name in names or RECIPES:
         rows = generate(name, env_cfg, dof)
         manifest[name] = {**recipe_of(name), "sha256": content_hash(rows)}
@@ -72,28 +101,49 @@ def write_manifest(env_cfg, dof: int, names=None) -> dict:
     return manifest
 
 
-def load(name: str, env_cfg, dof: int) -> tuple[dict, dict]:
-    """Rows and recipe of a bank, verified against the manifest hash."""
-    recipe = recipe_of(name)
-    expected = read_manifest().get(name, {}).get("sha256")
-    require(expected is not None, f"bank '{name}' has no hash in banks/manifest.json; run python -m bookrl.banks --write")
-    path = CACHE_DIR / f"{name}.npz"
-    rows = None
-    if path.exists():
-        with np.load(path) as data:
+def read_cache(path, expected: str) -> dict | None:
+    """Rows of a cache file if it is readable and has the expected hash; None otherwise (missing,
+    truncated, overwritten or stale: the caller regenerates it)."""
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
             rows = {k: data[k] for k in data.files}
-        if content_hash(rows) != expected:
-            rows = None   # stale cache (older code); regenerate and check below
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        return None
+    return rows if rows and content_hash(rows) == expected else None
+
+
+def write_cache(path, rows: dict) -> None:
+    """Atomically: a temporary file unique to this process and call, then os.replace (concurrent
+    first use by several processes writes several temporaries; the last rename wins, all equal)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp.npz")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **rows)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def load(name: str, env_cfg, dof: int) -> tuple[dict, dict]:
+    """Rows and recipe of a bank, verified against the manifest hash; a bad cache file is regenerated."""
+    recipe = recipe_of(name)
+    expected = check_entry(name, read_manifest().get(name), recipe)
+    path = CACHE_DIR / f"{name}.npz"
+    rows = read_cache(path, expected)
     if rows is None:
         rows = generate(name, env_cfg, dof)
         got = content_hash(rows)
         if got != expected:
-            raise BookRLError(f"bank '{name}' regenerates with hash {got[:12]} but banks/manifest.json says "
-                              f"{expected[:12]}: the sampling code or the env ranges changed")
-        CACHE_DIR.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, **rows)
-        tmp.replace(path)
+            raise BookRLError(f"bank '{name}' regenerates with sha256 {got} but banks/manifest.json says "
+                              f"{expected}: the sampling code or the env ranges changed")
+        write_cache(path, rows)
     return rows, recipe
 
 
@@ -117,4 +167,6 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    from bookrl.errors import cli_guard
+
+    cli_guard(main)()

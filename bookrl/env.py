@@ -12,6 +12,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from bookrl.inputs import check_action
 from bookrl.insertion import InsertionTask
 from bookrl.task.observation import OBS_DIM
 from bookrl.task.reward import TERMS
@@ -88,7 +89,7 @@ class BookInsertionEnv(EnvBase):
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict):
-        action = tensordict["action"].detach().cpu().numpy().astype(np.float64)
+        action = check_action(tensordict["action"], self.task.n, ready=self.task.scenario is not None)
         obs, reward, terms, terminated, truncated, info = self.task.step(action)
         out = self._td(obs, terms, info)
         n = self.task.n

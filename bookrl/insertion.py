@@ -19,6 +19,7 @@ from bookrl.control.nominal import NominalGains, nominal_action
 from bookrl.control.release import PHASE_GRASPED, PHASE_POST, PHASE_RELEASE, ReleaseScript
 from bookrl.control.targets import apply_increment, clamp_lead
 from bookrl.errors import require
+from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec, tool_rotation
 from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take, validate
@@ -238,7 +239,7 @@ class InsertionTask:
     # ------------------------------------------------------------------ step
     def step(self, policy_action: np.ndarray):
         """policy_action (N,6) in [-1,1] (ignored in nominal mode). Returns obs, reward, terms, terminated, truncated, info."""
-        policy_action = np.clip(np.asarray(policy_action, dtype=np.float64), -1.0, 1.0)
+        policy_action = np.clip(check_action(policy_action, self.n, ready=self.scenario is not None), -1.0, 1.0)
         nominal = self.nominal()
         act = fuse(self.mode, nominal, policy_action)
         delta = act[:, :5] * self.unit

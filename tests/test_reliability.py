@@ -198,6 +198,124 @@ def test_a_checkpoint_without_meta_is_one_line(tiny_checkpoint, tmp_path):
         ckpt.check_compatible(data, bad, "residual")
 
 
+# ------------------------------------------------------------------ env API
+
+@pytest.fixture(scope="module")
+def env2():
+    from bookrl.cli import make_env
+
+    env = make_env(make_cfg("+experiment=residual", "env.num_envs=2", "env.num_workers=0"))
+    yield env
+    env.close()
+
+
+def test_step_before_reset_is_a_clear_error():
+    from bookrl.cli import make_env
+
+    env = make_env(make_cfg("+experiment=residual", "env.num_envs=2", "env.num_workers=0"))
+    try:
+        td = env.full_action_spec.zero()
+        with pytest.raises(BookRLError, match=r"step\(\) before reset\(\)"):
+            env.step(td)
+        with pytest.raises(BookRLError, match=r"step\(\) before reset\(\)"):
+            env.task.step(np.zeros((2, 6)))
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("action", [torch.zeros(2, 5), torch.zeros(2, 7), torch.zeros(2, 1),
+                                    torch.zeros(2, 6, dtype=torch.complex64), torch.zeros(2, 6, dtype=torch.bool)],
+                         ids=["width5", "width7", "Nx1", "complex", "bool"])
+def test_wrong_action_shape_or_dtype_names_the_expected_shape(env2, action):
+    td = env2.reset()
+    td.set("action", action)
+    with pytest.raises(BookRLError, match=r"expected shape \(2, 6\)"):
+        env2.step(td)
+
+
+@pytest.mark.parametrize("action", [np.zeros((2, 5)), np.zeros((2, 1)), np.zeros(6), np.zeros((2, 6), complex),
+                                    np.array([["a"] * 6] * 2)], ids=["width5", "Nx1", "flat", "complex", "str"])
+def test_task_step_checks_the_action_too(env2, action):
+    env2.reset()
+    with pytest.raises(BookRLError, match=r"expected shape \(2, 6\)"):
+        env2.task.step(action)
+
+
+# ------------------------------------------------------------------ bank cache and manifest
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setattr(banks, "CACHE_DIR", tmp_path)
+    return tmp_path
+
+
+def _easy():
+    return make_cfg().env
+
+
+def test_truncated_or_overwritten_cache_is_regenerated(cache):
+    rows, _ = banks.load("easy_5mm", _easy(), 7)
+    path = cache / "easy_5mm.npz"
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 2])                     # truncated
+    again, _ = banks.load("easy_5mm", _easy(), 7)
+    assert banks.content_hash(again) == banks.content_hash(rows) and path.read_bytes() == good
+    np.savez(path, index=np.arange(3))                           # overwritten with other content
+    again, _ = banks.load("easy_5mm", _easy(), 7)
+    assert banks.content_hash(again) == banks.content_hash(rows)
+    path.write_bytes(b"garbage")                                 # not a zip at all
+    banks.load("easy_5mm", _easy(), 7)
+    assert path.read_bytes() == good
+    assert sorted(p.name for p in cache.iterdir()) == ["easy_5mm.npz"]   # no temporaries left
+
+
+def test_three_processes_first_use_of_a_bank_all_succeed(cache):
+    code = ("import sys, time; from pathlib import Path; from bookrl import banks; from tests.conftest import make_cfg;"
+            "banks.CACHE_DIR = Path(sys.argv[1]); env = make_cfg().env;"
+            "t = float(sys.argv[2]);\nwhile time.time() < t: pass\n"
+            "rows, _ = banks.load('perturbation_0p5', env, 7); print(banks.content_hash(rows))")
+    start = time.time() + 6.0   # after the imports of all three
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(cache), str(start)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0], [o[1][-500:] for o in outs]
+    assert {o[0].strip() for o in outs} == {banks.read_manifest()["perturbation_0p5"]["sha256"]}
+    assert sorted(p.name for p in cache.iterdir()) == ["perturbation_0p5.npz"]
+
+
+@pytest.fixture
+def manifest(tmp_path, monkeypatch, cache):
+    path = tmp_path / "manifest.json"
+    path.write_text(banks.MANIFEST.read_text())
+    monkeypatch.setattr(banks, "MANIFEST", path)
+    return path
+
+
+def test_invalid_manifest_is_one_line(manifest):
+    manifest.write_text(manifest.read_text()[:-20])
+    with pytest.raises(BookRLError, match=r"banks/manifest.json is not valid JSON \(line \d+, column \d+") as err:
+        banks.load("easy_5mm", _easy(), 7)
+    assert "\n" not in str(err.value)
+
+
+def test_manifest_n_disagreeing_with_the_bank_is_refused(manifest):
+    data = json.loads(manifest.read_text())
+    data["easy_5mm"]["n"] = 8
+    manifest.write_text(json.dumps(data))
+    with pytest.raises(BookRLError, match="says bank 'easy_5mm' has n=8, but its recipe .* has n=16"):
+        banks.load("easy_5mm", _easy(), 7)
+
+
+def test_hash_mismatch_names_both_full_hashes(manifest):
+    data = json.loads(manifest.read_text())
+    right = data["easy_5mm"]["sha256"]
+    data["easy_5mm"]["sha256"] = "0" * 64
+    manifest.write_text(json.dumps(data))
+    with pytest.raises(BookRLError) as err:
+        banks.load("easy_5mm", _easy(), 7)
+    assert right in str(err.value) and "0" * 64 in str(err.value)
+
+
 # ------------------------------------------------------------------ workers never outlive or block their parent
 
 def _children(pid: int) -> list[int]:
