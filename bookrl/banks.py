@@ -122,6 +122,7 @@ def write_cache(path, rows: dict) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, **rows)
+        os.chmod(tmp, 0o644)   # mkstemp makes it private; the cache is as readable as the rest of outputs/
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -801,7 +801,8 @@ def check_frozen_bank(cfg, data: dict, explicit: set[str] | None = None) -> None
                 raise BookRLError(f"env.{key}={_show(env[key])} conflicts with frozen bank '{name}' ({where}), "
                                   f"which fixes {rkey}={_show(fixed)}; {hint}")
         for key in env:
-            if key.startswith(_DRAWN_FROM) and key in default and env[key] != default[key]:
+            drawn = any(key == d or key.startswith(d + ".") for d in _DRAWN_FROM)
+            if drawn and key in default and env[key] != default[key]:
                 raise BookRLError(f"env.{key}={_show(env[key])} conflicts with frozen bank '{name}' ({where}), "
                                   f"drawn with env.{key}={_show(default[key])} (conf/env/default.yaml); "
                                   f"use eval.bank=sampled to draw conditions from other ranges")

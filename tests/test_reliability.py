@@ -121,6 +121,7 @@ def test_bench_rejects_negative_steps(monkeypatch, capsys, tmp_path):
     [],
     ["eval.bank=deploy_3p84mm"],                                # the bank's own clearance, env default untouched
     ["env.clearance_mm=5", "eval.bank=clearance_5mm"],          # the override agrees with the bank
+    ["env.clearance_mm=5", "env.perturbation_scale=0", "eval.bank=easy_5mm"],   # both agree with the bank
     ["env.clearance_mm=5", "env.book.randomize=true", "eval.bank=sampled"],
     ["env.book.randomize=true", "eval.bank=books_3mm"],
     ["+protocol=paired"],
