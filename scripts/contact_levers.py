@@ -23,9 +23,10 @@ from bookrl.scenario import take
 
 
 def physics_cost_us(cfg, bank: str, scenes: int = 16, settle_steps: int = 60, rounds: int = 40) -> float:
-    """Microseconds of physics per control step and scene (stepSimulation x substeps, no control):
+    """CPU microseconds of physics per control step and scene (stepSimulation x substeps, no control):
     `scenes` in-process scenes reset to the bank's first rows, `settle_steps` nominal steps into
-    contact, then `rounds` timed raw steps. Measured in this process, so compare settings of one run."""
+    contact, then `rounds` timed raw steps. Process CPU time, not wall time: other load on the
+    machine stretches wall time but hardly this (compare settings of one run all the same)."""
     import time
 
     import numpy as np
@@ -38,10 +39,10 @@ def physics_cost_us(cfg, bank: str, scenes: int = 16, settle_steps: int = 60, ro
         task.reset(None, take(rows, slice(0, scenes)))
         for _ in range(settle_steps):
             task.step(np.zeros((scenes, 6)))
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(rounds):
             task.pool.raw_step(task.n_sub)
-        return (time.perf_counter() - t0) / rounds / scenes * 1e6
+        return (time.process_time() - t0) / rounds / scenes * 1e6
     finally:
         task.close()
 
@@ -56,6 +57,7 @@ def main():
     ap.add_argument("--num-envs", type=int, default=32)
     ap.add_argument("--num-workers", type=int, default=2)
     ap.add_argument("--cost", action="store_true", help="also time the physics per control step (in-process)")
+    ap.add_argument("--cost-only", action="store_true", help="only the physics cost, no evaluation")
     args = ap.parse_args()
     rows = []
     print("| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) | physics us/step/scene | wall (s) |")
@@ -68,6 +70,11 @@ def main():
         overrides += setting.split()
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose(config_name="config", overrides=overrides)
+        if args.cost_only:
+            cost = physics_cost_us(cfg, args.bank)
+            print(f"| `{setting or 'as configured'}` | {cost:.0f} |", flush=True)
+            rows.append({"setting": setting, "physics_us": round(cost, 1)})
+            continue
         with tempfile.TemporaryDirectory() as tmp:
             s = evaluate(cfg, Path(tmp))
         cost = physics_cost_us(cfg, args.bank) if args.cost else float("nan")
