@@ -25,7 +25,7 @@ from bookrl.sim.scene import BookScene, StateLayout
 def _fields(dof):
     return {
         "q_cmd": ((dof,), np.float64),
-        "tau_max": ((dof,), np.float64),   # per-step arm servo torque limits (N m); 0 = the robot's vendor limits
+        "tau_max": ((dof,), np.float64),   # per-step arm servo torque caps (N m), read when env.control.drive.wrench_limit is set
         "grip_cmd": ((), np.int64),
         "state": ((StateLayout(dof).size,), np.float64),
         "reset_mask": ((), np.bool_),
@@ -63,6 +63,8 @@ class _SceneGroup:
         self.lo, self.hi = lo, hi
         self.a = arrays
         self.scenes = [BookScene(robot, env_cfg) for _ in range(lo, hi)]
+        # servo torque caps travel per step only when the drive has a wrench limit (InsertionTask computes them)
+        self.capped = env_cfg["control"]["drive"]["wrench_limit"] is not None
 
     def reset(self):
         a = self.a
@@ -79,7 +81,7 @@ class _SceneGroup:
         a = self.a
         for k, scene in enumerate(self.scenes):
             i = self.lo + k
-            scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps, a["tau_max"][i])
+            scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps, a["tau_max"][i] if self.capped else None)
             scene.read(a["state"][i])
 
     def raw_step(self, n_substeps):
@@ -293,7 +295,8 @@ class ScenePool:
     def step(self, q_cmd, grip_cmd, n_substeps: int, tau_max=None) -> np.ndarray:
         self.a["q_cmd"][:] = q_cmd
         self.a["grip_cmd"][:] = grip_cmd
-        self.a["tau_max"][:] = 0.0 if tau_max is None else tau_max
+        if tau_max is not None:
+            self.a["tau_max"][:] = tau_max
         if self.local is not None:
             self.local.step(n_substeps)
         else:

@@ -15,6 +15,7 @@ import pybullet as p
 from pybullet_utils import bullet_client
 
 from bookrl.control.release import GRIP_HOLD, GRIP_OPEN
+from bookrl.errors import require
 from bookrl.robot import RobotSpec, collision_only_urdf
 from bookrl.sim.contacts import BookContactProbe
 
@@ -129,8 +130,10 @@ class BookScene:
         # supply the task force, capped per step by InsertionTask when a wrench limit is set).
         self.gravity_comp = bool(self.cfg["control"]["drive"]["gravity_compensation"])
         movable = [j for j in range(c.getNumJoints(self.body)) if c.getJointInfo(self.body, j)[2] != p.JOINT_FIXED]
-        self._dof_all = movable   # inverse dynamics takes every movable joint, in index order
-        self._arm_in_dof = [movable.index(j) for j in self.arm_idx]
+        # Inverse dynamics takes every movable joint in index order: for both robots that is exactly the arm
+        # joints then the fingers, the order read() reads them in, so its joint positions serve as they are.
+        require(movable == self.all_joint_idx, f"robot '{r.name}': movable joints {movable} are not the arm "
+                                               f"joints then the fingers {self.all_joint_idx}")
         self._q_dof = None
         self._arm_gains = [float(self.cfg["control"]["position_gain"])] * self.dof
         self._squeeze = [-r.finger_force_n, -r.finger_force_n]
@@ -354,17 +357,17 @@ class BookScene:
 
     def step(self, q_target, grip_mode: int, n_substeps: int, tau_max=None):
         c = self.c
-        forces = self._arm_forces if tau_max is None or not np.any(tau_max) else np.minimum(tau_max, self._arm_forces)
+        forces = self._arm_forces if tau_max is None else list(np.minimum(tau_max, self._arm_forces))
         c.setJointMotorControlArray(self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target,
-                                    forces=list(forces), positionGains=self._arm_gains)
+                                    forces=forces, positionGains=self._arm_gains)
         self.set_gripper(grip_mode)
         hold, probe = self.grip_mode == GRIP_HOLD, self.probe
         idx, torque = (self.finger_idx, self._squeeze) if hold else (None, None)
         if self.gravity_comp:
             if self._q_dof is None:
-                self._q_dof = [s[0] for s in c.getJointStates(self.body, self._dof_all)]
-            g = c.calculateInverseDynamics(self.body, self._q_dof, [0.0] * len(self._q_dof), [0.0] * len(self._q_dof))
-            g_arm = [g[k] for k in self._arm_in_dof]
+                self._q_dof = [s[0] for s in c.getJointStates(self.body, self.all_joint_idx)]
+            zeros = [0.0] * len(self._q_dof)
+            g_arm = list(c.calculateInverseDynamics(self.body, self._q_dof, zeros, zeros)[: self.dof])
             idx, torque = (self.arm_idx + self.finger_idx, g_arm + self._squeeze) if hold else (self.arm_idx, g_arm)
         for _ in range(n_substeps):
             if idx is not None:
@@ -378,7 +381,7 @@ class BookScene:
         js = c.getJointStates(self.body, self.all_joint_idx)
         out[L.q] = [s[0] for s in js[: self.dof]]
         if self.gravity_comp:
-            self._q_dof = [s[0] for s in c.getJointStates(self.body, self._dof_all)]
+            self._q_dof = [s[0] for s in js]
         out[L.fingers] = [s[0] for s in js[self.dof:]]
         pos, quat = c.getBasePositionAndOrientation(self.book)
         out[L.book_pos] = pos
