@@ -132,15 +132,16 @@ class BookScene:
         movable = [j for j in range(c.getNumJoints(self.body)) if c.getJointInfo(self.body, j)[2] != p.JOINT_FIXED]
         # Inverse dynamics takes every movable joint in index order: for both robots that is exactly the arm
         # joints then the fingers, the order read() reads them in, so its joint positions serve as they are.
-        require(movable == self.all_joint_idx, f"robot '{r.name}': movable joints {movable} are not the arm "
-                                               f"joints then the fingers {self.all_joint_idx}")
+        require(not self.gravity_comp or movable == self.all_joint_idx,
+                f"env.control.drive.gravity_compensation with robot '{r.name}': movable joints {movable} are not "
+                f"the arm joints then the fingers {self.all_joint_idx}")
         self._q_dof = None
         self._arm_gains = [float(self.cfg["control"]["position_gain"])] * self.dof
         self._squeeze = [-r.finger_force_n, -r.finger_force_n]
 
     def _body(self, mass, col, vis, pos):
         # Static shelf bodies as maximal-coordinate (rigid) bodies: the same contacts and bit-identical
-        # trajectories (tested), but stepSimulation skips them in the multibody pipeline (~13 % faster
+        # trajectories (tested), but stepSimulation skips them in the multibody pipeline (~9 % less CPU
         # per step, measured; docs/contact_fidelity.md). env.contact.static_maximal=false: as before.
         maximal = mass == 0.0 and bool(self.cfg["contact"]["static_maximal"])
         return self.c.createMultiBody(mass, col, vis, basePosition=list(pos), useMaximalCoordinates=maximal)
