@@ -20,11 +20,61 @@ import sys
 import time
 
 import hydra
+import numpy as np
 import torch
 from omegaconf import DictConfig
 
 from bookrl.cli import run_main, make_env, positive_int
 from bookrl.errors import cli_guard
+
+
+def bench_train(cfg) -> dict:
+    """bench.mode=train: bench.train_batches PPO batches at the configured train sizes (the paper's by
+    default: 256 x 32, 10 epochs of one 8192 minibatch) in each curriculum stage, through bookrl.train
+    itself; per-batch collection and update times come from its CSV log. The first batch of each stage
+    (start-up, stage switch) is left out of the rates."""
+    import tempfile
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from bookrl.analysis.figures import load_csv_scalars
+    from bookrl.train import train
+
+    batches = positive_int(cfg.bench.train_batches, "bench.train_batches")
+    run_cfg = cfg.copy()
+    OmegaConf.set_struct(run_cfg, False)
+    t = run_cfg.train
+    fpb = int(t.frames_per_batch)
+    t.total_frames = 2 * (batches + 1) * fpb
+    t.curriculum.switch_frac = 0.5
+    t.eval_every_frames, t.eval_n, t.log_every_batches = 0, 0, 1
+    t.checkpoint_every_frames = t.total_frames
+    run_cfg.logger.backend = "csv"
+    run_cfg.resume = None
+    if str(run_cfg.controller.mode) == "nominal":   # the default composition: bench the paper's residual
+        run_cfg.controller.mode = "residual"
+    with tempfile.TemporaryDirectory() as tmp:
+        train(run_cfg, Path(tmp))
+        sc = load_csv_scalars(Path(tmp) / "logs")
+    collect, update, broad = (sc[k][1] for k in ("perf/collect_s", "perf/update_s", "perf/collected_broad"))
+    stage = broad > 0.5
+    keep = np.ones(len(stage), bool)
+    keep[0] = False
+    keep[np.flatnonzero(np.diff(stage.astype(int)) != 0) + 1] = False   # first batch of the broad stage
+    rate = lambda m: fpb * int(m.sum()) / float((collect[m] + update[m]).sum())  # noqa: E731
+    out = {"train_tps": round(rate(keep), 1),
+           "collect_tps": round(fpb * int(keep.sum()) / float(collect[keep].sum()), 1),
+           "update_s_per_batch": round(float(update[keep].mean()), 3),
+           "narrow_tps": round(rate(keep & ~stage), 1) if (keep & ~stage).any() else None,
+           "broad_tps": round(rate(keep & stage), 1) if (keep & stage).any() else None,
+           "batches_timed": int(keep.sum()), "frames_per_batch": fpb, "epochs": int(t.epochs),
+           "minibatch_size": int(t.minibatch_size), "num_envs": int(t.num_envs),
+           "num_workers": int(cfg.env.num_workers), "torch_threads": int(t.torch_threads)}
+    print(f"train: {out['train_tps']:.0f} transitions/s end to end (narrow {out['narrow_tps']}, broad "
+          f"{out['broad_tps']}); collection {out['collect_tps']:.0f}/s; update {out['update_s_per_batch']:.2f} s "
+          f"per batch of {fpb}", file=sys.stderr)
+    return out
 
 
 def bench(cfg) -> dict:
@@ -45,6 +95,10 @@ def bench(cfg) -> dict:
     out["raw_bound_tps"] = best(runs, "raw_bound_tps")
     out["ratio"] = round(out["env_tps"] / out["raw_bound_tps"], 3)
     out["repeats"] = repeats
+    if int(cfg.bench.dynamic_steps) > 0:   # the same env with movable neighbour books
+        dyn_cfg = with_overrides(cfg, ["env.neighbours=dynamic", f"bench.steps={int(cfg.bench.dynamic_steps)}"])
+        print("movable neighbours (env.neighbours=dynamic):", file=sys.stderr)
+        out["dynamic_tps"] = measure(dyn_cfg)["env_tps"]
     if ref_runs:
         ref = {"env_tps": best(ref_runs, "env_tps"), "raw_bound_tps": best(ref_runs, "raw_bound_tps")}
         out["reference"] = {"overrides": overrides, **ref}
@@ -136,7 +190,8 @@ def measure(cfg) -> dict:
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 @cli_guard(frozen_bank=False)
 def main(cfg: DictConfig) -> None:
-    print(json.dumps(bench(cfg)))
+    mode = str(cfg.bench.mode)
+    print(json.dumps(bench_train(cfg) if mode == "train" else bench(cfg)))
 
 
 if __name__ == "__main__":

@@ -302,6 +302,9 @@ class BenchConfig:
     reference: List[str] = field(default_factory=list)   # overrides of a reference model measured alongside
     repeats: int = MISSING
     contact_metrics: bool = MISSING
+    mode: str = MISSING
+    dynamic_steps: int = MISSING
+    train_batches: int = MISSING
 
 
 @dataclass
@@ -520,6 +523,9 @@ def validate(cfg, explicit: set[str] | None = None, frozen_bank: bool = True) ->
     c.count("bench.warmup_steps", 0)
     c.count("bench.steps", 1)
     c.count("bench.repeats", 1)
+    c.choice("bench.mode", ("env", "train"))
+    c.count("bench.dynamic_steps", 0)
+    c.count("bench.train_batches", 1)
     if data.get("rollout") is not None:
         _check_rollout(c)
     if data.get("protocol") is not None:

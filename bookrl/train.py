@@ -208,9 +208,11 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
         pass
     t_start, frames_start = time.time(), frames
     torch.set_num_threads(int(t.torch_threads))
+    t_collect = time.time()   # start of the next batch's collection (bench.mode=train reads perf/collect_s)
     try:
         for i, batch in enumerate(collector):
             t_update = time.time()
+            collect_s, collected_broad = t_update - t_collect, task.stage == "broad"
             n_batch = batch.numel()
             frames += n_batch
             stats.add(frames, batch)
@@ -249,6 +251,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
                 scalars["reward/total"] = float(nxt["reward"].mean())
                 scalars["perf/transitions_per_s"] = tps
                 scalars["perf/update_s"] = update_s
+                scalars["perf/collect_s"] = collect_s
+                scalars["perf/collected_broad"] = float(collected_broad)
                 scalars["curriculum/broad"] = float(task.stage == "broad")
                 for k, v in scalars.items():
                     logger.log_scalar(k, v, step=frames)
@@ -265,6 +269,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
                 next_eval += eval_every
             if stop.stop:
                 break
+            t_collect = time.time()
     finally:
         stop.restore()
         if bar is not None:
