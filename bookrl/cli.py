@@ -99,15 +99,17 @@ def first_of_sweeps(overrides):
     return out
 
 
-def override_keys(overrides) -> set[str]:
-    """Dotted config keys set by command-line overrides (group choices and hydra.* left out)."""
-    keys = set()
+def _value_overrides(overrides):
+    """Parsed overrides that set a config value (group choices, hydra.* and deletions left out)."""
     for ov in _parse(overrides):
         key = ov.key_or_group
-        if key in GROUPS or "/" in key or key.startswith("hydra") or ov.is_delete():
-            continue
-        keys.add(key)
-    return keys
+        if not (key in GROUPS or "/" in key or key.startswith("hydra") or ov.is_delete()):
+            yield ov
+
+
+def override_keys(overrides) -> set[str]:
+    """Dotted config keys set by command-line overrides (group choices and hydra.* left out)."""
+    return {ov.key_or_group for ov in _value_overrides(overrides)}
 
 
 def check_override_types(cfg, overrides) -> None:
@@ -115,10 +117,8 @@ def check_override_types(cfg, overrides) -> None:
     `2` as true, and a user who wrote `env.book.randomize=no` may have meant something else."""
     from omegaconf.nodes import BooleanNode
 
-    for ov in _parse(overrides):
+    for ov in _value_overrides(overrides):
         key = ov.key_or_group
-        if key in GROUPS or "/" in key or key.startswith("hydra") or ov.is_delete():
-            continue
         node = _node(cfg, key)
         if not isinstance(node, BooleanNode):
             continue

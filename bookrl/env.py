@@ -12,7 +12,6 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from bookrl.inputs import check_action
 from bookrl.insertion import InsertionTask
 from bookrl.task.observation import OBS_DIM
 from bookrl.task.reward import TERMS
@@ -89,8 +88,8 @@ class BookInsertionEnv(EnvBase):
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict):
-        action = check_action(tensordict["action"], self.task.n, ready=self.task.scenario is not None)
-        obs, reward, terms, terminated, truncated, info = self.task.step(action)
+        # InsertionTask.step checks the action (shape, dtype, reset first), tensor or array alike
+        obs, reward, terms, terminated, truncated, info = self.task.step(tensordict["action"])
         out = self._td(obs, terms, info)
         n = self.task.n
         out["reward"] = torch.as_tensor(reward, dtype=torch.float32).reshape(n, 1)

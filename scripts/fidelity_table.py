@@ -6,7 +6,7 @@ Reads RUN_DIR/results/*.csv (protocol runs) or RUN_DIR/results.csv (evaluate) an
 row per file: success rate, per-episode deepest lateral overlap (median / p90 / max), vertical
 overlap (p90 / max) and peak shelf force (median / p90 / max). --first N: only the first N rows
 (the bank's first N conditions), as `eval.n=N` would run them. The last column counts only the
-successes whose deepest lateral overlap stayed within --valid-mm (default 0.5 mm, the fidelity bound):
+successes whose deepest lateral overlap stayed within --valid-mm (default: bookrl.evaluate's 0.5 mm fidelity bound):
 what the success rate would be if a success bought by sinking into a neighbour did not count.
 """
 from __future__ import annotations
@@ -17,8 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bookrl.evaluate import FIDELITY_MAX_OVERLAP_MM
+
 
 def stats(rows, key):
+    """median / p90 / max, unrounded (evaluate.distribution rounds to 3 decimals for its JSON)."""
     v = np.array([float(r[key]) for r in rows])
     return np.median(v), np.percentile(v, 90), v.max()
 
@@ -27,7 +30,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--first", type=int, default=None)
-    ap.add_argument("--valid-mm", type=float, default=0.5)
+    ap.add_argument("--valid-mm", type=float, default=FIDELITY_MAX_OVERLAP_MM)
     args = ap.parse_args()
     files = sorted((args.run_dir / "results").glob("*.csv")) or [args.run_dir / "results.csv"]
     print(f"| results | n | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) "
