@@ -1,0 +1,65 @@
+"""Golden per-condition results: the restructuring must reproduce them exactly.
+
+Two runs on the first 64 conditions of the frozen bank `controller_3mm`:
+- the nominal controller;
+- a residual policy trained deterministically by `train=tiny` (seed 0, one torch thread), so the
+  whole training path (collector, GAE, PPO loss, normaliser, checkpoint) and the residual
+  evaluation path are covered.
+
+    python tests/golden_results.py            # rewrite tests/golden/*.csv (only when physics changes on purpose)
+
+`tests/test_golden.py` recomputes both and compares the results.csv text row by row.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
+BANK, N = "controller_3mm", 64
+EVAL = [f"eval.bank={BANK}", f"eval.n={N}", "eval.progress=false", "env.num_envs=16", "env.num_workers=2"]
+TRAIN = ["+experiment=residual", "train=tiny", "train.torch_threads=1", "seed=0"]
+
+
+def _cfg(overrides):
+    from bookrl.cli import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def nominal_csv(tmp: Path) -> str:
+    from bookrl.evaluate import evaluate
+
+    evaluate(_cfg(["+experiment=nominal", *EVAL]), tmp / "nominal")
+    return (tmp / "nominal" / "results.csv").read_text()
+
+
+def tiny_residual_checkpoint(tmp: Path) -> Path:
+    from bookrl.train import train
+
+    return train(_cfg(TRAIN), tmp / "train")
+
+
+def residual_csv(tmp: Path, checkpoint: Path) -> str:
+    from bookrl.evaluate import evaluate
+
+    evaluate(_cfg(["+experiment=residual", f"checkpoint={checkpoint}", *EVAL]), tmp / "residual")
+    return (tmp / "residual" / "results.csv").read_text()
+
+
+def main() -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        (GOLDEN_DIR / "nominal_controller_3mm_64.csv").write_text(nominal_csv(tmp))
+        ckpt = tiny_residual_checkpoint(tmp)
+        (GOLDEN_DIR / "tiny_residual_controller_3mm_64.csv").write_text(residual_csv(tmp, ckpt))
+    print(f"wrote golden results to {GOLDEN_DIR}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
