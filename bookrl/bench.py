@@ -125,7 +125,7 @@ def with_overrides(cfg, overrides):
 
 
 def measure(cfg) -> dict:
-    from torchrl.envs.utils import step_mdp
+    from bookrl.episodes import EpisodeRunner
 
     n = positive_int(cfg.env.num_envs, "env.num_envs")
     t_build = time.perf_counter()
@@ -134,28 +134,13 @@ def measure(cfg) -> dict:
     task = env.task
     zeros = torch.zeros(n, 6)
     try:
-        td = env.reset()
-
-        def run(steps):
-            nonlocal td
-            resets = 0
-            for _ in range(steps):
-                td.set("action", zeros)
-                td = env.step(td)
-                done = td["next", "done"]
-                td = step_mdp(td)
-                if done.any():
-                    resets += int(done.sum())
-                    td["_reset"] = done
-                    td = env.reset(td)
-            return resets
-
-        run(int(cfg.bench.warmup_steps))
+        runner = EpisodeRunner(env, lambda td: td.set("action", zeros))
+        runner.run(steps=int(cfg.bench.warmup_steps))
         task.timers.clear()
         task.pool.busy.clear()
         steps = int(cfg.bench.steps)
         t0 = time.perf_counter()
-        resets = run(steps)
+        resets = len(runner.run(steps=steps))
         env_s = time.perf_counter() - t0
         timers = dict(task.timers)
         busy = dict(task.pool.busy)

@@ -143,6 +143,7 @@ class ControlConfig:
     max_lead_m: float = MISSING
     max_lead_deg: float = MISSING
     ik_damping: float = MISSING
+    start_ik_damping: float = MISSING
     position_gain: float = MISSING
     release: ReleaseConfig = field(default_factory=ReleaseConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)
@@ -169,6 +170,7 @@ class FaultConfig:
     max_book_distance_m: float = MISSING
     drop_slip_m: float = MISSING
     drop_below_m: float = MISSING
+    topple_upright_max_dot: float = MISSING
 
 
 @dataclass
@@ -180,6 +182,7 @@ class SuccessConfig:
     yaw_max_deg: float = MISSING
     upright_min_dot: float = MISSING
     hold_updates: int = MISSING
+    insufficient_depth_release_m: float = MISSING
 
 
 @dataclass
@@ -234,7 +237,6 @@ class NominalConfig:
     forward_min: float = MISSING
     release_depth_m: float = MISSING
     push_forward: float = MISSING
-    hover_m: float = MISSING
 
 
 @dataclass
@@ -619,6 +621,7 @@ def _check_env(c: _Checker) -> None:
     for name in ("max_lead_m", "max_lead_deg", "position_gain"):
         c.positive(k + name)
     c.nonneg(k + "ik_damping")
+    c.nonneg(k + "start_ik_damping")
     for name in ("open_s", "retreat_s", "close_s", "retreat_m"):
         c.nonneg(f"{k}release.{name}")
     if c.get(k + "drive.wrench_limit") is not None:
@@ -641,7 +644,10 @@ def _check_env(c: _Checker) -> None:
             c.positive(f"{e}{key}_stiffness")
             c.positive(f"{e}{key}_damping")
     for name in FaultConfig.__dataclass_fields__:
-        c.positive(f"{e}fault.{name}")
+        if name == "topple_upright_max_dot":
+            c.number(e + "fault.topple_upright_max_dot", -1, 1, what="allowed: -1 <= topple_upright_max_dot <= 1 (a cosine)")
+        else:
+            c.positive(f"{e}fault.{name}")
     c.positive(e + "seat_depth_m")
     for name in SuccessConfig.__dataclass_fields__:
         if name == "hold_updates":
@@ -658,7 +664,7 @@ def _check_nominal(c: _Checker) -> None:
     c.fraction("nominal.gain")
     for k in ("gate_lateral_m", "gate_vertical_m", "gate_yaw_deg", "gate_pitch_deg", "forward_max", "release_depth_m"):
         c.positive(f"nominal.{k}")
-    for k in ("forward_min", "push_forward", "hover_m"):
+    for k in ("forward_min", "push_forward"):
         c.nonneg(f"nominal.{k}")
 
 

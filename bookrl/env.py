@@ -1,8 +1,15 @@
 """TorchRL environment: a batched EnvBase (batch_size [N]) over `InsertionTask`.
 
-All N scenes step at once; partial resets come through `_reset` with a "_reset" mask. Besides the
-observation, every step carries the episode bookkeeping a trainer or evaluator needs (success,
-failure mode, shelf location, each reward term), declared in the specs like any other key.
+All N scenes step at once; partial resets come through `_reset` with a "_reset" mask.
+
+Inputs: "action" (N, 6) in [-1, 1]. Scenario rows: sampled from the env's seeded stream, or, after
+`set_scenarios(rows)`, taken in order from those rows (frozen banks), one per reset scene.
+Outputs, every step, all declared in the specs: "observation" (N, 12); the episode bookkeeping a
+trainer or evaluator needs: "success", "failure_mode" (index into bookrl.task.success.FAILURE_MODES),
+"slot_index", "episode_steps", "phase", "condition" (position of the scene's row in the rows given to
+`set_scenarios`; -1 for a sampled row or a scene kept busy after the last row); each reward term
+("reward_<term>"); and "metrics" (float64), the episode's numbers so far (at a done step: its final
+numbers): the true-slot-frame errors, release depth, neighbour displacement and contact maxima.
 """
 from __future__ import annotations
 
@@ -12,13 +19,12 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from bookrl.insertion import InsertionTask
+from bookrl.control.fusion import ACTION_DIM
+from bookrl.insertion import METRICS, InsertionTask
+from bookrl.scenario import take
 from bookrl.task.observation import OBS_DIM
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
-
-ACTION_DIM = 6
-INFO_FLOAT = ("phase", "lead_depth")
 
 
 class BookInsertionEnv(EnvBase):
@@ -26,17 +32,17 @@ class BookInsertionEnv(EnvBase):
         n = task.n
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.task = task
-        self.row_source = None   # callable k -> scenario rows (frozen banks); None = sample from the seed
-        self.last_rows = None
+        self._rows, self._cursor = None, 0          # set_scenarios
+        self.condition = np.full(n, -1, dtype=np.int64)
         f32 = torch.float32
         obs = {"observation": Unbounded(shape=(n, OBS_DIM), dtype=f32),
                "success": Categorical(2, shape=(n, 1), dtype=torch.bool),
                "failure_mode": Categorical(len(FAILURE_MODES), shape=(n, 1), dtype=torch.int64),
                "slot_index": Categorical(int(task.cfg.shelf.num_locations), shape=(n, 1), dtype=torch.int64),
                "episode_steps": Unbounded(shape=(n, 1), dtype=torch.int64),
-               "nominal_action": Unbounded(shape=(n, ACTION_DIM), dtype=f32)}
-        for k in INFO_FLOAT:
-            obs[k] = Unbounded(shape=(n, 1), dtype=f32)
+               "phase": Unbounded(shape=(n, 1), dtype=f32),
+               "condition": Unbounded(shape=(n, 1), dtype=torch.int64),
+               "metrics": Composite({k: Unbounded(shape=(n, 1), dtype=torch.float64) for k in METRICS}, shape=(n,))}
         for k in TERMS:
             obs[f"reward_{k}"] = Unbounded(shape=(n, 1), dtype=f32)
         self.observation_spec = Composite(obs, shape=(n,))
@@ -49,6 +55,19 @@ class BookInsertionEnv(EnvBase):
             shape=(n,),
         )
 
+    def set_scenarios(self, rows: dict | None) -> None:
+        """Run these scenario rows (a batch dict, bookrl.scenario) from the next reset on: each reset
+        scene takes the next row; past the last, scenes rerun row 0 with condition -1 (keeps the
+        batch full; ignore their outcomes). None: back to the seeded stream."""
+        self._rows, self._cursor = rows, 0
+
+    def _next_rows(self, k: int):
+        total = len(self._rows["index"])
+        pos = np.arange(self._cursor, self._cursor + k)
+        self._cursor += k
+        valid = pos < total
+        return take(self._rows, np.where(valid, pos, 0)), np.where(valid, pos, -1)
+
     # TorchRL hooks -----------------------------------------------------------
     def _set_seed(self, seed):
         if seed is not None:
@@ -56,19 +75,19 @@ class BookInsertionEnv(EnvBase):
             self.task.sample_counter = 0
 
     def _td(self, obs, terms=None, info=None):
-        n = self.task.n
+        n, task = self.task.n, self.task
         # torch.tensor copies: as_tensor would share memory with the task's arrays (steps, slot_index),
         # which the next reset overwrites while collected batches still hold them.
         t = lambda x, dt=torch.float32: torch.tensor(np.asarray(x), dtype=dt).reshape(n, -1)  # noqa: E731
         out = {
             "observation": t(obs),
-            "slot_index": t(self.task.slot_index, torch.int64),
-            "episode_steps": t(self.task.steps, torch.int64),
-            "phase": t(self.task.phase),
-            "lead_depth": t(self.task.task.lead_depth),
-            "nominal_action": t(self.task.nominal()),
+            "slot_index": t(task.slot_index, torch.int64),
+            "episode_steps": t(task.steps, torch.int64),
+            "phase": t(task.phase),
+            "condition": t(self.condition, torch.int64),
             "success": t(info["success"] if info else np.zeros(n, bool), torch.bool),
-            "failure_mode": t(info["mode"] if info else np.zeros(n, np.int64), torch.int64),
+            "failure_mode": t(info["failure_mode"] if info else np.zeros(n, np.int64), torch.int64),
+            "metrics": TensorDict({k: t(v, torch.float64) for k, v in task.metrics().items()}, batch_size=[n]),
         }
         for k in TERMS:
             out[f"reward_{k}"] = t(terms[k] if terms else np.zeros(n))
@@ -79,8 +98,12 @@ class BookInsertionEnv(EnvBase):
         mask = np.ones(n, bool)
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict["_reset"].reshape(n).cpu().numpy().astype(bool)
-        rows = self.row_source(int(mask.sum())) if (self.row_source is not None and mask.any()) else None
-        self.last_rows = rows
+        rows = None
+        if mask.any():
+            if self._rows is not None:
+                rows, self.condition[mask] = self._next_rows(int(mask.sum()))
+            else:
+                self.condition[mask] = -1
         obs = self.task.reset(mask, rows)
         out = self._td(obs)
         false = torch.zeros(n, 1, dtype=torch.bool)
@@ -99,7 +122,7 @@ class BookInsertionEnv(EnvBase):
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def render(self, i: int = 0, **kwargs) -> np.ndarray:
-        """RGB array (H, W, 3) of scene i from the shelf-side camera."""
+        """RGB array (H, W, 3) of scene i from the shelf-side camera (aimed at its slot by default)."""
         return self.task.render(i, **kwargs)
 
     def close(self, *, raise_if_closed: bool = True):

@@ -10,23 +10,19 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 import time
 
 import hydra
 import numpy as np
-import torch
 from omegaconf import DictConfig
 
 from bookrl import banks
-from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
+from bookrl.cli import hydra_output_dir, positive_int, run_main
+from bookrl.episodes import RESULT_FIELDS, run_controller
 from bookrl.errors import cli_guard, require
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES
 
-RESULT_FIELDS = ("id", "slot", "success", "failure_mode", "steps", "lead_depth_mm", "rear_depth_mm", "lateral_mm",
-                 "vertical_mm", "yaw_deg", "upright", "release_depth_mm", "neighbour_disp_mm",
-                 "lateral_overlap_mm", "vertical_overlap_mm", "peak_force_n")
 
 
 def scenario_rows(cfg, dof: int):
@@ -43,99 +39,6 @@ def scenario_rows(cfg, dof: int):
         require(k <= recipe["n"], f"eval.n={k} exceeds bank '{name}' size {recipe['n']}")
         rows = take(rows, slice(0, k))
     return rows, name, recipe["clearance_mm"], recipe["perturbation_scale"]
-
-
-def run_episodes(env, act, rows: dict, progress: bool = False, on_step=None) -> list[dict]:
-    """Run every row of `rows` once on `env` (N scenes); returns one result dict per row, in row order.
-
-    Rows are fed to scenes as they free up; a row's outcome depends only on the row (each reset
-    restores a pristine scene), so the assignment order does not change results.
-    """
-    from torchrl.envs.utils import step_mdp
-
-    base = getattr(env, "base_env", env)   # a TransformedEnv (normalised observations) or the env itself
-    task = base.task
-    total = len(rows["index"])
-    n = task.n
-    cursor = 0
-    assigned = np.full(n, -1)
-    results: list[dict | None] = [None] * total
-
-    def source(k):
-        nonlocal cursor
-        take_idx = np.arange(cursor, cursor + k)
-        cursor += k
-        valid = take_idx < total
-        # Past the end: rerun row 0 in the idle scenes and ignore the outcome (keeps the batch full).
-        return take(rows, np.where(valid, take_idx, 0)), np.where(valid, take_idx, -1)
-
-    def feed(k):
-        picked, ids = source(k)
-        feed.ids = ids
-        return picked
-
-    base.row_source = feed
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=total, desc="conditions", file=sys.stderr, dynamic_ncols=True)
-    td = env.reset()
-    assigned[:] = feed.ids
-    done_count = 0
-    while done_count < total:
-        with torch.no_grad():
-            td = act(td)
-        td = env.step(td)
-        nxt = td["next"]
-        if on_step is not None:
-            on_step(td, assigned)
-        done = nxt["done"].reshape(n).numpy()
-        if done.any():
-            errors = task.final_errors()
-            modes = nxt["failure_mode"].reshape(n).numpy()
-            steps = nxt["episode_steps"].reshape(n).numpy()
-            for i in np.flatnonzero(done):
-                if assigned[i] < 0:
-                    continue
-                row = int(assigned[i])
-                results[row] = {
-                    "id": row, "slot": int(task.slot_index[i]), "success": bool(modes[i] == 0),
-                    "failure_mode": FAILURE_MODES[int(modes[i])], "steps": int(steps[i]),
-                    **{k: float(v[i]) for k, v in errors.items()},
-                }
-                done_count += 1
-                if bar is not None:
-                    bar.update(1)
-        td = step_mdp(td)
-        if done.any():
-            td["_reset"] = torch.as_tensor(done).reshape(n, 1)
-            td = env.reset(td)
-            assigned[done] = feed.ids
-    if bar is not None:
-        bar.close()
-    base.row_source = None
-    return results
-
-
-def make_actor(cfg, env):
-    """(act, transform): act is td -> td with "action" set, for the configured controller and
-    eval.policy; transform is the checkpoint's frozen observation normaliser (or None)."""
-    mode = str(cfg.controller.mode)
-    n = env.task.n
-    policy = str(cfg.eval.policy)
-    if mode == "nominal" or policy == "zero":
-        zeros = torch.zeros(n, 6)
-        return (lambda td: td.set("action", zeros.clone())), None
-    if policy == "random":
-        gen = torch.Generator().manual_seed(int(cfg.seed))
-        return (lambda td: td.set("action", torch.rand(n, 6, generator=gen) * 2 - 1)), None
-    require(policy == "checkpoint", f"eval.policy '{policy}' unknown; allowed: checkpoint, zero, random")
-    require(cfg.checkpoint is not None,
-            f"controller '{mode}' needs checkpoint=PATH (or eval.policy=zero|random for an untrained policy)")
-    from bookrl.checkpoint import load_policy
-
-    return load_policy(str(cfg.checkpoint), cfg, env)
 
 
 def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, results_path) -> dict:
@@ -202,16 +105,7 @@ def evaluate(cfg: DictConfig, out_dir) -> dict:
     total = len(rows["index"])
     num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), total)
     t0 = time.time()
-    env = make_env(cfg, num_envs=num_envs)
-    try:
-        act, transform = make_actor(cfg, env)
-        if transform is not None:
-            from torchrl.envs import TransformedEnv
-
-            env = TransformedEnv(env, transform)
-        results = run_episodes(env, act, rows, progress=bool(cfg.eval.progress))
-    finally:
-        env.close()
+    results = run_controller(cfg, rows, num_envs, progress=bool(cfg.eval.progress))
     wall = time.time() - t0
     out_dir.mkdir(parents=True, exist_ok=True)
     results_path = out_dir / "results.csv"

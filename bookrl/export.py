@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 import sys
 import warnings
 from pathlib import Path
@@ -30,11 +29,8 @@ from torch import nn
 
 from bookrl.cli import run_main, hydra_output_dir
 from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.runtime import META_FORMAT
 
-META_FORMAT = "bookrl-policy-1"
-OBS_NAMES = ("phase", "insertion_depth", "remaining_depth", "lateral_error", "vertical_error", "yaw_error",
-             "tool_to_book_x", "tool_to_book_y", "tool_to_book_z", "gripper_opening", "spine_x", "spine_y")
-ACTION_NAMES = ("x", "y", "z", "yaw", "pitch", "release")
 
 
 class FrozenPolicy(nn.Module):
@@ -128,14 +124,17 @@ def reference_actions(data: dict, obs: torch.Tensor) -> torch.Tensor:
 
 def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str | None = None,
                norm: tuple | None = None) -> dict:
-    """policy_meta.json content from a resolved config dict (the checkpoint's own, or the CLI's)."""
+    """policy_meta.json content from a resolved config dict (the checkpoint's own, or the CLI's).
+
+    The controller's part (action units, release threshold and script, nominal gains, fusion rule)
+    is bookrl.control.pipeline.ControllerSpec's, the spec the simulation runs and the runtime reads back.
+    """
+    from bookrl.control.pipeline import ControllerSpec
     from bookrl.task import observation as O
 
-    env, robot, nominal = cfg["env"], cfg["robot"], dict(cfg.get("nominal") or {})
-    c, ctrl = env["control"], int(env["control_hz"])
-    rel = c["release"]
-    steps = lambda s: max(1, int(round(float(s) * ctrl)))  # noqa: E731  (as InsertionTask computes them)
-    unit = list(map(float, c["unit_m"])) + [math.radians(float(d)) for d in c["unit_deg"]]
+    env, robot = cfg["env"], cfg["robot"]
+    c = env["control"]
+    spec = ControllerSpec.from_cfg(env, dict(cfg.get("nominal") or {}), mode).to_meta()
     meta = {
         "format": META_FORMAT,
         "controller_mode": mode,
@@ -143,28 +142,16 @@ def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str 
         "frames_trained": None if frames is None else int(frames),
         "checkpoint": checkpoint,
         "observation": {
-            "dim": O.OBS_DIM, "names": list(OBS_NAMES), "clip": 1.0,
-            "scales": [1.0, O.DEPTH_SCALE_M, O.DEPTH_SCALE_M, O.LATERAL_SCALE_M, O.VERTICAL_SCALE_M, float(O.YAW_SCALE_RAD),
-                       O.TOOL_BOOK_SCALE_M, O.TOOL_BOOK_SCALE_M, O.TOOL_BOOK_SCALE_M, 1.0, 1.0, 1.0],
-            "scale_units": ["-", "m", "m", "m", "m", "rad", "m", "m", "m", "-", "-", "-"],
+            "dim": O.OBS_DIM, "names": list(O.OBS_NAMES), "clip": O.OBS_CLIP, "scales": list(O.OBS_SCALES),
+            "scale_units": list(O.OBS_SCALE_UNITS),
             "frame": "perceived slot frame: x from the shelf mouth toward the back, y along the row, z up",
         },
-        "action": {
-            "dim": 6, "names": list(ACTION_NAMES), "range": [-1.0, 1.0],
-            # one unit of action = one per-step limit of the fused command (x, y, z in m; yaw, pitch in rad)
-            "unit": unit, "unit_m": list(map(float, c["unit_m"])), "unit_deg": list(map(float, c["unit_deg"])),
-            "release_threshold": 0.5,
-            "fusion": {"nominal": "nominal", "residual": "clip(nominal + policy, -1, 1)",
-                       "ppo_only": "clip(policy, -1, 1)"}[mode],
-        },
-        "per_step_limits": {"x_m": unit[0], "y_m": unit[1], "z_m": unit[2], "yaw_rad": unit[3], "pitch_rad": unit[4],
-                            "max_lead_m": float(c["max_lead_m"]), "max_lead_deg": float(c["max_lead_deg"])},
-        "rates": {"control_hz": ctrl, "physics_hz": int(env["physics_hz"])},
-        "release": {"open_s": float(rel["open_s"]), "retreat_s": float(rel["retreat_s"]), "close_s": float(rel["close_s"]),
-                    "retreat_m": float(rel["retreat_m"]),
-                    "open_steps": steps(rel["open_s"]), "retreat_steps": steps(rel["retreat_s"]),
-                    "close_steps": steps(rel["close_s"])},
-        "nominal": {k: float(v) for k, v in nominal.items()},
+        "action": spec["action"],
+        "per_step_limits": {**spec["per_step_limits"], "max_lead_m": float(c["max_lead_m"]),
+                            "max_lead_deg": float(c["max_lead_deg"])},
+        "rates": {"control_hz": int(env["control_hz"]), "physics_hz": int(env["physics_hz"])},
+        "release": spec["release"],
+        "nominal": spec["nominal"],
         "seat_depth_m": float(env["seat_depth_m"]),
         "gripper": {"finger_max_m": float(robot["finger_max_m"]),
                     "opening": "sum of both finger positions / (2 * finger_max_m)"},

@@ -3,10 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bookrl.control.fusion import ACTION_DIM, ACTION_NAMES
 from bookrl.errors import BookRLError
-
-ACTION_DIM = 6
-ACTION_NAMES = "x, y, z, yaw, pitch, release"
 
 
 def check_action(action, n: int, ready: bool = True) -> np.ndarray:
@@ -17,7 +15,7 @@ def check_action(action, n: int, ready: bool = True) -> np.ndarray:
     """
     if not ready:
         raise BookRLError("step() before reset(): call env.reset() (or task.reset()) first")
-    expected = f"expected shape ({n}, {ACTION_DIM}) = num_envs x ({ACTION_NAMES}), real numbers"
+    expected = f"expected shape ({n}, {ACTION_DIM}) = num_envs x ({', '.join(ACTION_NAMES)}), real numbers"
     try:
         import torch
 

@@ -14,21 +14,29 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bookrl.configview import ConfigView
-from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
-from bookrl.control.nominal import NominalGains, nominal_action
-from bookrl.control.release import PHASE_GRASPED, PHASE_POST, PHASE_RELEASE, ReleaseScript
+from bookrl.control.fusion import MODES
+from bookrl.control.pipeline import Controller, ControllerSpec
+from bookrl.control.release import PHASE_GRASPED, PHASE_POST
 from bookrl.control.targets import apply_increment, clamp_lead
 from bookrl.errors import require
 from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
-from bookrl.robot import RobotSpec, tool_rotation
+from bookrl.robot import RobotSpec
 from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take, validate
 from bookrl.sim.pool import ScenePool
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
+from bookrl.task.start_pose import StartPosePlanner
 from bookrl.task.success import SuccessThresholds, classify, evaluate_success
+from bookrl.task.terminations import FaultThresholds, terminations
 
+
+
+# Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
+# release depth, neighbour displacement and the contact-fidelity maxima (bookrl.sim.contacts).
+METRICS = ("lead_depth_mm", "rear_depth_mm", "lateral_mm", "vertical_mm", "yaw_deg", "upright", "release_depth_mm",
+           "neighbour_disp_mm", "lateral_overlap_mm", "vertical_overlap_mm", "peak_force_n")
 
 
 class InsertionTask:
@@ -44,26 +52,23 @@ class InsertionTask:
         set_single_thread()
         # Plain read-only view: OmegaConf attribute access cost ~2.5 ms per reset row (measured), most of
         # the main process's reset work.
-        self.robot, self.cfg, self.mode, self.n = robot, ConfigView.of(env_cfg), mode, n
+        self.robot, self.cfg, self.n = robot, ConfigView.of(env_cfg), n
         self.seed = int(seed)
         self.n_sub = phys // ctrl
         self.control_hz = ctrl
         self.max_steps = int(round(float(env_cfg.episode_s) * ctrl))
         c = env_cfg.control
-        self.unit = np.array(list(c.unit_m) + list(np.radians(list(c.unit_deg))))
         self.max_lead_m, self.max_lead_rad = float(c.max_lead_m), np.radians(float(c.max_lead_deg))
-        self.release = ReleaseScript.from_cfg(c.release, ctrl)
-        self.gains = NominalGains.from_cfg(nominal_cfg)
-        self.thresholds = SuccessThresholds.from_cfg(env_cfg.get("success"))
+        self.ctrl = Controller(ControllerSpec.from_cfg(env_cfg, nominal_cfg, mode), n)
+        self.thresholds = SuccessThresholds.from_cfg(env_cfg.success)
+        self.faults = FaultThresholds.from_cfg(env_cfg.fault)
         self.reward_w = dict(env_cfg.reward)
         self.kin = Kinematics(robot, float(c.ik_damping))
-        # Book axes in the TCP frame for the nominal grasp (book upright, depth along the approach).
-        self.book_in_tcp = tool_rotation(robot).T
         self.clearance_m = float(env_cfg.clearance_mm) / 1000.0
         self.scale = float(env_cfg.perturbation_scale)
         self.stage = str(env_cfg.curriculum_stage)
         self.sample_counter = 0
-        self._ik_table()
+        self.start_pose = StartPosePlanner(robot, self.kin, self.cfg)
         self.pool = ScenePool(robot, self.cfg.plain(), n, w)
         self.L = self.pool.layout
         self.timers = defaultdict(float)   # seconds spent per stage (the benchmark reports them)
@@ -73,7 +78,7 @@ class InsertionTask:
     def _alloc(self):
         n = self.n
         z = lambda *shape: np.zeros((n,) + shape)  # noqa: E731
-        self.phase, self.phase_timer, self.steps, self.hold = z(), np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
+        self.steps, self.hold = np.zeros(n, int), np.zeros(n, int)
         self.release_depth = z()
         self.slot_origin, self.slot_width, self.slot_depth = z(3), z(), z()
         # Perceived slot frame (controller + observation): origin and axes in the world.
@@ -83,42 +88,9 @@ class InsertionTask:
         self.tgt_pos, self.tgt_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
         self.state = np.zeros((n, self.L.size))
         self.slot_index = np.zeros(n, int)
-        self.scenario: dict | None = None
+        self.ready = False   # a first reset has placed every scene
         self.max_neigh_disp = z()
         self.prev_book_pos = z(3)   # book centre at the previous control step (speed check)
-
-    def _ik_table(self):
-        """IK seeds for the nominal start pose across the row (start-pose IK then needs few iterations)."""
-        sh, book = self.cfg.shelf, self.cfg.book
-        self.table_y = np.linspace(-0.30, 0.30, 61)
-        m = len(self.table_y)
-        lead0 = -float(self.cfg.start.standoff_m)
-        bx = lead0 - float(book.depth_m) / 2
-        bz = float(book.height_m) / 2 + float(self.cfg.grasp.hover_m)
-        book_pos = np.stack([np.full(m, sh.mouth_x_m + bx), self.table_y, np.full(m, sh.board_top_z_m + bz)], 1)
-        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, np.tile(np.eye(3), (m, 1, 1)), np.zeros((m, 3)),
-                                              np.full(m, float(self.cfg.book.depth_m)))
-        q, pos_err, rot_err = self.kin.solve(np.tile(self.robot.ready_q, (m, 1)), tcp_pos, tcp_rot, iterations=200)
-        require(float(pos_err.max()) < 1e-3 and float(rot_err.max()) < 1e-2,
-                f"robot '{self.robot.name}' cannot reach the pre-insertion pose (IK error {pos_err.max() * 1000:.1f} mm)")
-        self.table_q = q
-
-    def _book_in_tcp(self, grasp, depth):
-        """grasp (k,3) = [depth offset, vertical offset, in-hand pitch], depth (k,) book depths (m)
-        -> book position/rotation in the TCP frame (the rear face a fixed distance behind the TCP)."""
-        a = np.asarray(depth) / 2 - float(self.cfg.grasp.rear_face_behind_tcp_m) + grasp[:, 0]
-        up = self.book_in_tcp[:, 2]   # world up in the TCP frame (+-x)
-        pos = np.stack([up[0] * grasp[:, 1], np.zeros(len(grasp)), a], 1)
-        # In-hand pitch: rotation about the finger axis, same sense as a pitch of the book in the slot frame.
-        pitch = Rotation.from_euler("y", grasp[:, 2:3]).as_matrix()
-        rot = self.book_in_tcp @ pitch
-        return pos, rot
-
-    def _tcp_from_book(self, book_pos, book_rot, grasp, depth):
-        p_tb, r_tb = self._book_in_tcp(grasp, depth)
-        tcp_rot = book_rot @ np.transpose(r_tb, (0, 2, 1))
-        tcp_pos = book_pos - np.einsum("nij,nj->ni", tcp_rot, p_tb)
-        return tcp_pos, tcp_rot
 
     # ------------------------------------------------------------------ scenarios
     def sample(self, k: int) -> dict:
@@ -151,26 +123,10 @@ class InsertionTask:
         est_origin = origin + np.stack([np.zeros(k), rows["e_lateral"], np.zeros(k)], 1)
         est_rot = Rotation.from_euler("z", rows["e_yaw"][:, None]).as_matrix()
         size = rows["book_size"]
-        # Start pose of the book in the slot frame, then the tool from the grasp.
-        bx = -float(env.start.standoff_m) - size[:, 0] / 2 + rows["p_depth"]
-        by = rows["p_lateral"]
-        bz = size[:, 2] / 2 + float(env.grasp.hover_m) + rows["p_vertical"]
-        # The start pose is planned in the perceived slot frame.
-        book_rot = est_rot @ Rotation.from_euler("ZYX", np.stack([rows["p_yaw"], rows["p_pitch"], rows["p_roll"]], 1)).as_matrix()
-        book_pos = est_origin + np.einsum("nij,nj->ni", est_rot, np.stack([bx, by, bz], 1))
-        grasp = np.stack([rows["g_depth"], rows["g_vertical"], rows["g_pitch"]], 1)
-        tcp_pos, tcp_rot = self._tcp_from_book(book_pos, book_rot, grasp, size[:, 0])
-        seed_q = np.stack([np.interp(tcp_pos[:, 1], self.table_y, self.table_q[:, j]) for j in range(self.robot.dof)], 1)
-        q, _, _ = self.kin.solve(seed_q, tcp_pos, tcp_rot, iterations=4)
-        q = np.clip(q + rows["joint_noise"], self.robot.joint_lower, self.robot.joint_upper)
-        # Joint noise moves the tool; the book stays in the hand, so place it from the actual tool pose.
-        tcp_pos, tcp_rot = self.kin.fk(q)
-        p_tb, r_tb = self._book_in_tcp(grasp, size[:, 0])
-        book_pos = tcp_pos + np.einsum("nij,nj->ni", tcp_rot, p_tb)
-        book_rot = tcp_rot @ r_tb
+        start = self.start_pose.plan(rows, est_origin, est_rot)
         neigh = np.stack([self._neighbour_rows(take(rows, i), layouts[i]) for i in range(k)])
         walls = np.array([lay["wall_y"] for lay in layouts])
-        state = self.pool.reset(mask, q, book_pos, rot_to_quat(book_rot), neigh, walls, size,
+        state = self.pool.reset(mask, start.q, start.book_pos, rot_to_quat(start.book_rot), neigh, walls, size,
                                 rows["book_mass"], rows["book_friction"])
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
@@ -180,23 +136,19 @@ class InsertionTask:
         self.slot_depth[idx] = float(sh.slot_depth_m)
         self.seat_depth[idx] = seated_lead_depth(size[:, 0], float(env.seat_depth_m), float(env.book.depth_m))
         self.book_size[idx] = size
-        self.grasp_offset[idx] = p_tb
+        self.grasp_offset[idx] = start.book_in_tcp
         self.slot_index[idx] = rows["slot_index"]
-        self.phase[idx] = PHASE_GRASPED
-        self.phase_timer[idx] = 0
+        self.ctrl.reset(idx)
         self.steps[idx] = 0
         self.hold[idx] = 0
         self.release_depth[idx] = np.nan
         self.max_neigh_disp[idx] = 0.0
-        if self.scenario is None:
-            self.scenario = {key: np.zeros((self.n,) + np.asarray(v).shape[1:], np.asarray(v).dtype) for key, v in rows.items()}
-        for key in self.scenario:
-            self.scenario[key][idx] = rows[key]
+        self.ready = True
         self._kinematics()
         self.tgt_pos[idx] = self.tcp_pos[idx]
         self.tgt_rot[idx] = self.tcp_rot[idx]
-        self.prev_depth = self.task.lead_depth.copy()
-        self.prev_book_pos[idx] = self.task.book_pos[idx]
+        self.prev_depth = self.true_state.lead_depth.copy()
+        self.prev_book_pos[idx] = self.true_state.book_pos[idx]
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 
@@ -221,50 +173,53 @@ class InsertionTask:
         s = self.state
         book_pos, book_quat = s[:, self.L.book_pos], s[:, self.L.book_quat].copy()
         bad = ~np.all(np.isfinite(book_quat), axis=1) | (np.linalg.norm(book_quat, axis=1) < 1e-9)
-        book_quat[bad] = (0.0, 0.0, 0.0, 1.0)   # blown-up scene: flagged as a fault in _evaluate
-        # True slot frame: success, failure, reward. Perceived frame: observation and nominal control.
-        self.task = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.slot_origin, self.book_size)
-        self.seen = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size,
+        book_quat[bad] = (0.0, 0.0, 0.0, 1.0)   # blown-up scene: flagged as a fault in _outcome
+        # True slot frame: success, failure, reward. Perceived (seen) frame: observation and control.
+        self.true_state = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.slot_origin, self.book_size)
+        self.seen_state = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size,
                                self.est_rot)
+
+    @property
+    def controller_mode(self) -> str:
+        return self.ctrl.spec.mode
+
+    @property
+    def phase(self) -> np.ndarray:
+        """(N,) task phase per scene: 0 grasped, 0.5 scripted release, 1 post-release seating."""
+        return self.ctrl.phase
 
     def opening(self) -> np.ndarray:
         return np.sum(self.state[:, self.L.fingers], axis=1) / (2.0 * self.robot.finger_max_m)
 
     def observe(self) -> np.ndarray:
-        return observation(self.seen, self.phase, self.opening(), self.seat_depth)
+        return observation(self.seen_state, self.phase, self.opening(), self.seat_depth)
 
     def nominal(self) -> np.ndarray:
-        return nominal_action(self.seen, self.phase, self.seat_depth, self.unit, self.gains)
+        return self.ctrl.nominal(self.seen_state, self.seat_depth)
 
     # ------------------------------------------------------------------ step
     def step(self, policy_action: np.ndarray):
-        """policy_action (N,6) in [-1,1] (ignored in nominal mode). Returns obs, reward, terms, terminated, truncated, info."""
-        policy_action = np.clip(check_action(policy_action, self.n, ready=self.scenario is not None), -1.0, 1.0)
-        nominal = self.nominal()
-        act = fuse(self.mode, nominal, policy_action)
-        delta = act[:, :5] * self.unit
-        grasped = self.phase == PHASE_GRASPED
-        release = grasped & (act[:, 5] > RELEASE_THRESHOLD)
-        self.phase[release] = PHASE_RELEASE
-        self.phase_timer[release] = 0
-        self.release_depth[release] = self.task.lead_depth[release]
-        # Scripted open -> retreat -> reclose (phase 0.5): the policy has no say.
-        in_rel, dx, grip = self.release.command(self.phase, self.phase_timer)
-        delta[in_rel] = 0.0
-        delta[:, 0] += dx
-        tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, delta[:, :3], delta[:, 3], delta[:, 4],
-                                           self.est_rot)
+        """policy_action (N,6) in [-1,1] (ignored in nominal mode). Returns obs, reward, terms, terminated, truncated, info.
+
+        Step order: controller command (perceived frame) -> commanded TCP target (accumulated, lead
+        clamped) -> one batched DLS IK step -> physics (servo torque caps if configured) -> outcome.
+        """
+        policy_action = np.clip(check_action(policy_action, self.n, ready=self.ready), -1.0, 1.0)
+        cmd = self.ctrl.command(self.seen_state, self.seat_depth, policy_action)
+        self.release_depth[cmd.released] = self.true_state.lead_depth[cmd.released]
+        d = cmd.delta
+        tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, d[:, :3], d[:, 3], d[:, 4], self.est_rot)
         self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot,
                                                 self.max_lead_m, self.max_lead_rad)
         q = self.state[:, self.L.q]
         q_cmd = self.kin.dls_step(q, self.tcp_pos, self.tcp_rot, self.J, self.tgt_pos, self.tgt_rot)
         tau_max = self._servo_torque_limits()
         t0 = time.perf_counter()
-        self.state = self.pool.step(q_cmd, grip, self.n_sub, tau_max)
+        self.state = self.pool.step(q_cmd, cmd.grip, self.n_sub, tau_max)
         self.timers["physics_and_ipc"] += time.perf_counter() - t0
         self.steps += 1
-        self.release.advance(self.phase, self.phase_timer, in_rel)
-        return self._evaluate(policy_action if self.mode != "nominal" else np.zeros_like(policy_action))
+        self.ctrl.advance(cmd.in_release)
+        return self._outcome(policy_action if self.controller_mode != "nominal" else np.zeros_like(policy_action))
 
     def _servo_torque_limits(self):
         """Per-joint servo torque caps for env.control.drive.wrench_limit (None = the robot's vendor limits).
@@ -278,42 +233,37 @@ class InsertionTask:
             return None
         return np.einsum("nij,i->nj", np.abs(self.J), np.asarray(drive.wrench_limit, float)) + float(drive.torque_floor_nm)
 
-    def _evaluate(self, residual):
+    def _outcome(self, residual):
+        """After the physics: terminations, success (held for hold_updates steps), reward, failure mode."""
         self._kinematics()
-        s, th = self.task, self.thresholds
-        finite = np.all(np.isfinite(self.state), axis=1)
-        fault_cfg = self.cfg.fault
-        # Book speed from the displacement over the control step (no velocity query in the workers).
-        speed = np.linalg.norm(s.book_pos - self.prev_book_pos, axis=1) * self.control_hz
+        s, th = self.true_state, self.thresholds
+        ends = terminations(s, np.all(np.isfinite(self.state), axis=1), self.prev_book_pos, self.control_hz,
+                            self.tcp_rot, self.grasp_offset, self.phase == PHASE_GRASPED, self.faults)
         self.prev_book_pos = s.book_pos.copy()
-        dist = np.linalg.norm(s.book_pos, axis=1)
-        fault = ~finite | (speed > fault_cfg.max_book_speed_mps) | (dist > fault_cfg.max_book_distance_m)
-        in_hand = np.einsum("nji,nj->ni", self.tcp_rot, s.tool_to_book)   # book centre in the TCP frame
-        slipped = (self.phase == PHASE_GRASPED) & (np.linalg.norm(in_hand - self.grasp_offset, axis=1) > fault_cfg.drop_slip_m)
-        fell = (s.vertical < -fault_cfg.drop_below_m) | (s.upright < 0.5)
-        dropped = fell & ~fault
-        grasp_lost = slipped & ~fell & ~fault
-        flags = evaluate_success(s, self.phase >= PHASE_POST, self.slot_width, self.slot_depth, th)
-        self.hold = np.where(flags["all"], self.hold + 1, 0)
-        success = (self.hold >= th.hold_updates) & ~fault & ~dropped & ~grasp_lost
+        fault, failed = ends.fault, ends.dropped | ends.grasp_lost
+        released = self.phase >= PHASE_POST
+        check = evaluate_success(s, released, self.slot_width, self.slot_depth, th)
+        self.hold = np.where(check.flags["all"], self.hold + 1, 0)
+        success = (self.hold >= th.hold_updates) & ~fault & ~failed
         terms = reward_terms(self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase,
-                             success, dropped | grasp_lost, residual)
+                             success, failed, residual)
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
-        terminated = success | fault | dropped | grasp_lost
+        terminated = success | fault | failed
         truncated = (self.steps >= self.max_steps) & ~terminated
         self.max_neigh_disp = np.maximum(self.max_neigh_disp, self.state[:, self.L.neigh_disp])
-        mode = classify(success, fault, dropped, grasp_lost, self.phase >= PHASE_POST,
-                        np.nan_to_num(self.release_depth, nan=-1.0), flags)
+        mode = classify(success, fault, ends.dropped, ends.grasp_lost, released,
+                        np.nan_to_num(self.release_depth, nan=-1.0), check.flags, th.insufficient_depth_release_m)
         obs = self.observe()
         if np.any(fault):   # a blown-up scene must not poison the batch (NaN observation / reward)
             obs = np.where(fault[:, None], np.nan_to_num(obs, nan=0.0, posinf=1.0, neginf=-1.0), obs)
             reward = np.where(np.isfinite(reward), reward, 0.0)
-        info = {"mode": mode, "success": success, "flags": flags, "steps": self.steps.copy()}
+        info = {"failure_mode": mode, "success": success, "flags": check.flags, "steps": self.steps.copy()}
         return obs, reward, terms, terminated, truncated, info
 
-    def final_errors(self) -> dict:
-        s = self.task
+    def metrics(self) -> dict:
+        """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones)."""
+        s = self.true_state
         return {
             "lead_depth_mm": s.lead_depth * 1000, "rear_depth_mm": s.rear_depth * 1000,
             "lateral_mm": s.lateral * 1000, "vertical_mm": s.vertical * 1000,

@@ -27,7 +27,8 @@ def _quiet_chain(urdf_path: str, tcp_link: str):
 
 
 class Kinematics:
-    def __init__(self, robot: RobotSpec, damping: float = 0.02):
+    def __init__(self, robot: RobotSpec, damping: float):
+        """damping: the DLS lambda of the per-step IK (env.control.ik_damping)."""
         self.robot = robot
         self.chain = _quiet_chain(robot.urdf_path, robot.tcp_link)
         self.base = np.asarray(robot.base_position, dtype=np.float64)
@@ -57,12 +58,13 @@ class Kinematics:
         dq = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, err[..., None])[..., 0])
         return np.clip(q + dq, self.lower, self.upper)
 
-    def solve(self, q0, target_pos, target_rot, iterations=60, tol_m=1e-5):
-        """Full IK (start poses): iterate DLS from q0. Returns q, position error, rotation error."""
+    def solve(self, q0, target_pos, target_rot, iterations: int, damping: float):
+        """Full IK (start poses): `iterations` DLS steps with lambda `damping` from q0.
+        Returns q, position error (m), rotation error (rad)."""
         q = np.array(q0, dtype=np.float64, copy=True)
         for _ in range(iterations):
             pos, rot, J = self.fk_jacobian(q)
-            q = self.dls_step(q, pos, rot, J, target_pos, target_rot, damping=0.01)
+            q = self.dls_step(q, pos, rot, J, target_pos, target_rot, damping=damping)
         pos, rot = self.fk(q)
         return q, np.linalg.norm(target_pos - pos, axis=1), np.linalg.norm(rotation_error(rot, target_rot), axis=1)
 

@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from bookrl import banks
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
-from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
+from bookrl.cli import hydra_output_dir, positive_int, run_main
 from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.scenario import PERTURBATIONS, sample_row, stack_rows, take, validate
 
@@ -85,22 +85,12 @@ def run_config(cfg, controller: str, checkpoint):
 
 def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False) -> tuple[list[dict], float]:
     """One episode per row for one controller (and checkpoint); returns (results, wall seconds)."""
-    from bookrl.evaluate import make_actor, run_episodes
+    from bookrl.episodes import run_controller
 
     run_cfg = run_config(cfg, controller, checkpoint)
-    total = len(rows["index"])
-    num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), total)
+    num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), len(rows["index"]))
     t0 = time.time()
-    env = make_env(run_cfg, num_envs=num_envs, mode=controller)
-    try:
-        act, transform = make_actor(run_cfg, env)
-        if transform is not None:
-            from torchrl.envs import TransformedEnv
-
-            env = TransformedEnv(env, transform)
-        results = run_episodes(env, act, rows, progress=progress)
-    finally:
-        env.close()
+    results = run_controller(run_cfg, rows, num_envs, mode=controller, progress=progress)
     return results, time.time() - t0
 
 

@@ -19,13 +19,11 @@ from pathlib import Path
 
 import hydra
 import numpy as np
-import torch
 from omegaconf import DictConfig, open_dict
 
-from bookrl.cli import hydra_output_dir, make_env, run_main
+from bookrl.cli import hydra_output_dir, run_main
 from bookrl.errors import cli_guard, require
 from bookrl.scenario import take
-from bookrl.task.success import FAILURE_MODES
 
 PHASE_NAMES = {0.0: "grasped insertion", 0.5: "release", 1.0: "post-release seating"}
 FORMATS = ("mp4", "gif")
@@ -113,10 +111,7 @@ def outcome_text(result: dict) -> tuple[str, bool]:
 
 def record(cfg, controller: str, checkpoint, rows: dict, ro) -> tuple[list[list[dict]], list[dict]]:
     """Run every row once (one scene each) and keep frames: per row a list of {img, t, phase, depth_mm}."""
-    from torchrl.envs import TransformedEnv
-    from torchrl.envs.utils import step_mdp
-
-    from bookrl.evaluate import make_actor
+    from bookrl.episodes import run_controller
     from bookrl.protocol import run_config
 
     run_cfg = run_config(cfg, controller, checkpoint)
@@ -124,55 +119,40 @@ def record(cfg, controller: str, checkpoint, rows: dict, ro) -> tuple[list[list[
         run_cfg.env.visuals = True      # robot meshes for rendering
         run_cfg.env.num_workers = 0     # scenes in this process: the ghost body is added to them directly
     k = len(rows["index"])
-    env = make_env(run_cfg, num_envs=k, mode=controller)
-    base = env
-    try:
-        act, transform = make_actor(run_cfg, env)
-        if transform is not None:
-            env = TransformedEnv(env, transform)
-        base.row_source = lambda m: rows
-        td = env.reset()
+    cam = dict(ro.camera)
+    width, height, every = int(ro.width), int(ro.height), int(ro.every)
+    frames: list[list[dict]] = [[] for _ in range(k)]
+    finished = np.zeros(k, bool)
+    ghosts: dict = {}
+    hz = float(run_cfg.env.control_hz)
+
+    def on_step(td, env):
+        base = getattr(env, "base_env", env)
         task = base.task
-        if bool(ro.ghost):
+        cond = td["condition"].reshape(-1).numpy()
+        first = not frames[0]
+        if first and bool(ro.ghost):
             for i in range(k):
-                add_seated_ghost(task.pool.local.scenes[i], *seated_pose(task, i))
-        cam = dict(ro.camera)
-        width, height, every = int(ro.width), int(ro.height), int(ro.every)
-        hz = float(task.control_hz)
-
-        def snap(i):
+                ghosts[i] = add_seated_ghost(task.pool.local.scenes[i], *seated_pose(task, i))
+        done = td["done"].reshape(-1).numpy() if "done" in td.keys() else np.zeros(k, bool)
+        for i in range(k):
+            c = int(cond[i])
+            if c < 0 or finished[c] or not (first or done[i] or int(td["episode_steps"][i, 0]) % every == 0):
+                continue
             o = task.slot_origin[i]
-            target = (o[0] - 0.02, o[1], o[2] + 0.12)
-            img = base.render(i, width=width, height=height, target=target, **cam)
-            return {"img": img, "t": task.steps[i] / hz, "phase": float(task.phase[i]),
-                    "depth_mm": float(task.task.lead_depth[i] * 1000.0)}
+            img = base.render(i, width=width, height=height, target=(o[0] - 0.02, o[1], o[2] + 0.12), **cam)
+            frames[c].append({"img": img, "t": int(td["episode_steps"][i, 0]) / hz, "phase": float(td["phase"][i, 0]),
+                              "depth_mm": float(td["metrics", "lead_depth_mm"][i, 0])})
+            finished[c] |= bool(done[i])
+        for i in np.flatnonzero(done):   # before the runner resets the scene: its snapshot has no ghost
+            if ghosts.get(i) is not None:
+                task.pool.local.scenes[i].c.removeBody(ghosts.pop(i))
 
-        frames = [[snap(i)] for i in range(k)]
-        results: list[dict | None] = [None] * k
-        done = np.zeros(k, bool)
-        step = 0
-        while not done.all():
-            with torch.no_grad():
-                td = act(td)
-            td = env.step(td)
-            nxt = td["next"]
-            step += 1
-            d = nxt["done"].reshape(k).numpy()
-            new = d & ~done
-            modes = nxt["failure_mode"].reshape(k).numpy()
-            for i in np.flatnonzero(~done):
-                if step % every == 0 or new[i]:
-                    frames[i].append(snap(i))
-                if new[i]:
-                    m = int(modes[i])
-                    results[i] = {"id": int(rows["index"][i]), "slot": int(task.slot_index[i]), "success": m == 0,
-                                  "failure_mode": FAILURE_MODES[m], "steps": int(task.steps[i]),
-                                  "lead_depth_mm": round(float(task.task.lead_depth[i] * 1000.0), 2)}
-            done |= new
-            td = step_mdp(td)
-    finally:
-        env.close()
-    return frames, results
+    results = run_controller(run_cfg, rows, k, mode=controller, on_step=on_step)
+    for r in results:   # the bank's row index, and the depth as the overlay shows it
+        r["id"], r["lead_depth_mm"] = int(rows["index"][r["id"]]), round(r["lead_depth_mm"], 2)
+    keep = ("id", "slot", "success", "failure_mode", "steps", "lead_depth_mm")
+    return frames, [{key: r[key] for key in keep} for r in results]
 
 
 def overlay_frames(frames: list[dict], label: str, result: dict, hold: int, overlay: bool) -> list[np.ndarray]:

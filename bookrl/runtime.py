@@ -31,8 +31,9 @@ What a ROS 2 node calls (pseudo-code; no rclpy here):
         gripper.send({"hold": SQUEEZE, "open": OPEN, "close": CLOSE}[cmd.gripper])
         if rt.phase == 1.0 and seated(state): break                  # success check is the node's
 
-The phases and the release script come from bookrl.control.release, shared with the simulation;
-the gripper-opening normalisation is InsertionTask.opening's (sum of fingers / twice the stroke).
+The controller step itself (nominal, fusion, release request, scripted release, increment) is
+bookrl.control.pipeline's, the code the simulation runs; the gripper-opening normalisation is
+InsertionTask.opening's (sum of fingers / twice the stroke).
 """
 from __future__ import annotations
 
@@ -43,9 +44,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from bookrl.control.fusion import MODES, RELEASE_THRESHOLD, fuse
-from bookrl.control.nominal import NominalGains, nominal_action
-from bookrl.control.release import GRIPPER_COMMANDS, PHASE_GRASPED, PHASE_RELEASE, ReleaseScript
+from bookrl.control.fusion import ACTION_DIM, MODES
+from bookrl.control.pipeline import Controller, ControllerSpec
+from bookrl.control.release import GRIPPER_COMMANDS
 from bookrl.errors import BookRLError, require
 from bookrl.task.observation import OBS_DIM, observation
 from bookrl.task.slot_frame import TaskState, rot_to_quat, seated_lead_depth, task_state
@@ -98,6 +99,9 @@ def task_state_of(state: RobotState) -> TaskState:
                       np.asarray(state.book_size, dtype=np.float64)[None])
 
 
+META_FORMAT = "bookrl-policy-1"   # policy_meta.json's format tag (written by bookrl.export)
+
+
 def load_meta(meta) -> dict:
     if isinstance(meta, dict):
         return meta
@@ -107,7 +111,7 @@ def load_meta(meta) -> dict:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise BookRLError(f"policy meta '{path}' is not valid JSON ({type(err).__name__})") from None
-    require(isinstance(data, dict) and data.get("format") == "bookrl-policy-1",
+    require(isinstance(data, dict) and data.get("format") == META_FORMAT,
             f"policy meta '{path}' is not a bookrl policy meta (format {data.get('format') if isinstance(data, dict) else '?'})")
     return data
 
@@ -121,16 +125,16 @@ class ResidualRuntime:
         require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
         require((policy is None) == (mode == "nominal"),
                 f"controller '{mode}' {'needs a policy (policy.pt)' if policy is None else 'takes no policy'}")
-        self.mode, self.policy = mode, policy
-        self.unit = np.asarray(m["action"]["unit"], dtype=np.float64)
-        self.threshold = float(m["action"].get("release_threshold", RELEASE_THRESHOLD))
-        self.gains = NominalGains.from_cfg(m["nominal"])
+        self.policy = policy
+        self.spec = ControllerSpec.from_meta(m, mode=mode, control_hz=control_hz)
+        self.control_hz = self.spec.control_hz   # the release script's step counts follow it
         self.seat_depth_m = float(m["seat_depth_m"])          # for the default book (book_size_m)
         self.default_book_depth_m = float(m["book_size_m"][0])
-        # Release script step counts from the control rate (as InsertionTask computes them).
-        self.control_hz = float(control_hz if control_hz is not None else m["rates"]["control_hz"])
-        self.release = ReleaseScript.from_cfg(m["release"], self.control_hz)
         self.reset()
+
+    @property
+    def mode(self) -> str:
+        return self.spec.mode
 
     @classmethod
     def load(cls, policy_path, meta_path, control_hz: float | None = None) -> "ResidualRuntime":
@@ -148,9 +152,24 @@ class ResidualRuntime:
         return cls(meta, None, control_hz, nominal_only=True)
 
     def reset(self):
-        self.phase = PHASE_GRASPED
-        self.phase_timer = 0
+        self.ctrl = Controller(self.spec, 1)
         self.steps = 0
+
+    @property
+    def phase(self) -> float:
+        return float(self.ctrl.phase[0])
+
+    @phase.setter
+    def phase(self, value: float):
+        self.ctrl.phase[0] = value
+
+    @property
+    def phase_timer(self) -> int:
+        return int(self.ctrl.timer[0])
+
+    @phase_timer.setter
+    def phase_timer(self, value: int):
+        self.ctrl.timer[0] = value
 
     # ------------------------------------------------------------------ pieces
     def seat_depth(self, state: RobotState) -> np.ndarray:
@@ -164,7 +183,7 @@ class ResidualRuntime:
     def policy_action(self, obs: np.ndarray) -> np.ndarray:
         """(1, 6) policy action in [-1, 1] (float32 network, as the TorchRL env feeds it)."""
         if self.policy is None:
-            return np.zeros((1, 6))
+            return np.zeros((1, ACTION_DIM))
         import torch
 
         with torch.no_grad():
@@ -173,27 +192,16 @@ class ResidualRuntime:
 
     # ------------------------------------------------------------------ step
     def step(self, state: RobotState) -> Command:
-        """One control step (mirror of InsertionTask.step up to the commanded increment)."""
+        """One control step: the simulation's controller (bookrl.control.pipeline) on this state."""
         s = task_state_of(state)
-        phase = np.array([self.phase])
         seat = self.seat_depth(state)
-        nominal = nominal_action(s, phase, seat, self.unit, self.gains)
-        policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, 6))
-        act = fuse(self.mode, nominal, policy)
-        delta = act[0, :5] * self.unit
-        release = self.phase == PHASE_GRASPED and act[0, 5] > self.threshold
-        if release:
-            self.phase, self.phase_timer = PHASE_RELEASE, 0
-        phase, timer = np.array([self.phase]), np.array([self.phase_timer])
-        in_rel, dx, grip = self.release.command(phase, timer)   # scripted: the policy has no say
-        if in_rel[0]:
-            delta[:] = 0.0
-        delta[0] += dx[0]
-        cmd = Command(delta, bool(release), float(self.phase), GRIPPER_COMMANDS[int(grip[0])], act[0].copy())
+        policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, ACTION_DIM))
+        cmd = self.ctrl.command(s, seat, policy)
+        out = Command(cmd.delta[0].copy(), bool(cmd.released[0]), self.phase, GRIPPER_COMMANDS[int(cmd.grip[0])],
+                      cmd.action[0].copy())
         self.steps += 1
-        self.release.advance(phase, timer, in_rel)
-        self.phase, self.phase_timer = float(phase[0]), int(timer[0])
-        return cmd
+        self.ctrl.advance(cmd.in_release)
+        return out
 
 
 def apply_delta(target, delta, T_slot):

@@ -115,7 +115,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
     from torchrl.objectives import ClipPPOLoss
     from torchrl.objectives.value import GAE
 
-    from bookrl.evaluate import run_episodes
+    from bookrl.episodes import run_episodes
     from bookrl.policy import make_actor, make_critic, obs_normaliser
 
     t = cfg.train

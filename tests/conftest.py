@@ -19,23 +19,27 @@ def cfg_factory():
 
 
 def run_to_end(task, rows, policy=None, max_steps=None):
-    """Run one episode per row (all rows at once, one scene each). Returns (modes, steps, errors at end)."""
-    n = task.n
-    task.reset(None, rows)
-    done = np.zeros(n, bool)
-    modes = np.full(n, -1)
-    steps = np.zeros(n, int)
-    errors = {}
-    for _ in range(max_steps or task.max_steps):
-        action = np.zeros((n, 6)) if policy is None else policy(task)
-        _, _, _, term, trunc, info = task.step(action)
-        fin = (term | trunc) & ~done
-        if fin.any():
-            modes[fin] = info["mode"][fin]
-            steps[fin] = task.steps[fin]
-            for k, v in task.final_errors().items():
-                errors.setdefault(k, np.full(n, np.nan))[fin] = v[fin]
-        done |= fin
-        if done.all():
-            break
+    """One episode per row through the episode runner (bookrl.episodes) on an env over `task`, with
+    enough scenes for all rows at once. policy(task) -> (N, 6) action (None = zeros); max_steps
+    truncates the episodes early. Returns (failure-mode indices, steps, final metrics) in row order."""
+    import torch
+
+    from bookrl.env import BookInsertionEnv
+    from bookrl.episodes import run_episodes
+    from bookrl.task.success import MODE_INDEX
+
+    env = BookInsertionEnv(task)   # not closed here: the caller owns the task
+    saved = task.max_steps
+    task.max_steps = int(max_steps or task.max_steps)
+    try:
+        if policy is None:
+            act = lambda td: td.set("action", torch.zeros(task.n, 6))  # noqa: E731
+        else:
+            act = lambda td: td.set("action", torch.as_tensor(policy(task), dtype=torch.float32))  # noqa: E731
+        results = run_episodes(env, act, rows)
+    finally:
+        task.max_steps = saved
+    modes = np.array([MODE_INDEX[r["failure_mode"]] for r in results])
+    steps = np.array([r["steps"] for r in results])
+    errors = {k: np.array([r[k] for r in results]) for k in results[0] if k not in ("id", "slot", "success", "failure_mode", "steps")}
     return modes, steps, errors

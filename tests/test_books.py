@@ -66,7 +66,7 @@ def test_each_scene_builds_grasps_and_seats_its_own_book():
             np.testing.assert_allclose(dims, size, rtol=0, atol=1e-9)
             assert scene.c.getDynamicsInfo(scene.book, -1)[0] == pytest.approx(mass)
         # The rear face is the configured distance behind the TCP whatever the book's depth.
-        s = task.task
+        s = task.true_state
         rear_behind_tcp = s.tcp_pos[:, 0] - s.rear_depth
         np.testing.assert_allclose(rear_behind_tcp, cfg.env.grasp.rear_face_behind_tcp_m, atol=1.5e-3)
         # Seated: the rear face where the default book's would be.

@@ -81,7 +81,7 @@ def _states(*overrides, steps=150):
         for _ in range(steps):
             task.step(np.zeros((3, 6)))
             out.append(task.state.copy())
-        return np.stack(out), task.final_errors()
+        return np.stack(out), task.metrics()
     finally:
         task.close()
 
@@ -112,7 +112,7 @@ def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
         task.reset(None, _zero_perturbation_rows(cfg))
         for _ in range(240):
             a = np.zeros((1, 6))
-            if task.task.lead_depth[0] > 0.04:
+            if task.true_state.lead_depth[0] > 0.04:
                 a[0, 0], a[0, 1] = -1.0, 1.0   # hold the depth, push sideways with everything the action allows
             task.step(a)
         overlap_mm = task.contact_maxima()["lateral_overlap_mm"][0]
@@ -133,8 +133,8 @@ def test_book_thicker_than_the_gap_does_not_enter():
     rows["gaps"][0, k] = rows["book_size"][0, 1] - 0.001
     task = make_task(cfg, mode="nominal")
     try:
-        run_to_end(task, rows, max_steps=300)
-        assert task.final_errors()["lead_depth_mm"][0] < 10.0
+        _, _, err = run_to_end(task, rows, max_steps=300)
+        assert err["lead_depth_mm"][0] < 10.0
     finally:
         task.close()
 

@@ -96,7 +96,7 @@ def test_physics_fault_is_classified_and_env_keeps_running():
         scene = task.pool.local.scenes[1]
         scene.c.resetBaseVelocity(scene.book, [50.0, 0, 0], [0, 0, 0])   # a penetration explosion
         _, reward, _, term, _, info = task.step(np.zeros((2, 6)))
-        assert FAILURE_MODES[info["mode"][1]] == "physics_fault" and term[1] and not term[0]
+        assert FAILURE_MODES[info["failure_mode"][1]] == "physics_fault" and term[1] and not term[0]
         assert np.all(np.isfinite(reward))
         task.reset(np.array([False, True]))
         obs, _, _, term, _, _ = task.step(np.zeros((2, 6)))

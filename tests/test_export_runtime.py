@@ -108,7 +108,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     task = env.task
     # Two different books (env.book.ranges): the runtime must seat each by its own size.
     rows = sample_scenarios(cfg.env, 11, 2, 0.003, 1.0, "broad", 7, random_book=True)
-    env.row_source = lambda k: rows
+    env.set_scenarios(rows)
     actor, norm = ckpt.restore_policy(data, env.action_spec)
     tenv = TransformedEnv(env, norm)
     scripted = torch.jit.load(str(folder / "policy.pt"))
@@ -130,14 +130,14 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
                 np.testing.assert_allclose(runtimes[i].observe(task_state_of(s), s.opening, runtimes[i].seat_depth(s))[0], raw[i].double(),
                                            rtol=0, atol=1e-6)
             for i, rt in enumerate(nominal_rt):   # same phase as the sim scene: compare the nominal law itself
-                rt.phase, rt.phase_timer = float(task.phase[i]), int(task.phase_timer[i])
+                rt.phase, rt.phase_timer = float(task.phase[i]), int(task.ctrl.timer[i])
             cmds = [rt.step(s) for rt, s in zip(runtimes, states)]
             nom = [rt.step(s) for rt, s in zip(nominal_rt, states)]
             td = tenv.step(td)
             sim = rec.log[-1]
             for i, c in enumerate(cmds):
                 # float32 network: a batch of 1 (runtime) and of 2 (sim) may round differently in the last bit
-                np.testing.assert_allclose(c.delta, sim["delta"][i], rtol=0, atol=1e-5 * task.unit[:5].max())
+                np.testing.assert_allclose(c.delta, sim["delta"][i], rtol=0, atol=1e-5 * task.ctrl.spec.unit.max())
                 assert c.phase == sim["phase"][i] and c.gripper == GRIPPER_COMMANDS[int(sim["grip"][i])]
                 # nominal-only runtime = bookrl.control.nominal (InsertionTask.nominal) on the same state
                 np.testing.assert_allclose(nom[i].action, sim_nominal[i], rtol=0, atol=1e-12)

@@ -15,7 +15,7 @@ def panda():
 
 
 def test_fk_matches_pybullet(panda):
-    kin = Kinematics(panda)
+    kin = Kinematics(panda, 0.02)
     c = p.connect(p.DIRECT)
     try:
         body = p.loadURDF(panda.urdf_path, useFixedBase=True, physicsClientId=c)
@@ -36,19 +36,19 @@ def test_fk_matches_pybullet(panda):
 
 
 def test_ik_reaches_insertion_poses_within_limits(panda):
-    kin = Kinematics(panda)
+    kin = Kinematics(panda, 0.02)
     xs, ys = np.meshgrid([0.45, 0.55, 0.64], [-0.25, 0.0, 0.25])
     target = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.72)], 1)
     rot = np.tile(tool_rotation(panda), (len(target), 1, 1))
-    q, pos_err, rot_err = kin.solve(np.tile(panda.ready_q, (len(target), 1)), target, rot, iterations=100)
+    q, pos_err, rot_err = kin.solve(np.tile(panda.ready_q, (len(target), 1)), target, rot, iterations=100, damping=0.01)
     assert np.all(pos_err < 1e-4) and np.all(rot_err < 1e-3)
     assert np.all(q >= panda.joint_lower) and np.all(q <= panda.joint_upper)
 
 
 def test_ik_clamps_unreachable_targets_to_limits(panda):
-    kin = Kinematics(panda)
+    kin = Kinematics(panda, 0.02)
     target = np.array([[2.0, 0.0, 0.72]])   # beyond reach
-    q, pos_err, _ = kin.solve(panda.ready_q[None], target, tool_rotation(panda)[None], iterations=50)
+    q, pos_err, _ = kin.solve(panda.ready_q[None], target, tool_rotation(panda)[None], iterations=50, damping=0.01)
     assert pos_err[0] > 0.5
     assert np.all(q >= panda.joint_lower) and np.all(q <= panda.joint_upper)
 

@@ -38,7 +38,7 @@ def test_dynamic_neighbours_are_bodies_that_stand_still_and_get_pushed():
         # (no initial overlap with the back board, the side walls or each other).
         for _ in range(10):
             task.step(np.zeros((2, 6)))
-        assert np.all(task.task.lead_depth < 0)
+        assert np.all(task.true_state.lead_depth < 0)
         assert task.state[:, task.L.neigh_disp].max() < 2e-4
         modes, steps, err = run_to_end(task, rows)
         assert not np.any(modes == FAILURE_MODES.index("physics_fault")), modes
@@ -47,7 +47,7 @@ def test_dynamic_neighbours_are_bodies_that_stand_still_and_get_pushed():
         n_bodies = task.pool.local.scenes[0].c.getNumBodies()
         task.reset(None, rows)
         assert task.pool.local.scenes[0].c.getNumBodies() == n_bodies
-        assert np.all(task.final_errors()["neighbour_disp_mm"] == 0.0)
+        assert np.all(task.metrics()["neighbour_disp_mm"] == 0.0)
     finally:
         task.close()
 

@@ -4,8 +4,9 @@ import pytest
 
 from bookrl.task.slot_frame import TaskState
 from bookrl.task.success import CRITERIA, FAILURE_MODES, SuccessThresholds, classify, evaluate_success
+from tests.conftest import make_cfg
 
-TH = SuccessThresholds()
+TH = SuccessThresholds.from_cfg(make_cfg().env.success)
 SLOT_DEPTH, SLOT_WIDTH, BOOK_DEPTH, BOOK_THICK = 0.200, 0.037, 0.156, 0.034
 
 
@@ -24,8 +25,12 @@ def seated(**change):
     return s
 
 
-def flags(s, released=True):
+def check(s, released=True):
     return evaluate_success(s, np.array([released]), np.array([SLOT_WIDTH]), np.array([SLOT_DEPTH]), TH)
+
+
+def flags(s, released=True):
+    return check(s, released).flags
 
 
 def test_seated_book_passes_all():
@@ -65,7 +70,8 @@ def test_classification_order():
     one = np.array([True])
     zero = np.array([False])
     mode = lambda **kw: FAILURE_MODES[classify(kw.get("s", zero), kw.get("fault", zero), kw.get("drop", zero),  # noqa: E731
-                                               kw.get("lost", zero), kw.get("rel", one), kw.get("rd", np.array([0.12])), f)[0]]
+                                               kw.get("lost", zero), kw.get("rel", one), kw.get("rd", np.array([0.12])), f,
+                                               TH.insufficient_depth_release_m)[0]]
     assert mode(fault=one, drop=one) == "physics_fault"
     assert mode(drop=one) == "dropped"
     assert mode(lost=one) == "grasp_lost"
@@ -73,3 +79,13 @@ def test_classification_order():
     assert mode(rd=np.array([0.05])) == "insufficient_depth"
     assert mode() == "incomplete_seating"
     assert mode(s=one) == "success"
+
+
+def test_success_reports_the_number_behind_each_criterion():
+    """A book 2 mm off-centre, 3 deg yawed, 5 mm high: the values are those numbers, in the verdict's units."""
+    v = check(seated(lateral=0.002, yaw=np.radians(3.0), vertical=0.005)).values
+    np.testing.assert_allclose(v["yaw_deg"], [3.0])
+    np.testing.assert_allclose(v["vertical_m"], [0.005])
+    np.testing.assert_allclose(v["lateral_margin_m"], [half_free - 0.002])   # distance left to the containment limit
+    np.testing.assert_allclose(v["lead_from_back_m"], [SLOT_DEPTH - 0.165])
+    assert set(v) == {"rear_depth_m", "lead_from_back_m", "lateral_margin_m", "vertical_m", "yaw_deg", "upright_dot"}

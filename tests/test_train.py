@@ -7,7 +7,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from bookrl import checkpoint as ckpt
 from bookrl.cli import make_env
-from bookrl.evaluate import run_episodes
+from bookrl.episodes import run_episodes
 from bookrl.policy import deterministic, make_actor, obs_normaliser
 from bookrl.scenario import sample_scenarios
 from bookrl.train import train
@@ -67,10 +67,10 @@ def test_restored_normalisation_gives_the_same_actions(trained):
     cfg, run, path = trained
     rows = sample_scenarios(cfg.env, 9, 4, 0.003, 1.0, "broad", 7)
     env = make_env(cfg, num_envs=4)
-    env.row_source = lambda k: rows
     try:
         actions = []
         for norm_source in ("checkpoint", "checkpoint", "fresh"):
+            env.set_scenarios(rows)   # every reset below starts the same four conditions
             actor, norm = ckpt.restore_policy(ckpt.load(path), env.action_spec)
             if norm_source == "fresh":
                 norm = obs_normaliser()

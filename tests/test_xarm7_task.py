@@ -22,14 +22,14 @@ def task():
 
 def test_task_builds_and_the_row_is_reachable(task):
     cfg, t = task
-    assert t.robot.name == "xarm7" and t.table_q.shape == (61, 7)
+    assert t.robot.name == "xarm7" and t.start_pose.table_q.shape == (61, 7)
     lo, hi = t.robot.joint_lower, t.robot.joint_upper
-    margin = np.minimum(t.table_q - lo, hi - t.table_q)
+    margin = np.minimum(t.start_pose.table_q - lo, hi - t.start_pose.table_q)
     assert margin.min() > 0.5, margin.min(0)
     # continuous across the row: neighbouring table entries (10 mm apart) differ little
-    assert np.abs(np.diff(t.table_q, axis=0)).max() < 0.1
-    pos, rot = t.kin.fk(t.table_q)
-    np.testing.assert_allclose(pos[:, 1], t.table_y, atol=1e-4)
+    assert np.abs(np.diff(t.start_pose.table_q, axis=0)).max() < 0.1
+    pos, rot = t.kin.fk(t.start_pose.table_q)
+    np.testing.assert_allclose(pos[:, 1], t.start_pose.table_y, atol=1e-4)
     assert np.abs(rotation_error(rot, np.tile(tool_rotation(t.robot), (61, 1, 1)))).max() < 1e-3
 
 

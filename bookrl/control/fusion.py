@@ -7,7 +7,10 @@ from __future__ import annotations
 import numpy as np
 
 MODES = ("nominal", "residual", "ppo_only")
-RELEASE_THRESHOLD = 0.5
+ACTION_DIM = 6              # x, y, z, yaw, pitch (motion, in per-step limits) and the release signal a_g
+ACTION_NAMES = ("x", "y", "z", "yaw", "pitch", "release")
+RELEASE_THRESHOLD = 0.5     # release is requested while grasped where a_g exceeds this (SPEC)
+FUSION_RULES = {"nominal": "nominal", "residual": "clip(nominal + policy, -1, 1)", "ppo_only": "clip(policy, -1, 1)"}
 
 
 def fuse(mode: str, nominal: np.ndarray, policy: np.ndarray) -> np.ndarray:

@@ -17,20 +17,28 @@ from bookrl.task.slot_frame import TaskState, tool_yaw_pitch
 
 @dataclass(frozen=True)
 class NominalGains:
-    gain: float = 0.5                 # fraction of the error corrected per step
-    gate_lateral_m: float = 0.001     # forward motion only when |lateral| below this ...
-    gate_vertical_m: float = 0.002
-    gate_yaw_deg: float = 0.5
-    gate_pitch_deg: float = 1.0
-    forward_max: float = 1.0          # forward step (units) outside the slot
-    forward_min: float = 0.25         # forward step at the release depth
-    release_depth_m: float = 0.115    # leading face depth at which the nominal requests release
-    push_forward: float = 0.5         # post-release push step (units)
-    hover_m: float = 0.002            # book bottom above the board while grasped
+    """conf/nominal/geometric.yaml (units in the names; steps in action units), and the hover height."""
+    gain: float               # fraction of the error corrected per step
+    gate_lateral_m: float     # forward motion only when |lateral| below this ...
+    gate_vertical_m: float
+    gate_yaw_deg: float
+    gate_pitch_deg: float
+    forward_max: float        # forward step (units) outside the slot
+    forward_min: float        # forward step at the release depth
+    release_depth_m: float    # leading face depth at which the nominal requests release
+    push_forward: float       # post-release push step (units)
+    hover_m: float            # book bottom above the board while grasped (env.grasp.hover_m)
 
     @classmethod
-    def from_cfg(cls, cfg) -> "NominalGains":
-        return cls(**{k: float(v) for k, v in dict(cfg).items()}) if cfg else cls()
+    def from_cfg(cls, cfg, hover_m: float | None = None) -> "NominalGains":
+        """cfg: the nominal gains (conf/nominal, or a policy meta's "nominal", which includes hover_m)."""
+        values = {k: float(v) for k, v in dict(cfg).items()}
+        if hover_m is not None:
+            values["hover_m"] = float(hover_m)
+        return cls(**values)
+
+    def as_dict(self) -> dict:
+        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
 def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains):

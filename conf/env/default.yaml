@@ -90,7 +90,8 @@ control:
   unit_deg: [0.35, 0.30]
   max_lead_m: 0.006        # commanded TCP may lead the measured TCP by at most this (anti wind-up in contact)
   max_lead_deg: 3.0
-  ik_damping: 0.02         # damped least squares lambda
+  ik_damping: 0.02         # damped least squares lambda of the per-step IK
+  start_ik_damping: 0.01   # lambda of the start-pose IK (bookrl/task/start_pose.py)
   position_gain: 0.3       # PyBullet POSITION_CONTROL gain of the arm joints
   drive:                   # the arm's position servo (PyBullet POSITION_CONTROL at the vendor torque limits)
     gravity_compensation: false   # add gravity torques (inverse dynamics) so a torque cap limits only the task force
@@ -107,6 +108,7 @@ fault:
   max_book_distance_m: 0.6 # book centre farther from the slot = flung away
   drop_slip_m: 0.030       # grasped book displaced this far in the hand = grasp lost
   drop_below_m: 0.06       # book centre this far below its seated height = fell off
+  topple_upright_max_dot: 0.5  # book upright axis . world up below this (tilted > 60 deg) = toppled
 
 seat_depth_m: 0.165        # target leading-face depth after seating the default book (success needs >= 144.8 mm);
                            # another book is seated with its rear face at the same place (9 mm inside the mouth)
@@ -119,6 +121,7 @@ success:                   # SPEC / paper, for 4 consecutive control updates
   yaw_max_deg: 8.0
   upright_min_dot: 0.85
   hold_updates: 4
+  insufficient_depth_release_m: 0.090   # failure label only: released with the leading face less deep than this
 
 reward:                    # weights of the named terms in bookrl/task/reward.py
   progress_per_mm: 1.0     # insertion progress, both phases (capped at the seat depth)

@@ -8,4 +8,3 @@ forward_max: 1.0          # forward step outside the slot (1 unit = 2 mm per ste
 forward_min: 0.25         # forward step at the release depth
 release_depth_m: 0.115    # release once the leading face is this deep (fingertips still outside the mouth)
 push_forward: 0.5         # post-release push step (units)
-hover_m: 0.002            # book bottom held above the board while grasped

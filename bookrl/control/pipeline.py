@@ -1,0 +1,136 @@
+"""The controller of one control step, for N robots at once: nominal + fusion + release + increment.
+
+The simulation (bookrl.insertion), the deployment runtime (bookrl.runtime) and the exported policy
+metadata (bookrl.export) all use this module, so the three cannot drift apart:
+
+    perceived task state --nominal_action--> nominal (N, 6)   [action units: one unit = one per-step limit]
+    nominal, policy --fuse--> action (N, 6)                    [column 5: release signal a_g]
+    a_g > release threshold while grasped --> phase 0 -> 0.5   [irreversible]
+    phase 0.5 --ReleaseScript--> scripted open / retreat / reclose; the policy has no say
+    action[:, :5] x unit --> task-space increment (dx, dy, dz in m; dyaw, dpitch in rad, slot frame)
+
+`ControllerSpec` is what the controller needs from the configuration (or from a policy's meta);
+`Controller` holds the per-robot phase and release timer.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+
+from bookrl.control.fusion import ACTION_DIM, ACTION_NAMES, FUSION_RULES, MODES, RELEASE_THRESHOLD, fuse
+from bookrl.control.nominal import NominalGains, nominal_action
+from bookrl.control.release import PHASE_GRASPED, PHASE_RELEASE, ReleaseScript
+from bookrl.errors import require
+from bookrl.task.slot_frame import TaskState
+
+MOTION_DIM = 5   # x, y, z (m), yaw, pitch (rad): the first five action columns
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    mode: str                 # nominal | residual | ppo_only
+    unit_m: tuple             # per-step limits of x, y, z (m) = one action unit
+    unit_deg: tuple           # per-step limits of yaw, pitch (deg)
+    gains: NominalGains
+    release_s: dict           # scripted release: open_s, retreat_s, close_s (s), retreat_m (m)
+    control_hz: float
+    release_threshold: float = RELEASE_THRESHOLD
+
+    def __post_init__(self):
+        require(self.mode in MODES, f"controller mode '{self.mode}' unknown; allowed: {', '.join(MODES)}")
+
+    @cached_property
+    def unit(self) -> np.ndarray:
+        """(5,) one action unit per motion column: x, y, z (m), yaw, pitch (rad)."""
+        return np.array(list(self.unit_m) + list(np.radians(list(self.unit_deg))))
+
+    @cached_property
+    def release(self) -> ReleaseScript:
+        """The release script in control steps at this controller's rate."""
+        return ReleaseScript.from_cfg(self.release_s, self.control_hz)
+
+    @classmethod
+    def from_cfg(cls, env_cfg, nominal_cfg, mode: str) -> "ControllerSpec":
+        """From the resolved config: env (control, grasp.hover_m, control_hz) and the nominal gains."""
+        c = env_cfg["control"]
+        gains = NominalGains.from_cfg(nominal_cfg, hover_m=float(env_cfg["grasp"]["hover_m"]))
+        return cls(str(mode), tuple(float(v) for v in c["unit_m"]), tuple(float(v) for v in c["unit_deg"]), gains,
+                   _release_s(c["release"]), float(env_cfg["control_hz"]))
+
+    @classmethod
+    def from_meta(cls, meta: dict, mode: str | None = None, control_hz: float | None = None) -> "ControllerSpec":
+        """From a policy_meta.json dict (written with `to_meta`); control_hz recomputes the release step counts."""
+        hz = float(control_hz if control_hz is not None else meta["rates"]["control_hz"])
+        a = meta["action"]
+        return cls(str(mode or meta["controller_mode"]), tuple(a["unit_m"]), tuple(a["unit_deg"]),
+                   NominalGains.from_cfg(meta["nominal"]), _release_s(meta["release"]), hz,
+                   float(a.get("release_threshold", RELEASE_THRESHOLD)))
+
+    def to_meta(self) -> dict:
+        """The controller's part of policy_meta.json (what `from_meta` reads back)."""
+        r, u = self.release, [float(v) for v in self.unit]
+        return {
+            "controller_mode": self.mode,
+            "action": {
+                "dim": ACTION_DIM, "names": list(ACTION_NAMES), "range": [-1.0, 1.0],
+                # one unit of action = one per-step limit of the fused command (x, y, z in m; yaw, pitch in rad)
+                "unit": u, "unit_m": list(self.unit_m), "unit_deg": list(self.unit_deg),
+                "release_threshold": float(self.release_threshold),
+                "fusion": FUSION_RULES[self.mode],
+            },
+            "release": {**self.release_s, "open_steps": r.open_steps, "retreat_steps": r.retreat_steps,
+                        "close_steps": r.close_steps},
+            "nominal": self.gains.as_dict(),
+            "per_step_limits": {"x_m": u[0], "y_m": u[1], "z_m": u[2], "yaw_rad": u[3], "pitch_rad": u[4]},
+        }
+
+
+def _release_s(rel) -> dict:
+    return {k: float(rel[k]) for k in ("open_s", "retreat_s", "close_s", "retreat_m")}
+
+
+class Command(NamedTuple):
+    delta: np.ndarray         # (N, 5) task-space increment in the slot frame: dx, dy, dz (m), dyaw, dpitch (rad)
+    released: np.ndarray      # (N,) bool: release requested on this step (phase 0 -> 0.5)
+    in_release: np.ndarray    # (N,) bool: the scripted release is running (the policy has no say)
+    grip: np.ndarray          # (N,) gripper code (bookrl.control.release: GRIP_HOLD / GRIP_OPEN / GRIP_CLOSE)
+    action: np.ndarray        # (N, 6) fused action in action units (a_g in column 5)
+
+
+class Controller:
+    """Phase and release timer of N robots, and the step that turns state + policy into a command."""
+
+    def __init__(self, spec: ControllerSpec, n: int):
+        self.spec, self.n = spec, int(n)
+        self.phase = np.zeros(self.n)
+        self.timer = np.zeros(self.n, int)
+
+    def reset(self, idx) -> None:
+        self.phase[idx] = PHASE_GRASPED
+        self.timer[idx] = 0
+
+    def nominal(self, s: TaskState, seat_depth: np.ndarray) -> np.ndarray:
+        """(N, 6) nominal action in the perceived slot frame."""
+        return nominal_action(s, self.phase, seat_depth, self.spec.unit, self.spec.gains)
+
+    def command(self, s: TaskState, seat_depth: np.ndarray, policy_action: np.ndarray) -> Command:
+        """One step's command from the perceived task state and the policy's action in [-1, 1]
+        (ignored by the nominal mode). Starts the release where it is requested; call `advance` after
+        the step has been carried out."""
+        spec = self.spec
+        act = fuse(spec.mode, self.nominal(s, seat_depth), policy_action)
+        delta = act[:, :MOTION_DIM] * spec.unit
+        released = (self.phase == PHASE_GRASPED) & (act[:, 5] > spec.release_threshold)
+        self.phase[released] = PHASE_RELEASE
+        self.timer[released] = 0
+        in_rel, dx, grip = spec.release.command(self.phase, self.timer)
+        delta[in_rel] = 0.0
+        delta[:, 0] += dx
+        return Command(delta, released, in_rel, grip, act)
+
+    def advance(self, in_release: np.ndarray) -> None:
+        """After the step: count release steps; the script's end starts post-release seating."""
+        self.spec.release.advance(self.phase, self.timer, in_release)

@@ -1,0 +1,156 @@
+"""The one episode runner, and the controller that drives it, over the env's public API only.
+
+    results = run_episodes(env, act, rows)              # every row once; one result dict per row, in row order
+    runner = EpisodeRunner(env, act); runner.run(steps=500)   # the seeded stream for 500 steps (benchmarks)
+
+Rows go in through `env.set_scenarios`; each scene's outcome comes out of the step's "next" keys
+("condition", "success", "failure_mode", "slot_index", "episode_steps", "metrics"), so a result is
+read from what the env declares in its specs, never from its internals. Evaluation, protocols,
+rollout videos, benchmarks and tests all run episodes through here; `on_step(td, env)` is called
+after the first reset and after every step (with the step's "next" tensordict) for per-step work
+such as video frames. A row's outcome depends only on the row (each reset restores a pristine scene),
+so which scene runs it does not change results.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import torch
+
+from bookrl.errors import require
+from bookrl.insertion import METRICS
+from bookrl.task.success import FAILURE_MODES
+
+RESULT_FIELDS = ("id", "slot", "success", "failure_mode", "steps") + METRICS
+
+
+def _result(nxt, i: int) -> dict:
+    mode = int(nxt["failure_mode"][i, 0])
+    return {"id": int(nxt["condition"][i, 0]), "slot": int(nxt["slot_index"][i, 0]),
+            "success": mode == 0, "failure_mode": FAILURE_MODES[mode], "steps": int(nxt["episode_steps"][i, 0]),
+            **{k: float(nxt["metrics", k][i, 0]) for k in METRICS}}
+
+
+class EpisodeRunner:
+    """Steps `env` with `act` (td -> td with "action" set), resetting scenes as their episodes end.
+
+    run(rows): every row once, results in row order. run(steps=k): k control steps of the env's own
+    scenario stream, continuing where the previous run(steps=...) stopped (benchmarks time a run after
+    a warm-up one); returns the episodes that ended.
+    """
+
+    def __init__(self, env, act, on_step=None):
+        self.env, self.act, self.on_step = env, act, on_step
+        self.base = getattr(env, "base_env", env)   # a TransformedEnv (normalised observations) or the env itself
+        self.n = int(self.base.batch_size[0])
+        self.td = None
+
+    def _start(self, rows):
+        self.base.set_scenarios(rows)
+        self.td = self.env.reset()
+        if self.on_step is not None:
+            self.on_step(self.td, self.env)
+
+    def _step(self) -> tuple[list[dict], np.ndarray]:
+        """One control step of every scene; (results of the episodes that ended, done mask)."""
+        from torchrl.envs.utils import step_mdp
+
+        with torch.no_grad():
+            td = self.act(self.td)
+        td = self.env.step(td)
+        nxt = td["next"]
+        if self.on_step is not None:
+            self.on_step(nxt, self.env)
+        done = nxt["done"].reshape(self.n).numpy()
+        ended = [_result(nxt, i) for i in np.flatnonzero(done)]
+        td = step_mdp(td)
+        if done.any():
+            td["_reset"] = torch.as_tensor(done).reshape(self.n, 1)
+            td = self.env.reset(td)
+        self.td = td
+        return ended, done
+
+    def run(self, rows: dict | None = None, *, steps: int | None = None, progress: bool = False) -> list[dict]:
+        require((rows is None) != (steps is None), "EpisodeRunner.run: give rows or steps, not both")
+        if rows is None:
+            if self.td is None:
+                self._start(None)
+            out = []
+            for _ in range(int(steps)):
+                out += self._step()[0]
+            return out
+        total = len(rows["index"])
+        results: list = [None] * total
+        bar = _progress(total) if progress else None
+        try:
+            self._start(rows)
+            done_count = 0
+            while done_count < total:
+                for r in self._step()[0]:
+                    if r["id"] >= 0:
+                        results[r["id"]] = r
+                        done_count += 1
+                        if bar is not None:
+                            bar.update(1)
+        finally:
+            self.base.set_scenarios(None)
+            self.td = None   # the stream restarts with a reset next time
+            if bar is not None:
+                bar.close()
+        return results
+
+
+def run_episodes(env, act, rows: dict, *, on_step=None, progress: bool = False) -> list[dict]:
+    """Every row of `rows` once on `env`; one result dict per row, in row order (EpisodeRunner.run)."""
+    return EpisodeRunner(env, act, on_step).run(rows, progress=progress)
+
+
+def _progress(total: int):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="conditions", file=sys.stderr, dynamic_ncols=True)
+
+
+# ------------------------------------------------------------------ controllers
+
+def controller_actor(cfg, env):
+    """(act, transform) for the configured controller and `eval.policy`: act is td -> td with "action"
+    set; transform is the checkpoint's frozen observation normaliser to wrap the env with (or None).
+    nominal (or eval.policy=zero): zero policy action; random: uniform in [-1, 1] (seeded);
+    checkpoint: the trained policy of `checkpoint=PATH`, deterministic."""
+    mode = str(cfg.controller.mode)
+    n = int(env.batch_size[0])
+    policy = str(cfg.eval.policy)
+    if mode == "nominal" or policy == "zero":
+        zeros = torch.zeros(n, 6)
+        return (lambda td: td.set("action", zeros.clone())), None
+    if policy == "random":
+        gen = torch.Generator().manual_seed(int(cfg.seed))
+        return (lambda td: td.set("action", torch.rand(n, 6, generator=gen) * 2 - 1)), None
+    require(policy == "checkpoint", f"eval.policy '{policy}' unknown; allowed: checkpoint, zero, random")
+    require(cfg.checkpoint is not None,
+            f"controller '{mode}' needs checkpoint=PATH (or eval.policy=zero|random for an untrained policy)")
+    from bookrl.checkpoint import load_policy
+
+    return load_policy(str(cfg.checkpoint), cfg, env)
+
+
+def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False,
+                   on_step=None, prepare=None) -> list[dict]:
+    """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
+    the checkpoint's normaliser), run every row once, close. prepare(env) runs after the build
+    (e.g. rendering extras)."""
+    from torchrl.envs import TransformedEnv
+
+    from bookrl.cli import make_env
+
+    env = make_env(cfg, num_envs=num_envs, mode=mode)
+    try:
+        act, transform = controller_actor(cfg, env)
+        run_env = TransformedEnv(env, transform) if transform is not None else env
+        if prepare is not None:
+            prepare(env)
+        return run_episodes(run_env, act, rows, progress=progress, on_step=on_step)
+    finally:
+        env.close()
