@@ -1,6 +1,7 @@
 """Tests for our own xArm7 + parallel-gripper URDF (urdf/ufactory_xarm7/xarm7.urdf)
 and its robot config (conf/robot/xarm7.yaml)."""
 import ctypes
+import importlib.util
 import math
 from pathlib import Path
 
@@ -98,6 +99,34 @@ def _hold_arm(body, names, cid):
     p.setJointMotorControlArray(body, arm, p.POSITION_CONTROL, targetPositions=CFG["ready_q"],
                                 forces=CFG["joint_max_force"], physicsClientId=cid)
     return arm
+
+
+def _generator():
+    """urdf/ufactory_xarm7/generate.py, imported from its path (the folder is not a package)."""
+    spec = importlib.util.spec_from_file_location("xarm7_generate", URDF.parent / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_regenerating_reproduces_committed_files(tmp_path):
+    """Regenerating the xArm7 URDF from its committed parameters reproduces the committed file byte for byte
+    (and the finger-pad mesh it names)."""
+    gen = _generator()
+    out = tmp_path / "xarm7.urdf"
+    assert gen.main(["--out", str(out)]) == 0
+    assert out.read_bytes() == URDF.read_bytes()
+    assert (tmp_path / "finger_pad.obj").read_bytes() == (URDF.parent / "finger_pad.obj").read_bytes()
+    assert gen.main(["--check"]) == 0          # the script's own check agrees with the committed files
+
+
+def test_generator_check_flags_a_changed_file(tmp_path):
+    """Positive control for --check: a URDF edited by hand is reported (exit status 1)."""
+    gen = _generator()
+    out = tmp_path / "xarm7.urdf"
+    gen.main(["--out", str(out)])
+    out.write_text(out.read_text().replace('xyz="0 0 0.267"', 'xyz="0 0 0.268"'))
+    assert gen.main(["--out", str(out), "--check"]) == 1
 
 
 def test_config_keys():
