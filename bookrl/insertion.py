@@ -22,7 +22,8 @@ from bookrl.errors import require
 from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec, tool_rotation
-from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take, validate
+from bookrl.scenario import sample_scenarios, take, validate
+from bookrl.shelf import neighbour_rows, shelf_layout
 from bookrl.sim.pool import ScenePool
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
@@ -145,8 +146,8 @@ class InsertionTask:
         k = len(idx)
         env = self.cfg
         sh = env.shelf
-        layouts = [shelf_layout(take(rows, i), env) for i in range(k)]
-        slot_y = np.array([lay["slot_y"] for lay in layouts])
+        layouts = [shelf_layout(take(rows, i), sh) for i in range(k)]
+        slot_y = np.array([lay.slot_y_m for lay in layouts])
         origin = np.stack([np.full(k, sh.mouth_x_m), slot_y, np.full(k, sh.board_top_z_m)], 1)
         est_origin = origin + np.stack([np.zeros(k), rows["e_lateral"], np.zeros(k)], 1)
         est_rot = Rotation.from_euler("z", rows["e_yaw"][:, None]).as_matrix()
@@ -168,15 +169,15 @@ class InsertionTask:
         p_tb, r_tb = self._book_in_tcp(grasp, size[:, 0])
         book_pos = tcp_pos + np.einsum("nij,nj->ni", tcp_rot, p_tb)
         book_rot = tcp_rot @ r_tb
-        neigh = np.stack([self._neighbour_rows(take(rows, i), layouts[i]) for i in range(k)])
-        walls = np.array([lay["wall_y"] for lay in layouts])
+        neigh = np.stack([neighbour_rows(take(rows, i), layouts[i], sh) for i in range(k)])
+        walls = np.array([lay.wall_faces_y_m for lay in layouts])
         state = self.pool.reset(mask, q, book_pos, rot_to_quat(book_rot), neigh, walls, size,
                                 rows["book_mass"], rows["book_friction"])
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
         self.est_origin[idx] = est_origin
         self.est_rot[idx] = est_rot
-        self.slot_width[idx] = np.array([lay["slot_width"] for lay in layouts])
+        self.slot_width[idx] = np.array([lay.slot_width_m for lay in layouts])
         self.slot_depth[idx] = float(sh.slot_depth_m)
         self.seat_depth[idx] = seated_lead_depth(size[:, 0], float(env.seat_depth_m), float(env.book.depth_m))
         self.book_size[idx] = size
@@ -199,18 +200,6 @@ class InsertionTask:
         self.prev_book_pos[idx] = self.task.book_pos[idx]
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
-
-    def _neighbour_rows(self, row, layout):
-        """Per neighbour: [x_front, y of the slot-side face, side (-1 left of the slot, +1 right), thickness, height, z_bottom]."""
-        sh = self.cfg.shelf
-        k = int(row["slot_index"])
-        out = np.zeros((NUM_NEIGHBOURS, 6))
-        for j in range(NUM_NEIGHBOURS):
-            t = row["neigh_thickness"][j]
-            side = -1.0 if j <= k else 1.0
-            y_face = layout["neigh_y"][j] - side * t / 2
-            out[j] = [sh.mouth_x_m + row["neigh_recess"][j], y_face, side, t, row["neigh_height"][j], sh.board_top_z_m]
-        return out
 
     # ------------------------------------------------------------------ state
     def _kinematics(self):

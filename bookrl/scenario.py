@@ -96,30 +96,3 @@ def validate(clearance_m: float, scale: float, stage: str) -> None:
 def take(batch: dict, idx) -> dict:
     return {k: v[idx] for k, v in batch.items()}
 
-
-def shelf_layout(row: dict, env_cfg) -> dict:
-    """Neighbour centres along the row (slot-frame y is measured from the target gap's centre).
-
-    Returns world-frame y of every neighbour, the target slot centre, and the side walls. The row
-    is centred on the robot (world y = 0), so the target location moves with the slot index.
-    """
-    thick, gaps = row["neigh_thickness"], row["gaps"]
-    edges = [0.0]  # left face of book 0 at 0, then alternate book / gap
-    centres = []
-    for j in range(NUM_NEIGHBOURS):
-        centres.append(edges[-1] + thick[j] / 2)
-        right = edges[-1] + thick[j]
-        edges.append(right + (gaps[j] if j < len(gaps) else 0.0))
-    total = edges[-1]
-    shift = -total / 2
-    centres = np.asarray(centres) + shift
-    k = int(row["slot_index"])
-    slot_left = centres[k] + thick[k] / 2
-    slot_y = slot_left + gaps[k] / 2
-    wall = float(env_cfg.shelf.wall_gap_m)
-    return {
-        "neigh_y": centres,
-        "slot_y": float(slot_y),
-        "slot_width": float(gaps[k]),
-        "wall_y": (shift - wall, total + shift + wall),
-    }

@@ -8,6 +8,7 @@ from bookrl.cli import make_task
 from bookrl.configview import ConfigView
 from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
+from bookrl.shelf import NEIGHBOUR_DTYPE
 from bookrl.sim.scene import BookScene
 from tests.conftest import make_cfg, run_to_end
 
@@ -20,10 +21,10 @@ def _scene(*overrides):
 def _one_neighbour(scene, cfg):
     """A single static neighbour at the mouth whose slot-side face is the plane y = 0 (book side y < 0)."""
     sh = cfg.env.shelf
-    neigh = np.zeros((11, 6))
+    neigh = np.zeros(11, NEIGHBOUR_DTYPE)
     for j in range(11):
-        neigh[j] = [5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0]   # unused: far away
-    neigh[0] = [sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m]
+        neigh[j] = (5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0)   # unused: far away
+    neigh[0] = (sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m)
     scene._restore(scene.book_size)
     scene._place_neighbours(neigh)
 

@@ -136,12 +136,12 @@ def test_bank_regeneration_reproduces_hash():
 
 
 def test_clearance_sets_slot_width_exactly():
-    from bookrl.scenario import shelf_layout
+    from bookrl.shelf import shelf_layout
 
     cfg = make_cfg()
     for c in (1.0, 3.0, 3.84):
         row = take(rows_for(cfg, 3, clearance_mm=c), 2)
-        assert abs(shelf_layout(row, cfg.env)["slot_width"] - (0.034 + c / 1000)) < 1e-12
+        assert abs(shelf_layout(row, cfg.env.shelf).slot_width_m - (0.034 + c / 1000)) < 1e-12
 
 
 def test_step_outputs_do_not_change_when_the_scene_is_reset():

@@ -19,6 +19,7 @@ import numpy as np
 from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
 from bookrl.scenario import NUM_NEIGHBOURS
+from bookrl.shelf import NEIGHBOUR_DTYPE
 from bookrl.sim.scene import BookScene, StateLayout
 
 # Shared arrays: name -> (per-row shape, dtype)
@@ -32,7 +33,7 @@ def _fields(dof):
         "q0": ((dof,), np.float64),
         "book_pos": ((3,), np.float64),
         "book_quat": ((4,), np.float64),
-        "neigh": ((NUM_NEIGHBOURS, 6), np.float64),
+        "neigh": ((NUM_NEIGHBOURS,), NEIGHBOUR_DTYPE),
         "walls_y": ((2,), np.float64),
         "book_size": ((3,), np.float64),
         "book_mass": ((), np.float64),

@@ -49,6 +49,12 @@ def state_size(dof: int) -> int:
     return dof + 2 + 3 + 4 + 1 + 3
 
 
+def _fields(neigh):
+    """Per neighbour (x_front_m, y_face_m, side, thickness_m, height_m, z_bottom_m), read by name."""
+    names = ("x_front_m", "y_face_m", "side", "thickness_m", "height_m", "z_bottom_m")
+    return zip(*(neigh[name] for name in names))
+
+
 class StateLayout:
     def __init__(self, dof: int):
         self.q = slice(0, dof)
@@ -293,7 +299,7 @@ class BookScene:
         self._place_neighbours(neigh)
         sh = self.cfg["shelf"]
         x = sh["mouth_x_m"] + sh["slot_depth_m"] / 2
-        # walls_y are the walls' inner faces (scenario.shelf_layout): centre the 20 mm wall boxes outside
+        # walls_y are the walls' inner faces (bookrl.shelf.shelf_layout): centre the 20 mm wall boxes outside
         # them (centred on the face, a wall would start 8 mm inside a movable end book and shove it).
         walls_y = (float(walls_y[0]) - 0.01, float(walls_y[1]) + 0.01)
         for w, y in zip(self.walls, walls_y):
@@ -308,12 +314,12 @@ class BookScene:
             self.probe.reset()
 
     def _place_neighbours(self, neigh):
-        """neigh: (11, 6) rows of [x_front, y_slot_side_face, side(+1 right of slot / -1 left), thickness, height, z_bottom]."""
+        """neigh: (11,) bookrl.shelf.NEIGHBOUR_DTYPE records (front face x, slot-side face y, side, size)."""
         c = self.c
         if self.dynamic_neighbours:
             sh = self.cfg["shelf"]
             back = sh["mouth_x_m"] + sh["slot_depth_m"]
-            for x_front, y_face, side, t, h, z0 in neigh:
+            for x_front, y_face, side, t, h, z0 in _fields(neigh):
                 # Front face at x_front (recessed up to 15 mm), rear face 1 mm off the back board: no initial contact.
                 half = ((back - x_front) / 2 - 0.0005, t / 2, h / 2)
                 pos = (x_front + half[0], y_face + side * t / 2, z0 + h / 2)
@@ -325,7 +331,7 @@ class BookScene:
         # unused height sinks into the base board. Static-static overlap costs nothing in Bullet.
         depth = self.cfg["shelf"]["slot_depth_m"]
         used = {-1.0: 0, 1.0: 0}
-        for x_front, y_face, side, t, h, z0 in neigh:
+        for x_front, y_face, side, t, h, z0 in _fields(neigh):
             b = self.neighbours[side][used[side]]
             used[side] += 1
             pos = (x_front + depth / 2, y_face + side * NEIGH_BOX_THICKNESS_M / 2, z0 + h - NEIGH_BOX_HEIGHT_M / 2)
