@@ -25,6 +25,7 @@ from bookrl.robot import RobotSpec, tool_rotation
 from bookrl.scenario import sample_scenarios, take, validate
 from bookrl.shelf import neighbour_rows, shelf_layout
 from bookrl.sim.pool import ScenePool
+from bookrl.sim.setup import SceneSetups
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
@@ -169,10 +170,11 @@ class InsertionTask:
         p_tb, r_tb = self._book_in_tcp(grasp, size[:, 0])
         book_pos = tcp_pos + np.einsum("nij,nj->ni", tcp_rot, p_tb)
         book_rot = tcp_rot @ r_tb
-        neigh = np.stack([neighbour_rows(take(rows, i), layouts[i], sh) for i in range(k)])
-        walls = np.array([lay.wall_faces_y_m for lay in layouts])
-        state = self.pool.reset(mask, q, book_pos, rot_to_quat(book_rot), neigh, walls, size,
-                                rows["book_mass"], rows["book_friction"])
+        setups = SceneSetups(q0=q, book_pos_m=book_pos, book_quat=rot_to_quat(book_rot), book_size_m=size,
+                             book_mass_kg=rows["book_mass"], book_friction=rows["book_friction"],
+                             neighbours=np.stack([neighbour_rows(take(rows, i), layouts[i], sh) for i in range(k)]),
+                             wall_faces_y_m=np.array([lay.wall_faces_y_m for lay in layouts]))
+        state = self.pool.reset(mask, setups)
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
         self.est_origin[idx] = est_origin

@@ -18,9 +18,8 @@ import numpy as np
 
 from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
-from bookrl.scenario import NUM_NEIGHBOURS
-from bookrl.shelf import NEIGHBOUR_DTYPE
 from bookrl.sim.scene import BookScene, StateLayout
+from bookrl.sim.setup import SceneSetups, read_setup, setup_fields, write_setups
 
 # Shared arrays: name -> (per-row shape, dtype)
 def _fields(dof):
@@ -30,14 +29,7 @@ def _fields(dof):
         "grip_cmd": ((), np.int64),
         "state": ((StateLayout(dof).size,), np.float64),
         "reset_mask": ((), np.bool_),
-        "q0": ((dof,), np.float64),
-        "book_pos": ((3,), np.float64),
-        "book_quat": ((4,), np.float64),
-        "neigh": ((NUM_NEIGHBOURS,), NEIGHBOUR_DTYPE),
-        "walls_y": ((2,), np.float64),
-        "book_size": ((3,), np.float64),
-        "book_mass": ((), np.float64),
-        "book_friction": ((), np.float64),
+        **setup_fields(dof),   # what the masked scenes are reset to (bookrl.sim.setup.SceneSetup)
         "finger_q": ((), np.float64),
     }
 
@@ -73,9 +65,7 @@ class _SceneGroup:
             i = self.lo + k
             if not a["reset_mask"][i]:
                 continue
-            a["finger_q"][i] = scene.reset(a["q0"][i], a["book_pos"][i], a["book_quat"][i], a["neigh"][i],
-                                           a["walls_y"][i], a["book_size"][i], a["book_mass"][i],
-                                           a["book_friction"][i])
+            a["finger_q"][i] = scene.reset(read_setup(a, i))
             scene.read(a["state"][i])
 
     def step(self, n_substeps):
@@ -275,18 +265,11 @@ class ScenePool:
         self.busy[cmd + "_max"] += max(busy)
         self.busy[cmd + "_mean"] += sum(busy) / len(busy)
 
-    def reset(self, mask, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction):
+    def reset(self, mask, setups: SceneSetups):
+        """Reset the masked scenes, setups holding one row per masked scene (in order); returns every state."""
         a = self.a
         a["reset_mask"][:] = mask
-        idx = np.flatnonzero(mask)
-        a["q0"][idx] = q0
-        a["book_pos"][idx] = book_pos
-        a["book_quat"][idx] = book_quat
-        a["neigh"][idx] = neigh
-        a["walls_y"][idx] = walls_y
-        a["book_size"][idx] = book_size
-        a["book_mass"][idx] = book_mass
-        a["book_friction"][idx] = book_friction
+        write_setups(a, np.flatnonzero(mask), setups)
         if self.local is not None:
             self.local.reset()
         else:

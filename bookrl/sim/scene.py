@@ -18,6 +18,7 @@ from bookrl.control.release import GRIP_HOLD, GRIP_OPEN
 from bookrl.errors import require
 from bookrl.robot import RobotSpec, collision_only_urdf
 from bookrl.sim.contacts import BookContactProbe
+from bookrl.sim.setup import SceneSetup
 
 # Largest neighbour box; smaller books are represented by moving it (see place_neighbours).
 NEIGH_BOX_THICKNESS_M = 0.040
@@ -262,7 +263,7 @@ class BookScene:
             lo, hi = (mid, hi) if touching else (lo, mid)
         return hi
 
-    def reset(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction) -> float:
+    def reset(self, setup: SceneSetup) -> float:
         """Place everything for a new episode, fingers just touching the book; returns that finger position.
 
         All geometry is computed by the caller (task code). The pristine snapshot is restored twice:
@@ -274,10 +275,10 @@ class BookScene:
             self.close()
             self._build()
         self.resets_since_build += 1
-        self._restore(book_size)   # robot and book only: the search touches nothing else
-        self._reset_robot(q0, 0.5 * self.robot.finger_max_m)
-        touch = self.grasp_finger_q(book_pos, book_quat)
-        self._place(q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q=touch)
+        self._restore(setup.book_size_m)   # robot and book only: the search touches nothing else
+        self._reset_robot(setup.q0, 0.5 * self.robot.finger_max_m)
+        touch = self.grasp_finger_q(setup.book_pos_m, setup.book_quat)
+        self._place(setup, finger_q=touch)
         return touch
 
     def _restore(self, book_size):
@@ -292,21 +293,21 @@ class BookScene:
             # after an episode instead, it kept that episode's state and outcomes depended on history.
             self._make_book(book_size)
 
-    def _place(self, q0, book_pos, book_quat, neigh, walls_y, book_size, book_mass, book_friction, finger_q):
+    def _place(self, setup: SceneSetup, finger_q):
         c = self.c
-        self._restore(book_size)
-        c.changeDynamics(self.book, -1, mass=float(book_mass), lateralFriction=float(book_friction))
-        self._place_neighbours(neigh)
+        self._restore(setup.book_size_m)
+        c.changeDynamics(self.book, -1, mass=float(setup.book_mass_kg), lateralFriction=float(setup.book_friction))
+        self._place_neighbours(setup.neighbours)
         sh = self.cfg["shelf"]
         x = sh["mouth_x_m"] + sh["slot_depth_m"] / 2
         # walls_y are the walls' inner faces (bookrl.shelf.shelf_layout): centre the 20 mm wall boxes outside
         # them (centred on the face, a wall would start 8 mm inside a movable end book and shove it).
-        walls_y = (float(walls_y[0]) - 0.01, float(walls_y[1]) + 0.01)
+        walls_y = (float(setup.wall_faces_y_m[0]) - 0.01, float(setup.wall_faces_y_m[1]) + 0.01)
         for w, y in zip(self.walls, walls_y):
             c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + 0.18), (0, 0, 0, 1))
-        self._reset_robot(q0, finger_q)
+        self._reset_robot(setup.q0, finger_q)
         self._q_dof = None
-        c.resetBasePositionAndOrientation(self.book, list(book_pos), list(book_quat))
+        c.resetBasePositionAndOrientation(self.book, list(setup.book_pos_m), list(setup.book_quat))
         c.resetBaseVelocity(self.book, [0, 0, 0], [0, 0, 0])
         self._hold()
         self.neigh_start = [c.getBasePositionAndOrientation(b)[0] for b in self.neighbours_dyn]
