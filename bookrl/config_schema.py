@@ -86,6 +86,13 @@ class ShelfConfig:
     neighbour_mass_kg: float = MISSING
     wall_gap_m: float = MISSING
     spine_radius_m: float = MISSING
+    board_width_m: float = MISSING
+    base_board_thickness_m: float = MISSING
+    base_board_overhang_m: float = MISSING
+    back_board_thickness_m: float = MISSING
+    back_board_height_m: float = MISSING
+    wall_thickness_m: float = MISSING
+    wall_height_m: float = MISSING
 
 
 @dataclass
@@ -95,6 +102,8 @@ class GraspConfig:
     finger_spinning_friction: float = MISSING
     hover_m: float = MISSING
     finger_coupling_max_force_n: float = MISSING
+    finger_coupling_erp: float = MISSING
+    finger_position_gain: float = MISSING
     pad_stiffness: Optional[float] = None
     pad_damping: Optional[float] = None
 
@@ -597,10 +606,11 @@ def _check_env(c: _Checker) -> None:
     for k in ("depth_m", "height_m", "thickness_m", "density_kg_m3", "lateral_friction"):
         c.pair(f"{e}book.ranges.{k}")
     s = e + "shelf."
-    for k in ("slot_depth_m", "neighbour_mass_kg"):
+    for k in ("slot_depth_m", "neighbour_mass_kg", "board_width_m", "base_board_thickness_m", "back_board_thickness_m",
+              "back_board_height_m", "wall_thickness_m", "wall_height_m"):
         c.positive(s + k)
     c.count(s + "num_locations", 1)
-    for k in ("lateral_friction", "wall_gap_m", "spine_radius_m"):
+    for k in ("lateral_friction", "wall_gap_m", "spine_radius_m", "base_board_overhang_m"):
         c.nonneg(s + k)
     for k in ("mouth_x_m", "board_top_z_m"):
         c.number(s + k)
@@ -609,6 +619,8 @@ def _check_env(c: _Checker) -> None:
     for k in ("rear_face_behind_tcp_m", "finger_lateral_friction", "finger_spinning_friction", "hover_m"):
         c.nonneg(f"{e}grasp.{k}")
     c.positive(e + "grasp.finger_coupling_max_force_n")
+    c.fraction(e + "grasp.finger_coupling_erp")
+    c.positive(e + "grasp.finger_position_gain")
     c.nonneg(e + "start.standoff_m")
     for k in PerturbationConfig.__dataclass_fields__:
         c.nonneg(f"{e}perturbation.{k}")

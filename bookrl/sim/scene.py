@@ -24,6 +24,8 @@ from bookrl.sim.setup import SceneSetup
 NEIGH_BOX_THICKNESS_M = 0.040
 NEIGH_BOX_HEIGHT_M = 0.300
 FAR_AWAY = (5.0, 5.0, -5.0)
+DYNAMIC_REAR_GAP_M = 0.001   # dynamic neighbours: rear face this far off the back board (no initial contact)
+GRASP_BISECTION_STEPS = 18   # touching finger position: per-finger stroke / 2^18, about 0.16 um
 # Dynamic neighbours are new bodies every episode, and PyBullet never frees a collision shape once a
 # body used it (~0.1 MB per reset, measured): the client is rebuilt from scratch after this many resets.
 DYNAMIC_REBUILD_EVERY_RESETS = 200
@@ -128,7 +130,8 @@ class BookScene:
         gear = c.createConstraint(self.body, self.finger_idx[0], self.body, self.finger_idx[1],
                                   jointType=p.JOINT_GEAR, jointAxis=[1, 0, 0],
                                   parentFramePosition=[0, 0, 0], childFramePosition=[0, 0, 0])
-        c.changeConstraint(gear, gearRatio=-1, erp=0.2, maxForce=float(self.cfg["grasp"]["finger_coupling_max_force_n"]))
+        c.changeConstraint(gear, gearRatio=-1, erp=float(grasp["finger_coupling_erp"]),
+                           maxForce=float(grasp["finger_coupling_max_force_n"]))
         self.all_joint_idx = self.arm_idx + self.finger_idx
         self.grip_mode = -1
         self._arm_forces = list(r.joint_max_force)
@@ -197,9 +200,13 @@ class BookScene:
         sh = self.cfg["shelf"]
         mouth, top, depth = sh["mouth_x_m"], sh["board_top_z_m"], sh["slot_depth_m"]
         wood = (0.55, 0.38, 0.22, 1.0)
-        self.base_board = self._box((depth / 2 + 0.02, 0.40, 0.06), (mouth + depth / 2, 0, top - 0.06), rgba=wood)
-        self.back_board = self._box((0.01, 0.40, 0.20), (mouth + depth + 0.01, 0, top + 0.20), rgba=wood)
-        self.walls = [self._box((depth / 2, 0.01, 0.18), FAR_AWAY, rgba=wood) for _ in range(2)]
+        half_w, base_t, back_t = sh["board_width_m"] / 2, sh["base_board_thickness_m"] / 2, sh["back_board_thickness_m"] / 2
+        back_h = sh["back_board_height_m"] / 2
+        self.base_board = self._box((depth / 2 + sh["base_board_overhang_m"], half_w, base_t), (mouth + depth / 2, 0, top - base_t),
+                                    rgba=wood)
+        self.back_board = self._box((back_t, half_w, back_h), (mouth + depth + back_t, 0, top + back_h), rgba=wood)
+        self.walls = [self._box((depth / 2, sh["wall_thickness_m"] / 2, sh["wall_height_m"] / 2), FAR_AWAY, rgba=wood)
+                      for _ in range(2)]
         if not self.dynamic_neighbours:
             half = (depth / 2, NEIGH_BOX_THICKNESS_M / 2, NEIGH_BOX_HEIGHT_M / 2)
             colours = [(0.2 + 0.06 * (j % 5), 0.3, 0.5 - 0.04 * (j % 4), 1.0) for j in range(11)]
@@ -254,7 +261,7 @@ class BookScene:
         c = self.c
         c.resetBasePositionAndOrientation(self.book, book_pos, book_quat)
         lo, hi = 0.0, self.robot.finger_max_m
-        for _ in range(18):
+        for _ in range(GRASP_BISECTION_STEPS):
             mid = 0.5 * (lo + hi)
             for j in self.finger_idx:
                 c.resetJointState(self.body, j, mid, 0.0)
@@ -302,9 +309,10 @@ class BookScene:
         x = sh["mouth_x_m"] + sh["slot_depth_m"] / 2
         # walls_y are the walls' inner faces (bookrl.shelf.shelf_layout): centre the 20 mm wall boxes outside
         # them (centred on the face, a wall would start 8 mm inside a movable end book and shove it).
-        walls_y = (float(setup.wall_faces_y_m[0]) - 0.01, float(setup.wall_faces_y_m[1]) + 0.01)
+        half_t = sh["wall_thickness_m"] / 2
+        walls_y = (float(setup.wall_faces_y_m[0]) - half_t, float(setup.wall_faces_y_m[1]) + half_t)
         for w, y in zip(self.walls, walls_y):
-            c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + 0.18), (0, 0, 0, 1))
+            c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + sh["wall_height_m"] / 2), (0, 0, 0, 1))
         self._reset_robot(setup.q0, finger_q)
         self._q_dof = None
         c.resetBasePositionAndOrientation(self.book, list(setup.book_pos_m), list(setup.book_quat))
@@ -322,7 +330,7 @@ class BookScene:
             back = sh["mouth_x_m"] + sh["slot_depth_m"]
             for x_front, y_face, side, t, h, z0 in _fields(neigh):
                 # Front face at x_front (recessed up to 15 mm), rear face 1 mm off the back board: no initial contact.
-                half = ((back - x_front) / 2 - 0.0005, t / 2, h / 2)
+                half = ((back - x_front) / 2 - DYNAMIC_REAR_GAP_M / 2, t / 2, h / 2)
                 pos = (x_front + half[0], y_face + side * t / 2, z0 + h / 2)
                 self.neighbours_dyn.append(self._neighbour(half, side, pos, mass=self.cfg["shelf"]["neighbour_mass_kg"],
                                                            visual=self.cfg.get("visuals", False)))
@@ -358,9 +366,10 @@ class BookScene:
             return
         r = self.robot
         target = r.finger_max_m if mode == GRIP_OPEN else 0.0
+        gain = float(self.cfg["grasp"]["finger_position_gain"])
         self.c.setJointMotorControlArray(self.body, self.finger_idx, p.POSITION_CONTROL,
                                          targetPositions=[target, target],
-                                         forces=[r.finger_force_n] * 2, positionGains=[0.05, 0.05])
+                                         forces=[r.finger_force_n] * 2, positionGains=[gain, gain])
         self.grip_mode = mode
 
     def step(self, q_target, grip_mode: int, n_substeps: int, tau_max=None):

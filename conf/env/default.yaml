@@ -51,6 +51,14 @@ shelf:
   neighbour_mass_kg: 0.6             # dynamic neighbours only
   wall_gap_m: 0.002                  # row end to side wall
   spine_radius_m: 0.004              # rounded spine edge of the neighbours at the slot side (hardcover spines)
+  # Boards and side walls (bookrl/sim/shelf_bodies.py); their depth along x is the slot depth.
+  board_width_m: 0.80                # base and back boards, along the row (y), centred on the robot
+  base_board_thickness_m: 0.12       # below the base-board top
+  base_board_overhang_m: 0.02        # base board beyond the slot at the mouth and at the back (under the back board)
+  back_board_thickness_m: 0.02       # along x, behind the slot
+  back_board_height_m: 0.40          # above the base-board top
+  wall_thickness_m: 0.02             # side walls, outside their inner faces at the row ends (wall_gap_m)
+  wall_height_m: 0.36                # above the base-board top
 
 grasp:
   rear_face_behind_tcp_m: 0.020  # book rear face 20 mm behind the TCP: fingertips (TCP + 11 mm) stay outside a 37 mm slot
@@ -60,6 +68,8 @@ grasp:
   finger_spinning_friction: 0.01
   hover_m: 0.002                 # book bottom held this far above the base board while grasped
   finger_coupling_max_force_n: 1000.0  # gear coupling of the two fingers (a non-back-drivable drive)
+  finger_coupling_erp: 0.2       # error reduction of that gear constraint per step
+  finger_position_gain: 0.05     # PyBullet POSITION_CONTROL gain of the fingers opening and closing (release script)
   pad_stiffness: null            # finger-pad contact spring, N/m (null = the URDF's: Panda 30000 N/m, 1000 N s/m)
   pad_damping: null              # N s/m
 
