@@ -51,15 +51,15 @@ def main():
     rows, _ = banks.load(args.bank, cfg.env, task.robot.dof)
     task.reset(None, take(rows, [args.row]))
     scene = task.pool.local.scenes[0]
-    c = scene.c
+    c, hand = scene.c, scene.robot_body
     log = []
     step = c.stepSimulation
 
     def traced_step():
         step()
-        pts = [pt for pt in c.getContactPoints(bodyA=scene.book) if pt[2] != scene.body and abs(pt[7][1]) > 0.7]
+        pts = [pt for pt in c.getContactPoints(bodyA=scene.book) if pt[2] != hand.body and abs(pt[7][1]) > 0.7]
         v, w = c.getBaseVelocity(scene.book)
-        hand_w = c.getLinkState(scene.body, scene.tcp_idx, computeLinkVelocity=1)[7]
+        hand_w = c.getLinkState(hand.body, hand.tcp_idx, computeLinkVelocity=1)[7]
         if pts:
             deepest = max(pts, key=lambda pt: -pt[8])
             depth, normal = -deepest[8] * 1000, np.array(deepest[7])

@@ -25,8 +25,8 @@ def _one_neighbour(scene, cfg):
     for j in range(11):
         neigh[j] = (5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0)   # unused: far away
     neigh[0] = (sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m)
-    scene._restore(scene.book_size)
-    scene._place_neighbours(neigh)
+    scene.restore(scene.book_size)
+    scene.shelf.place_neighbours(neigh)
 
 
 @pytest.mark.parametrize("lateral_mm,vertical_mm", [(0.5, 0.0), (0.0, 0.3), (1.2, 0.4)])
@@ -61,11 +61,11 @@ def test_probe_ignores_the_robot_and_keeps_the_episode_maximum():
         assert scene.probe.lateral_m * 1000 == pytest.approx(0.8, abs=1e-4)
         # the book pushed into the robot's hand, away from the shelf: robot contacts are not shelf contacts
         scene.probe.reset()
-        scene._reset_robot(scene.robot.ready_q, 0.0)
-        tcp = scene.c.getLinkState(scene.body, scene.tcp_idx)[4]
+        scene.robot_body.reset_joints(scene.robot.ready_q, 0.0)
+        tcp = scene.c.getLinkState(scene.robot_body.body, scene.robot_body.tcp_idx)[4]
         scene.c.resetBasePositionAndOrientation(scene.book, tcp, [0, 0, 0, 1])
         scene.c.performCollisionDetection()
-        assert any(pt[2] == scene.body for pt in scene.c.getContactPoints(bodyA=scene.book))
+        assert any(pt[2] == scene.robot_body.body for pt in scene.c.getContactPoints(bodyA=scene.book))
         scene.probe.sample()
         assert scene.probe.lateral_m == 0.0 and scene.probe.vertical_m == 0.0 and scene.probe.force_n == 0.0
     finally:

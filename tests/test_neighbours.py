@@ -22,7 +22,7 @@ def pushing_rows(cfg):
 
 
 def neighbour_bodies(task):
-    return [scene.neighbours_dyn for scene in task.pool.local.scenes]
+    return [scene.shelf.dynamic for scene in task.pool.local.scenes]
 
 
 def test_dynamic_neighbours_are_bodies_that_stand_still_and_get_pushed():
@@ -58,7 +58,7 @@ def test_static_neighbours_never_move():
         rows = pushing_rows(cfg)
         task.reset(None, rows)
         scene = task.pool.local.scenes[0]
-        pool = [b for side in scene.neighbours.values() for b in side]
+        pool = [b for side in scene.shelf.static.values() for b in side]
         assert all(scene.c.getDynamicsInfo(b, -1)[0] == 0.0 for b in pool)   # mass 0 = fixed
         before = [scene.c.getBasePositionAndOrientation(b) for b in pool]
         modes, steps, err = run_to_end(task, rows)

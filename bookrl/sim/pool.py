@@ -18,8 +18,9 @@ import numpy as np
 
 from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
-from bookrl.sim.scene import BookScene, StateLayout
+from bookrl.sim.scene import BookScene
 from bookrl.sim.setup import SceneSetups, read_setup, setup_fields, write_setups
+from bookrl.sim.state import StateLayout
 
 # Shared arrays: name -> (per-row shape, dtype)
 def _fields(dof):

@@ -10,7 +10,7 @@ num_keyframes: 5       # key frames per row, at common times from the start to t
 overlay: true          # text: controller, time, phase, insertion depth; outcome on the last frame
 ghost: true            # outline of the seated target book (visual only: no collision, no effect on physics)
 hold_s: 1.0            # the last frame (with the outcome) is held this long
-camera:                # shelf-side camera (bookrl/sim/scene.py render)
+camera:                # shelf-side camera (bookrl/sim/camera.py render)
   distance: 0.75
   yaw: -60.0
   pitch: -25.0
