@@ -22,8 +22,10 @@ from bookrl.errors import require
 from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec
-from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios, shelf_layout, take, validate
+from bookrl.scenario import sample_scenarios, take, validate
+from bookrl.shelf import neighbour_rows, shelf_layout
 from bookrl.sim.pool import ScenePool
+from bookrl.sim.setup import SceneSetups
 from bookrl.task.observation import observation
 from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
@@ -117,22 +119,23 @@ class InsertionTask:
         k = len(idx)
         env = self.cfg
         sh = env.shelf
-        layouts = [shelf_layout(take(rows, i), env) for i in range(k)]
-        slot_y = np.array([lay["slot_y"] for lay in layouts])
+        layouts = [shelf_layout(take(rows, i), sh) for i in range(k)]
+        slot_y = np.array([lay.slot_y_m for lay in layouts])
         origin = np.stack([np.full(k, sh.mouth_x_m), slot_y, np.full(k, sh.board_top_z_m)], 1)
         est_origin = origin + np.stack([np.zeros(k), rows["e_lateral"], np.zeros(k)], 1)
         est_rot = Rotation.from_euler("z", rows["e_yaw"][:, None]).as_matrix()
         size = rows["book_size"]
         start = self.start_pose.plan(rows, est_origin, est_rot)
-        neigh = np.stack([self._neighbour_rows(take(rows, i), layouts[i]) for i in range(k)])
-        walls = np.array([lay["wall_y"] for lay in layouts])
-        state = self.pool.reset(mask, start.q, start.book_pos, rot_to_quat(start.book_rot), neigh, walls, size,
-                                rows["book_mass"], rows["book_friction"])
+        setups = SceneSetups(q0=start.q, book_pos_m=start.book_pos, book_quat=rot_to_quat(start.book_rot),
+                             book_size_m=size, book_mass_kg=rows["book_mass"], book_friction=rows["book_friction"],
+                             neighbours=np.stack([neighbour_rows(take(rows, i), layouts[i], sh) for i in range(k)]),
+                             wall_faces_y_m=np.array([lay.wall_faces_y_m for lay in layouts]))
+        state = self.pool.reset(mask, setups)
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
         self.est_origin[idx] = est_origin
         self.est_rot[idx] = est_rot
-        self.slot_width[idx] = np.array([lay["slot_width"] for lay in layouts])
+        self.slot_width[idx] = np.array([lay.slot_width_m for lay in layouts])
         self.slot_depth[idx] = float(sh.slot_depth_m)
         self.seat_depth[idx] = seated_lead_depth(size[:, 0], float(env.seat_depth_m), float(env.book.depth_m))
         self.book_size[idx] = size
@@ -151,18 +154,6 @@ class InsertionTask:
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
-
-    def _neighbour_rows(self, row, layout):
-        """Per neighbour: [x_front, y of the slot-side face, side (-1 left of the slot, +1 right), thickness, height, z_bottom]."""
-        sh = self.cfg.shelf
-        k = int(row["slot_index"])
-        out = np.zeros((NUM_NEIGHBOURS, 6))
-        for j in range(NUM_NEIGHBOURS):
-            t = row["neigh_thickness"][j]
-            side = -1.0 if j <= k else 1.0
-            y_face = layout["neigh_y"][j] - side * t / 2
-            out[j] = [sh.mouth_x_m + row["neigh_recess"][j], y_face, side, t, row["neigh_height"][j], sh.board_top_z_m]
-        return out
 
     # ------------------------------------------------------------------ state
     def _kinematics(self):

@@ -8,6 +8,7 @@ from bookrl.cli import make_task
 from bookrl.configview import ConfigView
 from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
+from bookrl.shelf import NEIGHBOUR_DTYPE
 from bookrl.sim.scene import BookScene
 from tests.conftest import make_cfg, run_to_end
 
@@ -20,12 +21,12 @@ def _scene(*overrides):
 def _one_neighbour(scene, cfg):
     """A single static neighbour at the mouth whose slot-side face is the plane y = 0 (book side y < 0)."""
     sh = cfg.env.shelf
-    neigh = np.zeros((11, 6))
+    neigh = np.zeros(11, NEIGHBOUR_DTYPE)
     for j in range(11):
-        neigh[j] = [5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0]   # unused: far away
-    neigh[0] = [sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m]
-    scene._restore(scene.book_size)
-    scene._place_neighbours(neigh)
+        neigh[j] = (5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0)   # unused: far away
+    neigh[0] = (sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m)
+    scene.restore(scene.book_size)
+    scene.shelf.place_neighbours(neigh)
 
 
 @pytest.mark.parametrize("lateral_mm,vertical_mm", [(0.5, 0.0), (0.0, 0.3), (1.2, 0.4)])
@@ -60,11 +61,11 @@ def test_probe_ignores_the_robot_and_keeps_the_episode_maximum():
         assert scene.probe.lateral_m * 1000 == pytest.approx(0.8, abs=1e-4)
         # the book pushed into the robot's hand, away from the shelf: robot contacts are not shelf contacts
         scene.probe.reset()
-        scene._reset_robot(scene.robot.ready_q, 0.0)
-        tcp = scene.c.getLinkState(scene.body, scene.tcp_idx)[4]
+        scene.robot_body.reset_joints(scene.robot.ready_q, 0.0)
+        tcp = scene.c.getLinkState(scene.robot_body.body, scene.robot_body.tcp_idx)[4]
         scene.c.resetBasePositionAndOrientation(scene.book, tcp, [0, 0, 0, 1])
         scene.c.performCollisionDetection()
-        assert any(pt[2] == scene.body for pt in scene.c.getContactPoints(bodyA=scene.book))
+        assert any(pt[2] == scene.robot_body.body for pt in scene.c.getContactPoints(bodyA=scene.book))
         scene.probe.sample()
         assert scene.probe.lateral_m == 0.0 and scene.probe.vertical_m == 0.0 and scene.probe.force_n == 0.0
     finally:
