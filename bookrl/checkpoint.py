@@ -11,7 +11,9 @@ from pathlib import Path
 
 import torch
 
+from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, require
+from bookrl.task.observation import OBS_DIM
 
 FORMAT = "bookrl-ppo-1"
 
@@ -48,7 +50,8 @@ def load(path) -> dict:
 META_KEYS = ("mode", "obs_dim", "act_dim", "hidden", "obs_clip")
 
 
-def check_compatible(data: dict, path, mode: str, obs_dim: int = 12, act_dim: int = 6, hidden=None) -> None:
+def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM,
+                     hidden=None) -> None:
     """The checkpoint fits this controller and env (and, to resume training, train.hidden)."""
     saved = data.get("meta")
     require(isinstance(saved, dict) and all(k in saved for k in META_KEYS),

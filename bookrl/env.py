@@ -12,12 +12,12 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from bookrl.control.fusion import ACTION_DIM
 from bookrl.insertion import InsertionTask
 from bookrl.task.observation import OBS_DIM
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
 
-ACTION_DIM = 6
 INFO_FLOAT = ("phase", "lead_depth")
 
 

@@ -29,7 +29,9 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from bookrl.cli import run_main, hydra_output_dir
+from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.task.observation import OBS_DIM
 
 META_FORMAT = "bookrl-policy-1"
 OBS_NAMES = ("phase", "insertion_depth", "remaining_depth", "lateral_error", "vertical_error", "yaw_error",
@@ -88,9 +90,10 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
     meta = data["meta"]
     require(meta.get("mode") in ("residual", "ppo_only"),
             f"checkpoint '{path}' has controller mode '{meta.get('mode')}'; export needs residual or ppo_only")
-    require(meta.get("obs_dim") == 12 and meta.get("act_dim") == 6,
-            f"checkpoint '{path}' has observation/action size {meta.get('obs_dim')}/{meta.get('act_dim')}; export needs 12/6")
-    spec = Bounded(low=-1.0, high=1.0, shape=(1, 6), dtype=torch.float32)
+    require(meta.get("obs_dim") == OBS_DIM and meta.get("act_dim") == ACTION_DIM,
+            f"checkpoint '{path}' has observation/action size {meta.get('obs_dim')}/{meta.get('act_dim')}; "
+            f"export needs {OBS_DIM}/{ACTION_DIM}")
+    spec = Bounded(low=-1.0, high=1.0, shape=(1, ACTION_DIM), dtype=torch.float32)
     try:
         actor, norm = _restore(data, spec)
     except (RuntimeError, KeyError, TypeError, ValueError) as err:
@@ -100,7 +103,7 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
     require(bool(vecnorm.initialized) and vecnorm._loc is not None,
             f"checkpoint '{path}' has no observation statistics (normaliser never initialised)")
     loc, scale = norm_loc_scale(vecnorm)
-    require(loc.shape == (12,) and bool(torch.isfinite(loc).all() and torch.isfinite(scale).all()),
+    require(loc.shape == (OBS_DIM,) and bool(torch.isfinite(loc).all() and torch.isfinite(scale).all()),
             f"checkpoint '{path}' has invalid observation statistics (shape {tuple(loc.shape)} or non-finite)")
     mlp = actor.module[0].module[0]   # ProbabilisticActor -> TensorDictModule -> Sequential(mean MLP, scale)
     layers = [copy.deepcopy(m) for m in mlp]
@@ -195,7 +198,7 @@ def export(cfg, out_dir: Path) -> dict:
     policy = frozen_policy(data, path)
     # Check the scripted module against the library path before writing anything.
     gen = torch.Generator().manual_seed(0)
-    probe = torch.rand(256, 12, generator=gen) * 2 - 1
+    probe = torch.rand(256, OBS_DIM, generator=gen) * 2 - 1
     with warnings.catch_warnings():   # torch 2.x marks TorchScript deprecated; it is still the portable format
         warnings.filterwarnings("ignore", category=DeprecationWarning)
         scripted = torch.jit.script(policy)

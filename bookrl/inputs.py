@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError
 
-ACTION_DIM = 6
 ACTION_NAMES = "x, y, z, yaw, pitch, release"
 
 

@@ -9,7 +9,11 @@ from torch import nn
 from torchrl.envs.transforms import ClipTransform, Compose, VecNormV2
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
+from bookrl.control.fusion import ACTION_DIM
+from bookrl.task.observation import OBS_DIM
+
 OBS_KEY = "observation"
+HIDDEN = (256, 256)   # SPEC hidden layers of both networks
 
 
 class RunningObsNorm(VecNormV2):
@@ -34,8 +38,8 @@ def obs_normaliser(clip: float = 10.0) -> Compose:
     )
 
 
-def make_actor(action_spec, hidden=(256, 256), init_std: float = 0.3, init_std_release: float = 0.1,
-               last_layer_gain: float = 0.0, obs_dim: int = 12, act_dim: int = 6) -> ProbabilisticActor:
+def make_actor(action_spec, hidden=HIDDEN, init_std: float = 0.3, init_std_release: float = 0.1,
+               last_layer_gain: float = 0.0, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM) -> ProbabilisticActor:
     """Gaussian policy squashed by tanh into [-1, 1]; state-independent learnable std per dimension.
 
     last_layer_gain scales the initial weights of the mean head; 0 makes an untrained residual
@@ -68,6 +72,6 @@ def deterministic(actor):
     return act
 
 
-def make_critic(hidden=(256, 256), obs_dim: int = 12) -> ValueOperator:
+def make_critic(hidden=HIDDEN, obs_dim: int = OBS_DIM) -> ValueOperator:
     net = MLP(in_features=obs_dim, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
     return ValueOperator(net, in_keys=[OBS_KEY])

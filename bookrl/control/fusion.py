@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 MODES = ("nominal", "residual", "ppo_only")
+ACTION_DIM = 6             # x, y, z, yaw, pitch (motion, per-step limit units), release request
 RELEASE_THRESHOLD = 0.5
 
 
