@@ -2,13 +2,15 @@
 
 A checkpoint holds the actor, critic, optimiser, observation-normalisation statistics, the resolved
 config, frame count, curriculum stage and RNG states. It is written to a temporary file and renamed,
-so a kill never leaves a half-written one.
+so a kill never leaves a half-written one. `training_payload` is the one definition of what a
+checkpoint holds; `load` / `check_compatible` / `restore_training` / `restore_policy` read it.
 """
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from bookrl.control.fusion import ACTION_DIM
@@ -16,6 +18,23 @@ from bookrl.errors import BookRLError, require
 from bookrl.task.observation import OBS_DIM
 
 FORMAT = "bookrl-ppo-1"
+META_KEYS = ("mode", "obs_dim", "act_dim", "hidden", "obs_clip")
+
+
+def policy_meta(mode: str, hidden, obs_clip: float, robot: str) -> dict:
+    """The checkpoint's 'meta': what evaluation and export need to rebuild and check the policy."""
+    return {"mode": mode, "obs_dim": OBS_DIM, "act_dim": ACTION_DIM, "hidden": list(hidden),
+            "obs_clip": float(obs_clip), "robot": robot}
+
+
+def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: dict, config: dict) -> dict:
+    """Everything a run resumes from: networks, optimiser, normaliser statistics, progress, RNG states."""
+    return {
+        "actor": actor.state_dict(), "critic": critic.state_dict(), "optim": optim.state_dict(),
+        "obs_norm": obs_norm.state_dict(), "frames": frames, "stage": task.stage,
+        "sample_counter": task.sample_counter, "meta": meta, "config": config,
+        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()},
+    }
 
 
 def save(path, payload: dict) -> Path:
@@ -38,16 +57,15 @@ def load(path) -> dict:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # truncated / not a torch file
         raise BookRLError(f"checkpoint '{path}' is corrupt or not a bookrl checkpoint ({type(err).__name__})") from None
-    require(isinstance(data, dict) and data.get("format") == FORMAT,
-            f"checkpoint '{path}' is not a bookrl checkpoint (format {data.get('format') if isinstance(data, dict) else '?'}; expected {FORMAT})")
+    found = data.get("format") if isinstance(data, dict) else "?"
+    require(isinstance(data, dict) and found == FORMAT,
+            f"checkpoint '{path}' is not a bookrl checkpoint (format {found}; expected {FORMAT})")
     meta = data.get("meta")
-    require(isinstance(meta, dict), f"checkpoint '{path}' has no 'meta' (controller, sizes); it was not written by bookrl.train")
+    require(isinstance(meta, dict),
+            f"checkpoint '{path}' has no 'meta' (controller, sizes); it was not written by bookrl.train")
     missing = [k for k in META_KEYS if k not in meta]
     require(not missing, f"checkpoint '{path}' meta lacks {', '.join(missing)}; it was not written by bookrl.train")
     return data
-
-
-META_KEYS = ("mode", "obs_dim", "act_dim", "hidden", "obs_clip")
 
 
 def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM,
@@ -56,15 +74,29 @@ def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_di
     saved = data.get("meta")
     require(isinstance(saved, dict) and all(k in saved for k in META_KEYS),
             f"checkpoint '{path}' has no complete 'meta'; it was not written by bookrl.train")
-    require(saved["mode"] == mode,
-            f"checkpoint '{path}' was trained as controller '{saved['mode']}', not '{mode}'; use +experiment={saved['mode']}")
+    require(saved["mode"] == mode, f"checkpoint '{path}' was trained as controller '{saved['mode']}', "
+                                   f"not '{mode}'; use +experiment={saved['mode']}")
     require(saved["obs_dim"] == obs_dim and saved["act_dim"] == act_dim,
-            f"checkpoint '{path}' has observation/action size {saved['obs_dim']}/{saved['act_dim']}; this env has {obs_dim}/{act_dim}")
+            f"checkpoint '{path}' has observation/action size {saved['obs_dim']}/{saved['act_dim']}; "
+            f"this env has {obs_dim}/{act_dim}")
     if hidden is not None:
         have = [int(h) for h in saved["hidden"]]
         require(have == [int(h) for h in hidden],
                 f"train.hidden={list(hidden)} does not match checkpoint '{path}' (hidden {have}); "
                 f"resume with train.hidden=[{','.join(map(str, have))}] or start a new run")
+
+
+def restore_training(data: dict, actor, critic, optim, obs_norm, task) -> int:
+    """Put a run back where `training_payload` left it (RNG streams included); returns its frame count.
+    The curriculum stage is not restored: it follows from the frame count."""
+    actor.load_state_dict(data["actor"])
+    critic.load_state_dict(data["critic"])
+    optim.load_state_dict(data["optim"])
+    obs_norm.load_state_dict(data["obs_norm"])
+    task.sample_counter = int(data["sample_counter"])
+    torch.set_rng_state(data["rng"]["torch"])
+    np.random.set_state(data["rng"]["numpy"])
+    return int(data["frames"])
 
 
 def restore_policy(data: dict, action_spec):

@@ -149,41 +149,26 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
         frames = 0
         switch_frame = int(float(t.curriculum.switch_frac) * total_frames)
         env.reset()   # initialises the normaliser's statistics shapes
-        if state is not None:
-            actor.load_state_dict(state["actor"])
-            critic.load_state_dict(state["critic"])
-            env.transform.load_state_dict(state["obs_norm"])
-            frames = int(state["frames"])
-            task.sample_counter = int(state["sample_counter"])
-            torch.set_rng_state(state["rng"]["torch"])
-            np.random.set_state(state["rng"]["numpy"])
-            print(f"resumed from {resume} at {frames} frames", flush=True)
-        task.set_curriculum(stage="broad" if frames >= switch_frame else "narrow")
-
         loss_module = ClipPPOLoss(actor, critic, clip_epsilon=float(t.clip_epsilon), entropy_bonus=True,
                                   entropy_coeff=float(t.entropy_coeff), critic_coeff=float(t.critic_coeff),
                                   loss_critic_type=str(t.loss_critic_type), normalize_advantage=bool(t.normalize_advantage))
         gae = GAE(gamma=float(t.gamma), lmbda=float(t.gae_lambda), value_network=critic, average_gae=False)
         params = list(loss_module.parameters())
         optim = torch.optim.Adam(params, lr=float(t.lr), eps=float(t.adam_eps))
-        if state is not None:
-            optim.load_state_dict(state["optim"])
+        if state is not None:   # the loss, GAE and Adam above draw no random numbers
+            frames = ckpt.restore_training(state, actor, critic, optim, env.transform, task)
+            print(f"resumed from {resume} at {frames} frames", flush=True)
+        task.set_curriculum(stage="broad" if frames >= switch_frame else "narrow")
         buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch), sampler=SamplerWithoutReplacement(),
                               batch_size=minibatch)
         remaining = total_frames - frames
         logger = make_logger(cfg, run_dir)
         stats = EpisodeStats(int(t.trailing_frames), int(cfg.env.shelf.num_locations))
-        meta = {"mode": mode, "obs_dim": 12, "act_dim": 6, "hidden": list(t.hidden), "obs_clip": float(t.obs_clip),
-                "robot": str(cfg.robot.name)}
+        meta = ckpt.policy_meta(mode, t.hidden, float(t.obs_clip), str(cfg.robot.name))
 
         def save(path):
-            return ckpt.save(path, {
-                "actor": actor.state_dict(), "critic": critic.state_dict(), "optim": optim.state_dict(),
-                "obs_norm": env.transform.state_dict(), "frames": frames, "stage": task.stage,
-                "sample_counter": task.sample_counter, "meta": meta,
-                "config": OmegaConf.to_container(cfg, resolve=True),
-                "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()},
-            })
+            return ckpt.save(path, ckpt.training_payload(actor, critic, optim, env.transform, task, frames, meta,
+                                                         OmegaConf.to_container(cfg, resolve=True)))
 
         if remaining <= 0:
             path = save(last_path)
