@@ -256,7 +256,9 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume) 
                        init_std_release=float(t.init_std_release), last_layer_gain=float(t.last_layer_gain))
     critic = make_critic(hidden=tuple(t.hidden))
     env.reset()   # initialises the normaliser's statistics shapes
-    loss_module, gae, optim, params = make_ppo(t, actor, critic)   # draws no random numbers
+    # make_ppo draws no random numbers and its loss holds the networks' own parameters, so restoring
+    # after it (the optimiser needs to exist) leaves the same state as restoring right after env.reset
+    loss_module, gae, optim, params = make_ppo(t, actor, critic)
     frames = 0
     if state is not None:
         frames = ckpt.restore_training(state, actor, critic, optim, env.transform, base.task)
