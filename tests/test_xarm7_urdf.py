@@ -1,5 +1,6 @@
 """Tests for our own xArm7 + parallel-gripper URDF (urdf/ufactory_xarm7/xarm7.urdf)
-and its robot config (conf/robot/xarm7.yaml)."""
+and its robot config (conf/robot/xarm7.yaml). FK against PyBullet and the IK, for both robots,
+are in test_kinematics.py."""
 import ctypes
 import math
 from pathlib import Path
@@ -8,8 +9,11 @@ import numpy as np
 import pybullet as p
 import pytest
 import pytorch_kinematics as pk
-import torch
 import yaml
+from omegaconf import OmegaConf
+
+from bookrl.kinematics import Kinematics
+from bookrl.robot import robot_from_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = yaml.safe_load((ROOT / "conf/robot/xarm7.yaml").read_text())
@@ -20,8 +24,6 @@ READY_POS = np.array([0.454, 0.0, 0.72])   # insertion pose at the shelf height 
 READY_ROT = np.array([[0.0, 0.0, 1.0],      # TCP axes in the world: approach +x, TCP x up (tcp_up_axis "+x")
                       [0.0, -1.0, 0.0],
                       [1.0, 0.0, 0.0]])
-LO = torch.tensor(CFG["joint_lower"], dtype=torch.float64)
-HI = torch.tensor(CFG["joint_upper"], dtype=torch.float64)
 
 _libc = ctypes.CDLL(None)
 
@@ -51,40 +53,6 @@ def _load(cid):
     links = {p.getJointInfo(body, i, physicsClientId=cid)[12].decode(): i
              for i in range(p.getNumJoints(body, physicsClientId=cid))}
     return body, names, links
-
-
-@pytest.fixture(scope="module")
-def chain():
-    with open(URDF) as f:
-        return pk.build_serial_chain_from_urdf(f.read(), CFG["tcp_link"]).to(dtype=torch.float64)
-
-
-def _rotvec(R):
-    c = ((torch.trace(R) - 1.0) / 2.0).clamp(-1.0, 1.0)
-    th = torch.acos(c)
-    v = torch.stack([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return v * (0.5 if th < 1e-9 else th / (2.0 * torch.sin(th)))
-
-
-def dls_ik(chain, q, pos, rot, iters=300, lam=0.05):
-    """Damped least squares on position + orientation, clamped to the config limits."""
-    q = torch.as_tensor(q, dtype=torch.float64).clone()
-    pos = torch.as_tensor(pos, dtype=torch.float64)
-    rot = torch.as_tensor(rot, dtype=torch.float64)
-    for _ in range(iters):
-        T = chain.forward_kinematics(q).get_matrix()[0]
-        e = torch.cat([pos - T[:3, 3], _rotvec(rot @ T[:3, :3].T)])
-        if e.norm() < 1e-8:
-            break
-        J = chain.jacobian(q)[0]
-        dq = J.T @ torch.linalg.solve(J @ J.T + lam ** 2 * torch.eye(6, dtype=torch.float64), e)
-        q = torch.clamp(q + dq, LO, HI)
-    return q
-
-
-def _tcp_pose(chain, q):
-    T = chain.forward_kinematics(torch.as_tensor(q, dtype=torch.float64)).get_matrix()[0].numpy()
-    return T[:3, 3], T[:3, :3]
 
 
 def _axis_errors_deg(R, R_ref):
@@ -144,41 +112,11 @@ def test_loads_clean_and_holds_ready(sim, capfd):
     assert np.linalg.norm(np.array(pos) - READY_POS) < 5e-3
 
 
-def test_fk_matches_pybullet(sim, chain):
-    assert chain.get_joint_parameter_names() == CFG["arm_joints"]
-    body, names, links = _load(sim)
-    arm = [names[j] for j in CFG["arm_joints"]]
-    tcp = links[CFG["tcp_link"]]
-    rng = np.random.default_rng(0)
-    lo, hi = np.array(CFG["joint_lower"]), np.array(CFG["joint_upper"])
-    for _ in range(20):
-        q = rng.uniform(lo, hi)
-        for j, v in zip(arm, q):
-            p.resetJointState(body, j, v, physicsClientId=sim)
-        st = p.getLinkState(body, tcp, computeForwardKinematics=True, physicsClientId=sim)
-        R_pb = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
-        pos, R = _tcp_pose(chain, q)
-        assert np.linalg.norm(pos - np.array(st[4])) < 1e-5
-        ang = math.acos(np.clip((np.trace(R_pb.T @ R) - 1.0) / 2.0, -1.0, 1.0))
-        assert ang < 1e-5
-
-
-def test_ready_q_pose(chain):
+def test_ready_q_puts_the_tcp_at_the_insertion_pose_within_the_limits():
     q = np.array(CFG["ready_q"])
     assert np.all(q >= np.array(CFG["joint_lower"])) and np.all(q <= np.array(CFG["joint_upper"]))
-    pos, R = _tcp_pose(chain, q)
+    pos, R = (v[0] for v in Kinematics(robot_from_cfg(OmegaConf.create(CFG))).fk(q[None]))
     assert np.linalg.norm(pos - READY_POS) < 5e-3
-    assert max(_axis_errors_deg(R, READY_ROT)) < 1.0
-
-
-@pytest.mark.parametrize("x", [0.45, 0.62])
-@pytest.mark.parametrize("y", [-0.2, 0.0, 0.2])
-def test_pre_insertion_reachable(chain, x, y):
-    target = np.array([x, y, 0.72])
-    q = dls_ik(chain, CFG["ready_q"], target, READY_ROT)
-    assert torch.all(q >= LO) and torch.all(q <= HI)
-    pos, R = _tcp_pose(chain, q)
-    assert np.linalg.norm(pos - target) < 1e-3
     assert max(_axis_errors_deg(R, READY_ROT)) < 1.0
 
 
