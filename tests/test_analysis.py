@@ -23,11 +23,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 # ------------------------------------------------------------------ stats
 
-def test_mcnemar_matches_paper_and_exact_formula():
+def test_mcnemar_p_is_the_exact_two_sided_binomial_tail_and_symmetric():
+    """The paper's discordant pairs (2 vs 13): p = 2 P(X <= 2), X ~ Bin(15, 1/2); the paper's
+    p = 0.0074 for its hardware study is checked through paired_table below."""
     exact = 2 * sum(math.comb(15, k) for k in range(3)) / 2**15  # = 242 / 32768
     assert exact == pytest.approx(0.0073853, abs=1e-7)
     assert mcnemar_exact(13, 2) == pytest.approx(exact, abs=1e-12)
-    assert abs(mcnemar_exact(13, 2) - 0.00738) < 1e-4
     assert mcnemar_exact(2, 13) == mcnemar_exact(13, 2)
     assert mcnemar_exact(0, 0) == 1.0
     assert mcnemar_exact(5, 5) == 1.0
@@ -89,6 +90,7 @@ def test_paired_table_reproduces_paper_hardware_study():
     a = np.array([1] * 6 + [0] * 9 + [1] * 2 + [0] * 13, dtype=bool)
     b = np.array([1] * 6 + [0] * 9 + [0] * 2 + [1] * 13, dtype=bool)
     t = paired_table(a, b)
+    assert (t["both_succeed"], t["both_fail"], t["a_only"], t["b_only"], t["n"]) == (6, 9, 2, 13, 30)
     assert t["rate_a"] == pytest.approx(8 / 30) and t["rate_b"] == pytest.approx(19 / 30)
     assert t["p_value"] == pytest.approx(0.0074, abs=1e-4)
 

@@ -1,4 +1,6 @@
-"""Bad input: one line naming the value and what is allowed, non-zero exit, no traceback."""
+"""Bad input: one line naming the value and what is allowed, non-zero exit, no traceback, from the
+real command in its own process (the unknown-bank case and many more run in-process in
+test_reliability.py)."""
 import subprocess
 import sys
 
@@ -7,7 +9,6 @@ import pytest
 CASES = [
     (["robot=ur5"], "unknown robot 'ur5'"),
     (["env.clearance_mm=-1"], "env.clearance_mm=-1 not allowed"),
-    (["eval.bank=nope"], "bank 'nope' not found"),
     (["env.num_envs=0"], "env.num_envs=0"),
     (["+experiment=residual", "checkpoint=outputs/does_not_exist.pt"], "does_not_exist.pt"),
 ]
