@@ -31,11 +31,11 @@ def test_tiny_run_trains_and_checkpoints(trained):
     assert (run / "checkpoints" / "frames_000000512.pt").exists()
     assert (run / "logs" / "scalars" / "ppo" / "loss_objective.csv").exists()
     assert (run / "training_dynamics.png").stat().st_size > 0   # drawn from the run's own logs
-    # the weights moved away from the zero-initialised residual head
-    w = data["actor"]["module.0.module.0.0.4.weight"] if "module.0.module.0.0.4.weight" in data["actor"] else None
-    moved = [v for k, v in data["actor"].items() if k.endswith("weight")]
-    assert w is None or torch.any(w != 0)
-    assert all(torch.isfinite(v).all() for v in moved)
+    # the residual head's weights (zero at initialisation, train.last_layer_gain=0) moved, and every parameter is finite
+    head = "module.0.module.0.4.weight"   # the mean MLP's last Linear (12-256-256-6)
+    assert head in data["actor"], sorted(data["actor"])
+    assert data["actor"][head].shape == (6, 256) and torch.any(data["actor"][head] != 0)
+    assert all(torch.isfinite(v).all() for v in data["actor"].values())
 
 
 def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
