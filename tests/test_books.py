@@ -61,6 +61,7 @@ def test_each_scene_builds_grasps_and_seats_its_own_book():
     task = make_task(cfg)
     try:
         task.reset(None, rows)
+        assert len(task.pool.local.scenes) == 2
         for scene, size, mass in zip(task.pool.local.scenes, rows["book_size"], rows["book_mass"]):
             dims = np.array(scene.c.getCollisionShapeData(scene.book, -1)[0][3])
             np.testing.assert_allclose(dims, size, rtol=0, atol=1e-9)

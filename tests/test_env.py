@@ -57,6 +57,8 @@ def test_outcome_independent_of_scene_worker_and_history():
         ref_modes, ref_steps, ref_err = run_to_end(a, target, max_steps=250)
     finally:
         a.close()
+    # the reference episode ended (else both runs would report "no outcome" and compare equal)
+    assert ref_modes[0] >= 0 and 0 < ref_steps[0] <= 250 and ref_err, (ref_modes, ref_steps)
     b = make_task(cfg, mode="nominal")
     try:
         run_to_end(b, take(rows, [1, 2, 3, 4]), max_steps=60)            # some history first

@@ -31,6 +31,7 @@ def test_dynamic_neighbours_are_bodies_that_stand_still_and_get_pushed():
         rows = pushing_rows(cfg)
         task.reset(None, rows)
         mass = float(cfg.env.shelf.neighbour_mass_kg)
+        assert len(task.pool.local.scenes) == 2
         for scene, bodies in zip(task.pool.local.scenes, neighbour_bodies(task)):
             assert len(bodies) == NUM_NEIGHBOURS
             assert all(scene.c.getDynamicsInfo(b, -1)[0] == pytest.approx(mass) for b in bodies)

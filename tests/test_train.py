@@ -95,6 +95,7 @@ def test_untrained_residual_evaluates_exactly_like_nominal():
         learned = run_episodes(tenv, deterministic(make_actor(tenv.action_spec)), rows)
     finally:
         env.close()
+    assert len(nominal) == len(learned) == 3
     for a, b in zip(nominal, learned):
         assert (a["success"], a["failure_mode"], a["steps"]) == (b["success"], b["failure_mode"], b["steps"])
         assert np.isclose(a["lead_depth_mm"], b["lead_depth_mm"], atol=1e-9)
