@@ -34,7 +34,7 @@ def test_mcnemar_p_is_the_exact_two_sided_binomial_tail_and_symmetric():
     assert mcnemar_exact(5, 5) == 1.0
 
 
-def test_wilson_interval_hand_computed():
+def test_wilson_interval_equals_the_score_formula():
     # Wilson score interval for 8/30 at 95 %, written out by hand.
     k, n, z = 8, 30, 1.959963984540054
     p = k / n
@@ -48,7 +48,7 @@ def test_wilson_interval_hand_computed():
 
 
 @pytest.mark.parametrize("n", [1, 30, 2000])
-def test_wilson_interval_bounds_at_extremes(n):
+def test_wilson_interval_at_none_or_all_successes_reaches_0_or_1_and_stays_in_0_1(n):
     lo0, hi0 = wilson_interval(0, n)
     lo1, hi1 = wilson_interval(n, n)
     assert lo0 == 0.0 and 0.0 < hi0 < 1.0
@@ -57,14 +57,14 @@ def test_wilson_interval_bounds_at_extremes(n):
         assert 0.0 <= v <= 1.0
 
 
-def test_wilson_interval_rejects_bad_input():
+def test_wilson_interval_rejects_zero_trials_and_more_successes_than_trials():
     with pytest.raises(ValueError):
         wilson_interval(0, 0)
     with pytest.raises(ValueError):
         wilson_interval(5, 4)
 
 
-def test_seed_aggregate_sample_sd():
+def test_seed_aggregate_gives_mean_and_sample_sd_over_seeds():
     agg = seed_aggregate([0.90, 0.95, 0.94])
     assert agg["mean"] == pytest.approx(0.93)
     # sample SD: sqrt(((-.03)^2 + .02^2 + .01^2) / 2)
@@ -75,7 +75,7 @@ def test_seed_aggregate_sample_sd():
         seed_aggregate([])
 
 
-def test_paired_table_counts():
+def test_paired_table_counts_each_outcome_pair_and_tests_the_discordant_ones():
     a = np.array([1, 1, 0, 0, 1, 0], dtype=bool)
     b = np.array([1, 0, 1, 0, 0, 0], dtype=bool)
     t = paired_table(a, b)
@@ -85,7 +85,7 @@ def test_paired_table_counts():
         paired_table(a, b[:3])
 
 
-def test_paired_table_reproduces_paper_hardware_study():
+def test_paired_table_reproduces_the_papers_hardware_study():
     # 6 both, 9 neither, 2 nominal-only, 13 residual-only (A = nominal, B = residual)
     a = np.array([1] * 6 + [0] * 9 + [1] * 2 + [0] * 13, dtype=bool)
     b = np.array([1] * 6 + [0] * 9 + [0] * 2 + [1] * 13, dtype=bool)
@@ -95,7 +95,7 @@ def test_paired_table_reproduces_paper_hardware_study():
     assert t["p_value"] == pytest.approx(0.0074, abs=1e-4)
 
 
-def test_success_summary():
+def test_success_summary_gives_the_rate_and_its_wilson_interval():
     s = success_summary([True, False, True, True])
     assert (s["n"], s["successes"], s["rate"]) == (4, 3, 0.75)
     assert (s["ci_low"], s["ci_high"]) == pytest.approx(wilson_interval(3, 4))
@@ -111,7 +111,7 @@ def _assert_written(paths):
     assert pdf.read_bytes()[:5] == b"%PDF-"
 
 
-def test_controller_bars(tmp_path):
+def test_controller_bars_are_written_as_png_and_pdf_and_refuse_percentages(tmp_path):
     paths = figures.controller_bars(
         {"nominal": [0.271], "ppo_only": [0.0, 0.0, 0.0], "residual": [0.91, 0.95, 0.94]},
         tmp_path, paper={"nominal": 27.10, "ppo_only": 0.0, "residual": 93.28},
@@ -122,7 +122,7 @@ def test_controller_bars(tmp_path):
         figures.controller_bars({"nominal": [27.1]}, tmp_path)  # percent instead of fraction
 
 
-def test_robustness_curves(tmp_path):
+def test_robustness_curves_are_written_with_paper_points_and_a_point_without_runs(tmp_path):
     x = [1, 2, 3, 4, 5]
     series = {
         "nominal": [[0.01], [0.10], [0.27], [0.45], [0.55]],
@@ -151,7 +151,7 @@ def _synthetic_scalars(seed=0, partial=False):
     return out
 
 
-def test_training_dynamics(tmp_path):
+def test_training_dynamics_is_drawn_for_one_or_several_seeds_and_without_data(tmp_path):
     _assert_written(figures.training_dynamics(_synthetic_scalars(), tmp_path))
     # several seeds -> mean +- SD bands
     _assert_written(figures.training_dynamics([_synthetic_scalars(s) for s in range(3)], tmp_path, "td_seeds"))
@@ -160,7 +160,7 @@ def test_training_dynamics(tmp_path):
     _assert_written(figures.training_dynamics({}, tmp_path, "td_empty"))
 
 
-def test_qualitative_sequence(tmp_path):
+def test_qualitative_sequence_is_written_as_the_matched_sequence_figure(tmp_path):
     rng = np.random.default_rng(0)
     frames_a = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(4)]
     frames_b = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(5)]
@@ -170,7 +170,7 @@ def test_qualitative_sequence(tmp_path):
     assert paths[0].name == "matched_sequence.png"
 
 
-def test_load_csv_scalars_roundtrip_torchrl(tmp_path):
+def test_load_csv_scalars_reads_back_torchrl_csv_logs_and_refuses_to_merge_two_runs(tmp_path):
     loggers = pytest.importorskip("torchrl.record.loggers")
     logger = loggers.CSVLogger(exp_name="run0", log_dir=str(tmp_path / "logs"))
     written = {"rollout/success_trailing": [(8192, 0.25), (16384, 0.5), (24576, 0.875)],
@@ -215,7 +215,7 @@ def _run_report(*args):
                           capture_output=True, text=True, timeout=120)
 
 
-def test_report_cli_table(tmp_path):
+def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(tmp_path):
     (tmp_path / "nominal").mkdir()
     (tmp_path / "nominal" / "summary.json").write_text(json.dumps(_summary("nominal", 0.3)))
     for seed, rate in enumerate([0.91, 0.95]):
@@ -241,7 +241,7 @@ def test_report_cli_table(tmp_path):
     assert res.stdout.strip().splitlines()[-1] == str(out) and out.exists()
 
 
-def test_report_cli_paired(tmp_path):
+def test_report_tabulates_the_paired_study_overall_and_per_level(tmp_path):
     paired = {"protocol": "paired", "controller_a": "nominal", "controller_b": "residual",
               "table": {"both_succeed": 6, "both_fail": 9, "a_only": 2, "b_only": 13,
                         "p_value": mcnemar_exact(2, 13), "n": 30},
@@ -253,7 +253,7 @@ def test_report_cli_paired(tmp_path):
     assert "| overall | residual | 63.3" in text and "| Loose | nominal | 40.0 | — | 40 |" in text
 
 
-def test_report_cli_bad_input(tmp_path):
+def test_report_rejects_a_missing_empty_or_corrupt_input_in_one_line(tmp_path):
     missing = tmp_path / "does_not_exist"
     res = _run_report(missing)
     assert res.returncode == 2

@@ -15,7 +15,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("args,needle", CASES, ids=[c[1] for c in CASES])
-def test_bad_input_one_line_error(args, needle):
+def test_bad_input_is_one_line_naming_the_value_and_a_nonzero_exit(args, needle):
     experiment = [] if any(a.startswith("+experiment=") for a in args) else ["+experiment=nominal"]
     cmd = [sys.executable, "-m", "bookrl.evaluate", *experiment, "eval.n=1", "env.num_workers=0",
            "eval.progress=false", "hydra.run.dir=outputs/test_cli", *args]

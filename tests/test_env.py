@@ -16,7 +16,7 @@ def rows_for(cfg, n, seed=7, clearance_mm=3.0, scale=1.0):
 
 
 @pytest.mark.parametrize("n", [1, 4])
-def test_env_specs(n):
+def test_env_meets_torchrl_specs_and_rolls_out_observations_within_unit_range(n):
     cfg = make_cfg("+experiment=residual", f"env.num_envs={n}", "env.num_workers=0")
     env = make_env(cfg)
     try:
@@ -47,7 +47,7 @@ def test_zero_residual_equals_nominal():
     np.testing.assert_array_equal(out["nominal"], out["residual"])
 
 
-def test_outcome_independent_of_scene_worker_and_history():
+def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_episodes():
     """The same bank row gives the same outcome in scene 0 of one pool and scene 3 of another, after other episodes."""
     cfg = make_cfg("env.num_envs=4", "env.num_workers=2")
     rows = rows_for(cfg, 5)
@@ -71,7 +71,7 @@ def test_outcome_independent_of_scene_worker_and_history():
         np.testing.assert_array_equal(err[k][3], ref_err[k][0])
 
 
-def test_oracle_succeeds_and_random_ppo_only_fails():
+def test_nominal_inserts_easy_books_and_random_ppo_only_inserts_none():
     cfg = make_cfg("env.num_envs=4", "env.num_workers=0")
     easy = sample_scenarios(cfg.env, 11, 4, 0.005, 0.0, "broad", 7)   # centred, unperturbed, 5 mm
     task = make_task(cfg, mode="nominal")
@@ -107,7 +107,7 @@ def test_physics_fault_is_classified_and_env_keeps_running():
         task.close()
 
 
-def test_reward_terms_named_and_progress_positive_when_inserting():
+def test_reward_is_the_sum_of_its_named_terms_and_progress_grows_while_inserting():
     cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
     task = make_task(cfg, mode="nominal")
     try:
@@ -124,7 +124,7 @@ def test_reward_terms_named_and_progress_positive_when_inserting():
         task.close()
 
 
-def test_bank_regeneration_reproduces_hash():
+def test_regenerated_banks_match_their_manifest_hash_and_a_prefix_is_a_smaller_draw():
     cfg = make_cfg()
     manifest = banks.read_manifest()
     for name in ("easy_5mm", "deploy_3p84mm"):

@@ -88,7 +88,7 @@ def exported(tmp_path_factory):
     return cfg, out
 
 
-def test_export_writes_meta(exported):
+def test_export_writes_the_policy_and_meta_with_mode_rates_units_release_and_normalisation(exported):
     _, out = exported
     meta = json.loads((out["late"][1] / "policy_meta.json").read_text())
     assert meta["controller_mode"] == "residual" and meta["robot"] == "panda" and meta["frames_trained"] == 60
@@ -200,7 +200,7 @@ def test_export_refuses_a_bad_checkpoint_in_one_line(tmp_path):
     assert not (tmp_path / "policy.pt").exists()
 
 
-def test_runtime_refuses_mismatched_inputs(exported):
+def test_runtime_refuses_a_meta_without_policy_and_a_missing_policy_file(exported):
     from bookrl.errors import BookRLError
 
     _, out = exported

@@ -44,7 +44,7 @@ def ckpt(tmp_path_factory):
 
 # ------------------------------------------------------------------ bank protocols
 
-def test_controller_comparison_command(ckpt, tmp_path):
+def test_controller_comparison_writes_one_summary_per_controller_and_seed_that_the_report_reads(ckpt, tmp_path):
     proc = run_cmd(["bookrl.protocol", "+protocol=controller_comparison", "protocol.n=2", *FAST,
                     f"protocol.residual=[{ckpt},{ckpt}]", f"hydra.run.dir={tmp_path}"])
     out = last_json(proc)
@@ -84,7 +84,7 @@ def test_robustness_perturbation_one_command_loops_all_points(ckpt, tmp_path):
         assert sorted(s["controller"] for s in summaries if s["bank"] == bank) == ["nominal", "residual"]
 
 
-def test_robustness_clearance_multirun_per_point(ckpt, tmp_path):
+def test_robustness_clearance_multirun_runs_one_job_per_point_and_collects_them(ckpt, tmp_path):
     proc = run_cmd(["bookrl.protocol", "-m", "+protocol=robustness_clearance", "protocol.point=1,5", "protocol.n=1",
                     *FAST, f"protocol.residual=[{ckpt}]", f"hydra.sweep.dir={tmp_path}"])
     out = last_json(proc)   # the sweep collector's summary after all jobs
@@ -102,7 +102,7 @@ def test_bad_sweep_point_is_one_line_error(tmp_path):
     assert proc.returncode == 2 and "protocol.point=7" in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_deployment_matched(ckpt, tmp_path):
+def test_deployment_matched_runs_nominal_and_residual_on_the_3p84mm_bank(ckpt, tmp_path):
     out = _in_process(tmp_path, "+protocol=deployment_matched", "protocol.n=1", f"protocol.residual=[{ckpt}]")
     assert [a["controller"] for a in out["aggregate"]] == ["nominal", "residual"]
     assert all(a["bank"] == "deploy_3p84mm" for a in out["aggregate"])
@@ -111,7 +111,7 @@ def test_deployment_matched(ckpt, tmp_path):
 
 # ------------------------------------------------------------------ paired protocol
 
-def test_paired_conditions_design():
+def test_paired_conditions_cross_levels_locations_and_signed_perturbations_on_one_shelf():
     from bookrl.protocol import paired_conditions
     from bookrl.scenario import PERTURBATIONS
 
@@ -146,7 +146,7 @@ def test_paired_conditions_design():
     assert np.all(rows["neigh_thickness"] == rows["neigh_thickness"][0])
 
 
-def test_paired_protocol_end_to_end(ckpt, tmp_path):
+def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp_path):
     # The default robot is the xArm7; the Panda keeps this test independent of the second embodiment.
     out = _in_process(tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", f"protocol.residual=[{ckpt}]")
     assert out["n"] == 3
@@ -164,7 +164,7 @@ def test_paired_protocol_end_to_end(ckpt, tmp_path):
 
 # ------------------------------------------------------------------ rollout
 
-def test_rollout_video_from_checkpoint(ckpt, tmp_path):
+def test_rollout_writes_a_side_by_side_video_and_keyframes_from_a_checkpoint(ckpt, tmp_path):
     import imageio.v3 as iio
 
     proc = run_cmd(["bookrl.rollout", "+experiment=residual", f"checkpoint={ckpt}", "rollout.ids=[1]",
@@ -181,7 +181,7 @@ def test_rollout_video_from_checkpoint(ckpt, tmp_path):
     assert set(out["results"]) == {"nominal", "residual"}
 
 
-def test_rollout_nominal_gif(tmp_path):
+def test_rollout_writes_a_gif_of_the_nominal_controller(tmp_path):
     import imageio.v3 as iio
 
     from bookrl.rollout import rollout

@@ -147,7 +147,7 @@ def test_train_may_train_at_another_clearance_than_the_eval_bank():
         precheck(["+experiment=nominal", "env.clearance_mm=5"])
 
 
-def test_schema_declares_the_contact_and_drive_keys():
+def test_contact_and_drive_keys_are_typed_and_range_checked():
     """env.contact / env.control.drive are typed and range-checked; a contact spring needs both halves."""
     from bookrl.cli import precheck
 
@@ -241,7 +241,7 @@ def test_wrong_action_shape_or_dtype_names_the_expected_shape(env2, action):
 
 @pytest.mark.parametrize("action", [np.zeros((2, 5)), np.zeros((2, 1)), np.zeros(6), np.zeros((2, 6), complex),
                                     np.array([["a"] * 6] * 2)], ids=["width5", "Nx1", "flat", "complex", "str"])
-def test_task_step_checks_the_action_too(env2, action):
+def test_task_step_rejects_a_wrong_action_shape_or_dtype(env2, action):
     env2.reset()
     with pytest.raises(BookRLError, match=r"expected shape \(2, 6\)"):
         env2.task.step(action)

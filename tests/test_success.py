@@ -28,12 +28,12 @@ def flags(s, released=True):
     return evaluate_success(s, np.array([released]), np.array([SLOT_WIDTH]), np.array([SLOT_DEPTH]), TH)
 
 
-def test_seated_book_passes_all():
+def test_seated_released_book_meets_every_criterion():
     f = flags(seated())
     assert all(f[k][0] for k in CRITERIA) and f["all"][0]
 
 
-def test_not_released_fails():
+def test_book_not_released_is_not_a_success():
     assert not flags(seated(), released=False)["all"][0]
 
 
@@ -52,7 +52,7 @@ BOUNDARIES = [
 
 
 @pytest.mark.parametrize("criterion,inside,outside", BOUNDARIES, ids=[b[0] for b in BOUNDARIES])
-def test_boundary(criterion, inside, outside):
+def test_each_criterion_flips_at_its_threshold_and_alone(criterion, inside, outside):
     fin, fout = flags(seated(**inside)), flags(seated(**outside))
     assert fin[criterion][0] and fin["all"][0]
     assert not fout[criterion][0] and not fout["all"][0]
@@ -60,7 +60,7 @@ def test_boundary(criterion, inside, outside):
     assert all(fout[k][0] for k in others), "only the probed criterion may fail"
 
 
-def test_classification_order():
+def test_failure_mode_is_the_first_that_applies_in_priority_order():
     f = flags(seated(lead_depth=0.10))
     one = np.array([True])
     zero = np.array([False])

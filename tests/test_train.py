@@ -24,7 +24,7 @@ def trained(tmp_path_factory):
     return cfg, run, path
 
 
-def test_tiny_run_trains_and_checkpoints(trained):
+def test_tiny_run_writes_checkpoints_logs_and_figure_and_moves_the_residual_head(trained):
     cfg, run, path = trained
     data = ckpt.load(path)
     assert data["frames"] == 1024 and data["meta"]["mode"] == "residual"

@@ -20,7 +20,7 @@ def task():
     t.close()
 
 
-def test_task_builds_and_the_row_is_reachable(task):
+def test_start_pose_table_reaches_the_whole_row_continuously_well_inside_the_limits(task):
     cfg, t = task
     assert t.robot.name == "xarm7" and t.table_q.shape == (61, 7)
     lo, hi = t.robot.joint_lower, t.robot.joint_upper
@@ -33,7 +33,7 @@ def test_task_builds_and_the_row_is_reachable(task):
     assert np.abs(rotation_error(rot, np.tile(tool_rotation(t.robot), (61, 1, 1)))).max() < 1e-3
 
 
-def test_nominal_succeeds_on_an_easy_condition(task):
+def test_nominal_inserts_a_book_from_within_limits_on_an_easy_condition(task):
     cfg, t = task
     rows = sample_scenarios(cfg.env, 7, 2, 0.005, 0.0, "broad", 7)   # centred, unperturbed, 5 mm clearance
     t.reset(None, rows)

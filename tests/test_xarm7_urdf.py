@@ -68,7 +68,7 @@ def _hold_arm(body, names, cid):
     return arm
 
 
-def test_config_keys():
+def test_config_has_seven_values_per_arm_joint_and_two_finger_joints():
     assert CFG["name"] == "xarm7"
     for key in ("joint_lower", "joint_upper", "joint_max_velocity", "joint_max_force", "ready_q"):
         assert len(CFG[key]) == len(CFG["arm_joints"]) == 7, key
@@ -86,7 +86,7 @@ def test_capture_sees_pybullet_warnings(sim, tmp_path, capfd):
     assert _complaints(out + err)
 
 
-def test_loads_clean_and_holds_ready(sim, capfd):
+def test_urdf_loads_without_warnings_and_holds_the_ready_pose(sim, capfd):
     capfd.readouterr()
     body, names, links = _load(sim)
     with open(URDF) as f:
@@ -120,7 +120,7 @@ def test_ready_q_puts_the_tcp_at_the_insertion_pose_within_the_limits():
     assert max(_axis_errors_deg(R, READY_ROT)) < 1.0
 
 
-def test_gripper_gear_and_hold_box(sim):
+def test_gear_closes_both_fingers_together_and_the_torque_hold_keeps_a_box(sim):
     body, names, links = _load(sim)
     p.setTimeStep(DT, physicsClientId=sim)
     _hold_arm(body, names, sim)
