@@ -1,4 +1,6 @@
-"""Bad input: one line naming the value and what is allowed, non-zero exit, no traceback."""
+"""Bad input: one line naming the value and what is allowed, non-zero exit, no traceback, from the
+real command in its own process (the unknown-bank case and many more run in-process in
+test_reliability.py)."""
 import subprocess
 import sys
 
@@ -7,14 +9,13 @@ import pytest
 CASES = [
     (["robot=ur5"], "unknown robot 'ur5'"),
     (["env.clearance_mm=-1"], "env.clearance_mm=-1 not allowed"),
-    (["eval.bank=nope"], "bank 'nope' not found"),
     (["env.num_envs=0"], "env.num_envs=0"),
     (["+experiment=residual", "checkpoint=outputs/does_not_exist.pt"], "does_not_exist.pt"),
 ]
 
 
 @pytest.mark.parametrize("args,needle", CASES, ids=[c[1] for c in CASES])
-def test_bad_input_one_line_error(args, needle):
+def test_bad_input_is_one_line_naming_the_value_and_a_nonzero_exit(args, needle):
     experiment = [] if any(a.startswith("+experiment=") for a in args) else ["+experiment=nominal"]
     cmd = [sys.executable, "-m", "bookrl.evaluate", *experiment, "eval.n=1", "env.num_workers=0",
            "eval.progress=false", "hydra.run.dir=outputs/test_cli", *args]

@@ -24,18 +24,18 @@ def trained(tmp_path_factory):
     return cfg, run, path
 
 
-def test_tiny_run_trains_and_checkpoints(trained):
+def test_tiny_run_writes_checkpoints_logs_and_figure_and_moves_the_residual_head(trained):
     cfg, run, path = trained
     data = ckpt.load(path)
     assert data["frames"] == 1024 and data["meta"]["mode"] == "residual"
     assert (run / "checkpoints" / "frames_000000512.pt").exists()
     assert (run / "logs" / "scalars" / "ppo" / "loss_objective.csv").exists()
     assert (run / "training_dynamics.png").stat().st_size > 0   # drawn from the run's own logs
-    # the weights moved away from the zero-initialised residual head
-    w = data["actor"]["module.0.module.0.0.4.weight"] if "module.0.module.0.0.4.weight" in data["actor"] else None
-    moved = [v for k, v in data["actor"].items() if k.endswith("weight")]
-    assert w is None or torch.any(w != 0)
-    assert all(torch.isfinite(v).all() for v in moved)
+    # the residual head's weights (zero at initialisation, train.last_layer_gain=0) moved, and every parameter is finite
+    head = "module.0.module.0.4.weight"   # the mean MLP's last Linear (12-256-256-6)
+    assert head in data["actor"], sorted(data["actor"])
+    assert data["actor"][head].shape == (6, 256) and torch.any(data["actor"][head] != 0)
+    assert all(torch.isfinite(v).all() for v in data["actor"].values())
 
 
 def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
@@ -95,6 +95,7 @@ def test_untrained_residual_evaluates_exactly_like_nominal():
         learned = run_episodes(tenv, deterministic(make_actor(tenv.action_spec)), rows)
     finally:
         env.close()
+    assert len(nominal) == len(learned) == 3
     for a, b in zip(nominal, learned):
         assert (a["success"], a["failure_mode"], a["steps"]) == (b["success"], b["failure_mode"], b["steps"])
         assert np.isclose(a["lead_depth_mm"], b["lead_depth_mm"], atol=1e-9)
