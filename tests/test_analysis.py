@@ -14,7 +14,6 @@ from bookrl.analysis.stats import (
     mcnemar_exact,
     paired_table,
     seed_aggregate,
-    success_summary,
     wilson_interval,
 )
 
@@ -91,12 +90,6 @@ def test_paired_table_reproduces_paper_hardware_study():
     t = paired_table(a, b)
     assert t["rate_a"] == pytest.approx(8 / 30) and t["rate_b"] == pytest.approx(19 / 30)
     assert t["p_value"] == pytest.approx(0.0074, abs=1e-4)
-
-
-def test_success_summary():
-    s = success_summary([True, False, True, True])
-    assert (s["n"], s["successes"], s["rate"]) == (4, 3, 0.75)
-    assert (s["ci_low"], s["ci_high"]) == pytest.approx(wilson_interval(3, 4))
 
 
 # ------------------------------------------------------------------ figures

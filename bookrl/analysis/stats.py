@@ -16,7 +16,6 @@ __all__ = [
     "mcnemar_exact",
     "paired_table",
     "seed_aggregate",
-    "success_summary",
 ]
 
 
@@ -102,13 +101,3 @@ def seed_aggregate(rates: Sequence[float]) -> dict:
     sd = float(np.std(arr, ddof=1)) if arr.size > 1 else 0.0
     return {"mean": float(arr.mean()), "sd": sd, "n_seeds": int(arr.size)}
 
-
-def success_summary(success: Sequence[bool], confidence: float = 0.95) -> dict:
-    """n, successes, rate and Wilson CI (ci_low, ci_high) of per-episode outcomes."""
-    arr = _as_bool_array(success, "success")
-    n = int(arr.size)
-    k = int(arr.sum())
-    if n == 0:
-        raise ValueError("success_summary needs at least one episode")
-    low, high = wilson_interval(k, n, confidence)
-    return {"n": n, "successes": k, "rate": k / n, "ci_low": low, "ci_high": high}
