@@ -29,12 +29,12 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from bookrl import banks
+from bookrl.analysis.labels import PROTOCOLS
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
 from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
 from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.scenario import PERTURBATIONS, sample_row, stack_rows, take, validate
 
-PROTOCOLS = ("controller_comparison", "robustness_clearance", "robustness_perturbation", "deployment_matched", "paired")
 NEEDS_NO_CHECKPOINT = ("nominal",)
 
 

@@ -30,19 +30,12 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from bookrl.analysis.labels import CONTROLLERS, PROTOCOLS
 from bookrl.analysis.stats import seed_aggregate, wilson_interval
 
 SUMMARY_NAMES = ("summary.json", "protocol_summary.json", "paired.json")
 REQUIRED = ("protocol", "controller", "n", "clearance_mm", "perturbation_scale", "success_rate")
 
-PROTOCOL_ORDER = [
-    "controller_comparison",
-    "robustness_clearance",
-    "robustness_perturbation",
-    "deployment_matched",
-    "paired",
-]
-CONTROLLER_ORDER = ["nominal", "ppo_only", "residual"]
 
 # The paper's numbers (SPEC.md, "The paper's numbers"), percent.
 # Keys: (protocol, controller, clearance_mm or None, perturbation_scale or None);
@@ -199,8 +192,8 @@ def _pct(x: float, digits: int = 2) -> str:
 
 def _sort_key(key):
     protocol, controller, clearance, scale = key
-    p = PROTOCOL_ORDER.index(protocol) if protocol in PROTOCOL_ORDER else len(PROTOCOL_ORDER)
-    c = CONTROLLER_ORDER.index(controller) if controller in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
+    p = PROTOCOLS.index(protocol) if protocol in PROTOCOLS else len(PROTOCOLS)
+    c = CONTROLLERS.index(controller) if controller in CONTROLLERS else len(CONTROLLERS)
     return (p, protocol, clearance, scale, c, controller)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, open_dict
 
+from bookrl.analysis.labels import controller_label
 from bookrl.cli import hydra_output_dir, make_env, run_main
 from bookrl.errors import cli_guard, require
 from bookrl.scenario import take
@@ -29,7 +30,6 @@ from bookrl.task.success import FAILURE_MODES
 
 PHASE_NAMES = {0.0: "grasped insertion", 0.5: "release", 1.0: "post-release seating"}
 FORMATS = ("mp4", "gif")
-LABELS = {"nominal": "Nominal", "residual": "Residual PPO", "ppo_only": "PPO-only"}
 
 
 # ------------------------------------------------------------------ scene extras
@@ -242,7 +242,7 @@ def keyframe_figure(out_dir: Path, idx: int, fa, ra, fb, rb, names, num: int):
     ia, la = pick(fa, ra)
     ib, lb = pick(fb, rb)
     png, _ = qualitative_sequence(ia, ib, la, lb, out_dir, stem=f"keyframes_{idx}",
-                                  row_titles=(LABELS.get(names[0], names[0]), LABELS.get(names[1], names[1])))
+                                  row_titles=(controller_label(names[0]), controller_label(names[1])))
     return png
 
 
@@ -281,7 +281,7 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
     ext = "gif" if fmt == "gif" else "mp4"
     videos, keyframes = [], []
     for j, idx in enumerate(ids):
-        clips = {c: overlay_frames(recorded[c][0][j], LABELS.get(c, c), recorded[c][1][j], hold, bool(ro.overlay))
+        clips = {c: overlay_frames(recorded[c][0][j], controller_label(c), recorded[c][1][j], hold, bool(ro.overlay))
                  for c in controllers}
         if bool(ro.side_by_side):
             path = out_dir / f"rollout_{bank}_{idx}_nominal_vs_{mode}.{ext}"

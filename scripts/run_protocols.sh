@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every protocol at full size, as docs/results were made. Usage:
 #   scripts/run_protocols.sh RESIDUAL_CKPT [PPO_ONLY_CKPT] [OUT_DIR]
-# Each command's last stdout line is its JSON summary (wall_s included); logs go to OUT_DIR/*.log.
+# Each command's last stdout line is its JSON summary (wall_s included); logs go to OUT_DIR/*.log, and
+# each protocol's outputs to OUT_DIR/<protocol name>.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
 cd "$(dirname "$0")/.."
@@ -16,12 +17,12 @@ run() {   # name, then the command's arguments
     python -m "$@" env.num_envs="$N" hydra.run.dir="$OUT/$name" eval.progress=false > "$OUT/$name.log" 2>&1
     echo "$name: $((SECONDS - t0)) s  $(tail -n 1 "$OUT/$name.log" | cut -c1-160)"
 }
-PPO=${P:+protocol.ppo_only=[$P]}
-run comparison        bookrl.protocol +protocol=controller_comparison protocol.residual="[$R]" $PPO
-run deployment        bookrl.protocol +protocol=deployment_matched protocol.residual="[$R]"
-run clearance         bookrl.protocol +protocol=robustness_clearance protocol.residual="[$R]"
-run perturbation      bookrl.protocol +protocol=robustness_perturbation protocol.residual="[$R]"
-run paired            bookrl.protocol +protocol=paired protocol.residual="[$R]"
+PPO=${P:+protocol.ppo_only=[$P]}   # used by the protocols whose runs include ppo_only (controller_comparison)
+# The paper's protocols (bookrl/analysis/labels.py), one run dir OUT_DIR/NAME each.
+PROTOCOLS=$(python -c 'from bookrl.analysis.labels import PROTOCOLS; print(*PROTOCOLS)')
+for name in $PROTOCOLS; do
+    run "$name"       bookrl.protocol +protocol="$name" protocol.residual="[$R]" $PPO
+done
 # Beyond the paper: book variation, movable neighbours, the xArm7 (first 500 / 200 conditions).
 for c in nominal residual; do
     ck=$([ "$c" = residual ] && echo "checkpoint=$R" || true)

@@ -92,6 +92,18 @@ def test_paired_table_reproduces_paper_hardware_study():
     assert t["p_value"] == pytest.approx(0.0074, abs=1e-4)
 
 
+# ------------------------------------------------------------------ names and labels
+
+def test_protocol_and_controller_names_match_conf_and_modes():
+    from bookrl.analysis.labels import CONTROLLER_LABELS, CONTROLLERS, PROTOCOLS, controller_label
+    from bookrl.control.fusion import MODES
+
+    assert set(PROTOCOLS) == {f.stem for f in (REPO / "conf" / "protocol").glob("*.yaml")}
+    assert sorted(CONTROLLERS) == sorted(MODES) == sorted(CONTROLLER_LABELS)
+    assert {f.stem for f in (REPO / "conf" / "controller").glob("*.yaml")} == set(CONTROLLERS)
+    assert controller_label("residual") == "Residual PPO" and controller_label("other") == "other"
+
+
 # ------------------------------------------------------------------ figures
 
 def _assert_written(paths):

@@ -24,6 +24,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
+from bookrl.analysis.labels import controller_label
+
 __all__ = [
     "save_figure",
     "controller_bars",
@@ -34,16 +36,11 @@ __all__ = [
     "qualitative_sequence",
 ]
 
-# Display names and colours for the controller variants of SPEC.md.
-_LABELS = {"nominal": "Nominal-only", "ppo_only": "PPO-only", "residual": "Residual PPO"}
+# Colours of the controller variants (display names: bookrl.analysis.labels).
 _COLORS = {"nominal": "#7f7f7f", "ppo_only": "#d62728", "residual": "#1f77b4"}
 _FALLBACK_COLORS = ["#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 
 Scalars = Mapping[str, tuple[np.ndarray, np.ndarray]]
-
-
-def _label(name: str) -> str:
-    return _LABELS.get(name, name)
 
 
 def _color(name: str, i: int) -> str:
@@ -120,7 +117,7 @@ def controller_bars(
             ax.scatter(px, py, marker="D", s=28, color="black", facecolor="white", zorder=5, label="paper")
             ax.legend(loc="upper left", fontsize=8, frameon=False)
     ax.set_xticks(x)
-    ax.set_xticklabels([_label(n) for n in names])
+    ax.set_xticklabels([controller_label(n) for n in names])
     ax.set_ylabel("Success rate (%)")
     ax.set_ylim(0, 112)
     ax.set_title(title, fontsize=10)
@@ -180,13 +177,13 @@ def robustness_curves(
         ms, ss = np.array(ms), np.array(ss)
         c = _color(name, i)
         ax.errorbar(xs, ms, yerr=ss if multi else None, marker="o", ms=4, capsize=3, color=c,
-                    label=_label(name) + (" (mean ± SD)" if multi else ""))
+                    label=controller_label(name) + (" (mean ± SD)" if multi else ""))
         if multi:
             ax.fill_between(xs, ms - ss, ms + ss, color=c, alpha=0.18, linewidth=0)
         if paper and paper.get(name) is not None:
             px, py = _paper_points(paper[name], list(xs))
             ax.plot(px, py, linestyle="none", marker="D", ms=5, mfc="white", mec=c,
-                    label=f"{_label(name)} (paper)")
+                    label=f"{controller_label(name)} (paper)")
     ax.set_xlabel(xlabel)
     ax.set_ylabel("Success rate (%)")
     ax.set_ylim(-2, 102)
@@ -422,7 +419,7 @@ def qualitative_sequence(
     labels_b: Sequence[str],
     out_dir,
     stem: str = "matched_sequence",
-    row_titles: tuple[str, str] = ("Nominal", "Residual PPO"),
+    row_titles: tuple[str, str] = (controller_label("nominal"), controller_label("residual")),
 ) -> tuple[Path, Path]:
     """Two rows of key frames (RGB uint8 arrays) from matched rollouts, one row per controller."""
     rows = [(list(frames_a), list(labels_a)), (list(frames_b), list(labels_b))]
