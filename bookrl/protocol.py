@@ -33,7 +33,7 @@ from bookrl.analysis.labels import PROTOCOLS
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
 from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
 from bookrl.errors import BookRLError, cli_guard, require
-from bookrl.scenario import PERTURBATIONS, sample_row, stack_rows, take, validate
+from bookrl.scenario import paired_scenarios, take
 
 NEEDS_NO_CHECKPOINT = ("nominal",)
 
@@ -255,61 +255,22 @@ def collect_sweep(p, sweep_dir: Path) -> dict:
 
 # ------------------------------------------------------------------ paired protocol
 
-# The 10 perturbations of the paired study (paper Table III): (lateral sign, yaw sign).
-PAIRED_PERTURBATIONS = ((0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+# Smallest clearance of a paired level: a smaller value was almost surely given in metres, not mm.
+MIN_PAIRED_CLEARANCE_MM = 0.1
 
 
-def paired_conditions(env_cfg, dof: int, clearances, locations, lateral_m: float = 0.003, yaw_deg: float = 3.0,
-                      seed: int = 3006, shared_layout: bool = True) -> dict:
-    """The 30 matched conditions: len(clearances) levels x 10 perturbations, locations as blocking.
-
-    clearances: total lateral clearance per constraint level, in mm (e.g. [5.0, 3.84, 3.0]).
-    locations: slot indices; perturbation i of level l is at locations[(i + l) % len(locations)], so
-    every level-location pair appears. Shelf layouts come from sample_row(seed, ...) (row 0 for all
-    conditions when shared_layout, one physical shelf; else row k for condition k); the gap sample_row
-    opened at its own slot index is closed to an ordinary between-book gap, so exactly one gap of the
-    row is the target. Every start
-    perturbation is zero except p_lateral (+-lateral_m) and p_yaw (+-yaw_deg). Extra integer columns:
-    level (index into clearances), perturbation (0..9).
-    """
-    clearances = [float(c) for c in clearances]
-    locations = [int(s) for s in locations]
-    require(len(clearances) > 0, "paired: no constraint levels (protocol.clearances_mm is empty)")
+def paired_conditions(env_cfg, p, dof: int) -> dict:
+    """The paired protocol's matched conditions (scenario.paired_scenarios) from its config `p`:
+    levels x 10 perturbations at p.clearances_mm, the target gap at p.locations (the blocking
+    factor), start offsets +-p.lateral_mm and +-p.yaw_deg, shelf layout from p.seed / p.shared_layout."""
+    clearances_mm = [float(c) for c in p.clearances_mm]
+    locations = [int(s) for s in p.locations]
+    require(len(clearances_mm) > 0, "paired: no constraint levels (protocol.clearances_mm is empty)")
     require(len(locations) > 0, "paired: no shelf locations (protocol.locations is empty)")
-    n_loc = int(env_cfg.shelf.num_locations)
-    for s in locations:
-        require(0 <= s < n_loc, f"paired: location {s} not allowed; slot indices are 0..{n_loc - 1}")
-    for c in clearances:
-        require(c >= 0.1, f"paired: clearance {c:g} mm too small (clearances are in mm, e.g. 3.84)")
-        validate(c / 1000.0, 0.0, "broad")
-    rows = []
-    k = 0
-    for level, clearance_mm in enumerate(clearances):
-        for i, (sl, sy) in enumerate(PAIRED_PERTURBATIONS):
-            layout = 0 if shared_layout else k
-            row = sample_row(env_cfg, seed, layout, clearance_mm / 1000.0, 0.0, "broad", dof)
-            row["index"] = np.int64(k)
-            slot = locations[(i + level) % len(locations)]
-            gaps = row["gaps"].copy()
-            drawn = int(row["slot_index"])
-            if drawn != slot:   # sample_row opened its own target gap: close it to an ordinary gap between books
-                fill = np.random.default_rng(np.random.SeedSequence([int(seed), int(layout), 1]))
-                gaps[drawn] = fill.uniform(*[float(v) for v in env_cfg.shelf.other_gap_m])
-            gaps[slot] = row["book_size"][1] + clearance_mm / 1000.0
-            row["slot_index"] = np.int64(slot)
-            row["gaps"] = gaps
-            row["clearance_m"] = np.float64(clearance_mm / 1000.0)
-            row["perturbation_scale"] = np.float64(0.0)
-            for name in PERTURBATIONS:
-                row[name] = np.float64(0.0)
-            row["joint_noise"] = np.zeros(dof)
-            row["p_lateral"] = np.float64(sl * float(lateral_m))
-            row["p_yaw"] = np.float64(np.radians(sy * float(yaw_deg)))
-            row["level"] = np.int64(level)
-            row["perturbation"] = np.int64(i)
-            rows.append(row)
-            k += 1
-    return stack_rows(rows)
+    for c in clearances_mm:
+        require(c >= MIN_PAIRED_CLEARANCE_MM, f"paired: clearance {c:g} mm too small (clearances are in mm, e.g. 3.84)")
+    return paired_scenarios(env_cfg, dof, [c / 1000.0 for c in clearances_mm], locations,
+                            float(p.lateral_mm) / 1000.0, float(p.yaw_deg), int(p.seed), bool(p.shared_layout))
 
 
 def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list[str]) -> dict:
@@ -397,8 +358,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
     clearances = [float(c) for c in p.clearances_mm]
     require(len(levels) == len(clearances),
             f"protocol.levels has {len(levels)} names but protocol.clearances_mm {len(clearances)} values")
-    rows = paired_conditions(cfg.env, robot.dof, clearances, list(p.locations), float(p.lateral_mm) / 1000.0,
-                             float(p.yaw_deg), int(p.seed), bool(p.shared_layout))
+    rows = paired_conditions(cfg.env, p, robot.dof)
     if p.get("n", None) is not None:   # smoke runs: the first n perturbations of every level
         k = positive_int(p.n, "protocol.n")
         rows = take(rows, np.flatnonzero(rows["perturbation"] < k))

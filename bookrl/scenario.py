@@ -123,3 +123,61 @@ def shelf_layout(row: dict, env_cfg) -> dict:
         "slot_width": float(gaps[k]),
         "wall_y": (shift - wall, total + shift + wall),
     }
+
+
+# ------------------------------------------------------------------ paired conditions
+
+# The 10 start perturbations of the paired study (paper Table III): (lateral sign, yaw sign).
+PAIRED_PERTURBATIONS = ((0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+PAIRED_STAGE = "broad"   # stage and scale of the shelf draw; its start perturbations are replaced below
+
+
+def paired_scenarios(env_cfg, dof: int, clearances_m, locations, lateral_m: float, yaw_deg: float, seed: int,
+                     shared_layout: bool) -> dict:
+    """The matched conditions of the paired protocol: len(clearances_m) levels x 10 perturbations.
+
+    Condition k = 10 * level + i has perturbation PAIRED_PERTURBATIONS[i] and its target gap at slot
+    locations[(i + level) % len(locations)], so every level-location pair appears. The shelf comes
+    from sample_row(seed, layout) with layout 0 for every condition when shared_layout (one physical
+    shelf), else layout k; the gap that draw opened at its own slot index is closed to an ordinary
+    between-book gap drawn from (seed, layout, 1), so exactly one gap of the row is the target. Every
+    start perturbation is zero except p_lateral (+-lateral_m) and p_yaw (+-yaw_deg). Extra integer
+    columns: level (index into clearances_m), perturbation (0..9).
+    """
+    n_loc = int(env_cfg.shelf.num_locations)
+    for s in locations:
+        require(0 <= s < n_loc, f"paired: location {s} not allowed; slot indices are 0..{n_loc - 1}")
+    for c in clearances_m:
+        validate(c, 0.0, PAIRED_STAGE)
+    rows = []
+    for level, clearance_m in enumerate(clearances_m):
+        for i, signs in enumerate(PAIRED_PERTURBATIONS):
+            k = len(rows)
+            row = _paired_shelf(env_cfg, dof, seed, 0 if shared_layout else k, clearance_m,
+                                int(locations[(i + level) % len(locations)]))
+            row["index"] = np.int64(k)
+            row["p_lateral"] = np.float64(signs[0] * float(lateral_m))
+            row["p_yaw"] = np.float64(np.radians(signs[1] * float(yaw_deg)))
+            row["level"] = np.int64(level)
+            row["perturbation"] = np.int64(i)
+            rows.append(row)
+    return stack_rows(rows)
+
+
+def _paired_shelf(env_cfg, dof: int, seed: int, layout: int, clearance_m: float, slot: int) -> dict:
+    """Row `layout` of `seed` with its target gap moved to `slot` and every start perturbation zero."""
+    row = sample_row(env_cfg, seed, layout, clearance_m, 0.0, PAIRED_STAGE, dof)
+    gaps = row["gaps"].copy()
+    drawn = int(row["slot_index"])
+    if drawn != slot:   # sample_row opened its own target gap: close it to an ordinary gap between books
+        fill = np.random.default_rng(np.random.SeedSequence([int(seed), int(layout), 1]))
+        gaps[drawn] = _uniform(fill, env_cfg.shelf.other_gap_m)
+    gaps[slot] = row["book_size"][1] + clearance_m
+    row["slot_index"] = np.int64(slot)
+    row["gaps"] = gaps
+    row["clearance_m"] = np.float64(clearance_m)
+    row["perturbation_scale"] = np.float64(0.0)
+    for name in PERTURBATIONS:
+        row[name] = np.float64(0.0)
+    row["joint_noise"] = np.zeros(dof)
+    return row

@@ -116,15 +116,17 @@ def test_paired_conditions_design():
     from bookrl.scenario import PERTURBATIONS
 
     cfg = make_cfg("+protocol=paired", "robot=panda")
-    rows = paired_conditions(cfg.env, 7, [5.0, 3.84, 3.0], [2, 5, 8], seed=3006)
+    p = cfg.protocol
+    assert len(p.clearances_mm) == len(p.locations) == 3
+    rows = paired_conditions(cfg.env, p, 7)
     assert len(rows["index"]) == 30
     thick = rows["book_size"][:, 1]
-    for level, clearance in enumerate([5.0, 3.84, 3.0]):
+    for level, clearance in enumerate(p.clearances_mm):
         m = rows["level"] == level
         assert m.sum() == 10
         assert np.allclose(rows["clearance_m"][m], clearance / 1000)
         slots = rows["slot_index"][m]
-        assert set(slots.tolist()) == {2, 5, 8}   # every constraint-location pair appears
+        assert set(slots.tolist()) == set(p.locations)   # every constraint-location pair appears
         gaps = rows["gaps"][np.flatnonzero(m), slots]
         assert np.allclose(gaps, thick[m] + clearance / 1000)
         signs = sorted(zip(np.sign(np.round(rows["p_lateral"][m], 9)).astype(int).tolist(),
@@ -132,7 +134,7 @@ def test_paired_conditions_design():
         assert signs == sorted([(0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)])
     nz_lat = rows["p_lateral"][rows["p_lateral"] != 0]
     nz_yaw = rows["p_yaw"][rows["p_yaw"] != 0]
-    assert np.allclose(np.abs(nz_lat), 0.003) and np.allclose(np.abs(nz_yaw), np.radians(3.0))
+    assert np.allclose(np.abs(nz_lat), p.lateral_mm / 1000) and np.allclose(np.abs(nz_yaw), np.radians(p.yaw_deg))
     for name in PERTURBATIONS:
         if name not in ("p_lateral", "p_yaw"):
             assert np.all(rows[name] == 0.0), name
