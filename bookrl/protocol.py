@@ -29,6 +29,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from bookrl import banks
+from bookrl.analysis import paper
 from bookrl.analysis.labels import PROTOCOLS
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
 from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
@@ -151,7 +152,8 @@ def aggregate(summaries: list[dict]) -> list[dict]:
 
 
 def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) -> list[str]:
-    """controller_bars per point (figure: bars) or robustness_curves over the points (figure: curves)."""
+    """controller_bars per point (figure: bars) or robustness_curves over the points (figure: curves),
+    with the paper's values (bookrl.analysis.paper) as markers."""
     from bookrl.analysis.figures import controller_bars, robustness_curves
 
     controllers = list(dict.fromkeys(s["controller"] for s in summaries))
@@ -165,20 +167,20 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
         for pt in points:
             res = {c: by[(c, pt["bank"])] for c in controllers if (c, pt["bank"]) in by}
             stem = str(p.name) if len(points) == 1 else f"{p.name}_{pt['bank']}"
-            paper = {k: v for k, v in (pt.get("paper") or {}).items() if v is not None}
-            png, _ = controller_bars(res, out_dir, stem=stem, title=str(p.title), paper=paper or None)
+            ref = paper.point_percents(str(p.name), pt["x"])
+            png, _ = controller_bars(res, out_dir, stem=stem, title=str(p.title), paper=ref or None)
             written.append(str(png))
         return written
     if len(points) < 2:   # one job of a multirun: the collector draws the sweep when all jobs are done
         return written
     xs = [float(pt["x"]) for pt in points]
     series = {c: [by.get((c, pt["bank"]), []) for pt in points] for c in controllers}
-    paper = {}
+    ref = {}
     for c in controllers:
-        vals = [(pt.get("paper") or {}).get(c) for pt in points]
+        vals = [paper.point_percents(str(p.name), pt["x"]).get(c) for pt in points]
         if any(v is not None for v in vals):
-            paper[c] = vals
-    png, _ = robustness_curves(xs, series, str(p.xlabel), out_dir, stem=str(p.name), paper=paper or None,
+            ref[c] = vals
+    png, _ = robustness_curves(xs, series, str(p.xlabel), out_dir, stem=str(p.name), paper=ref or None,
                                title=str(p.title))
     written.append(str(png))
     return written
@@ -315,10 +317,12 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
         w.writerow(head)
         w.writerows(lines)
     o = tables["overall"]
+    pt = paper.paired_table()
     md = [f"# Paired protocol: {a} (A) vs {b} (B)", "",
           f"{meta['robot']}, {meta['control_hz']} Hz control, {meta['neighbours']} neighbours, "
           f"checkpoint {meta['checkpoint']}. Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
-          f"discordant pairs: p = {o['p_value']:.4g} (paper: 13 vs 2, p = 0.0074).", "",
+          f"discordant pairs: p = {o['p_value']:.4g} (paper: {pt['b_only']} vs {pt['a_only']}, p = {pt['p_value']}).",
+          "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(str(x) for x in line) + " |" for line in lines]
     md += ["", "Per shelf location (blocking factor):", "", f"| slot | n | {a} | {b} |", "|---|---|---|---|"]

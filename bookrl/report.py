@@ -30,6 +30,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from bookrl.analysis import paper
 from bookrl.analysis.labels import CONTROLLERS, PROTOCOLS
 from bookrl.analysis.stats import seed_aggregate, wilson_interval
 
@@ -37,53 +38,8 @@ SUMMARY_NAMES = ("summary.json", "protocol_summary.json", "paired.json")
 REQUIRED = ("protocol", "controller", "n", "clearance_mm", "perturbation_scale", "success_rate")
 
 
-# The paper's numbers (SPEC.md, "The paper's numbers"), percent.
-# Keys: (protocol, controller, clearance_mm or None, perturbation_scale or None);
-# None matches any value. Residual values are mean +- sample SD over 3 seeds.
-PAPER: dict[tuple[str, str, float | None, float | None], str] = {
-    ("deployment_matched", "nominal", 3.84, None): "37.89",
-    ("deployment_matched", "residual", 3.84, None): "98.50 ± 0.23",
-    ("controller_comparison", "nominal", 3.0, None): "27.10",
-    ("controller_comparison", "ppo_only", 3.0, None): "0",
-    ("controller_comparison", "residual", 3.0, None): "93.28 ± 2.25",
-    ("robustness_clearance", "residual", 1.0, None): "9.38",
-    ("robustness_clearance", "residual", 2.0, None): "54.35",
-    ("robustness_clearance", "residual", 3.0, None): "93.28",
-    ("robustness_clearance", "residual", 4.0, None): "~98",
-    ("robustness_clearance", "residual", 5.0, None): "~98",
-    ("robustness_perturbation", "residual", None, 0.0): "96.37",
-    ("robustness_perturbation", "residual", None, 1.0): "91.37",
-    ("robustness_perturbation", "residual", None, 1.5): "87.17",
-}
-# Paired protocol (the paper's hardware study): marginal rates per level, percent.
-PAPER_PAIRED_RATES = {
-    ("overall", "nominal"): "26.7",
-    ("overall", "residual"): "63.3",
-    ("loose", "nominal"): "40",
-    ("loose", "residual"): "90",
-    ("medium", "nominal"): "30",
-    ("medium", "residual"): "70",
-    ("tight", "nominal"): "10",
-    ("tight", "residual"): "30",
-}
-PAPER_PAIRED_TABLE = "both 6, neither 9, nominal-only 2, residual-only 13; McNemar p = 0.0074 (n = 30)"
-PAPER_PAIRED_P = "0.0074"
-
-
 class ReportError(Exception):
     """Bad input; reported as one line on stderr with exit code 2."""
-
-
-def paper_value(protocol: str, controller: str, clearance: float, scale: float) -> str:
-    for (p, c, cl, sc), val in PAPER.items():
-        if p != protocol or c != controller:
-            continue
-        if cl is not None and not math.isclose(cl, clearance, abs_tol=1e-6):
-            continue
-        if sc is not None and not math.isclose(sc, scale, abs_tol=1e-6):
-            continue
-        return val
-    return ""
 
 
 # ------------------------------------------------------------------ loading
@@ -228,79 +184,100 @@ def _md_link(target: str) -> str:
     return f"<{target}>" if any(ch in target for ch in " ()<>") else target
 
 
-def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Path,
-           warnings: list[str]) -> str:
+def _group_rows(rows: list[dict]) -> dict[tuple, list[dict]]:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         groups[(r["protocol"], r["controller"], r["clearance_mm"], r["perturbation_scale"])].append(r)
+    return groups
 
-    lines = ["# bookrl evaluation report", ""]
-    lines.append("Success rates in percent. One result: rate [Wilson 95 % CI]; several seeds: "
-                 "mean ± sample SD. Paper numbers from SPEC.md (their physics differs; compare the shape).")
-    lines.append("")
+
+def _duplicate_seeds(key: tuple, g: list[dict]) -> str | None:
+    seeds = [r.get("seed") for r in g if r.get("seed") is not None]
+    dup = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
+    if not dup:
+        return None
+    return (f"{key[0]}/{key[1]} at {key[2]:g} mm, {key[3]:g}×: seed(s) "
+            f"{', '.join(map(str, dup))} appear more than once (all counted)")
+
+
+def _results_table(groups: dict[tuple, list[dict]], warnings: list[str]) -> list[str]:
+    lines = ["| protocol | condition | controller | ours (%) | n | paper (%) |", "|---|---|---|---|---|---|"]
+    for key in sorted(groups, key=_sort_key):
+        g = groups[key]
+        dup = _duplicate_seeds(key, g)
+        if dup:
+            warnings.append(dup)
+        lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {_ours(g)} | {_n(g)} | "
+                     f"{paper.summary_quote(*key) or '—'} |")
+    return lines + [""]
+
+
+def _failure_table(groups: dict[tuple, list[dict]]) -> list[str]:
+    failure_groups = [(k, g) for k, g in groups.items() if any(r.get("failures") for r in g)]
+    if not failure_groups:
+        return []
+    lines = ["## Failure modes (counts summed over seeds)", "",
+             "| protocol | condition | controller | failures |", "|---|---|---|---|"]
+    for key, g in sorted(failure_groups, key=lambda kg: _sort_key(kg[0])):
+        tot: dict[str, int] = defaultdict(int)
+        for r in g:
+            for mode, cnt in (r.get("failures") or {}).items():
+                tot[str(mode)] += int(cnt)
+        txt = ", ".join(f"{m}: {c}" for m, c in sorted(tot.items(), key=lambda mc: -mc[1]))
+        lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {txt} |")
+    return lines + [""]
+
+
+def _paired_section(pr: dict, out_path: Path) -> list[str]:
+    t, a, b = pr["table"], pr["a"], pr["b"]
+    n = int(t["n"])
+    rel = os.path.relpath(pr["_path"], out_path.parent)
+    lines = [f"## Paired protocol ({rel})", "",
+             f"Outcomes over {n} matched conditions: both succeed {int(t['both_succeed'])}, "
+             f"both fail {int(t['both_fail'])}, {a} only {int(t['a_only'])}, {b} only "
+             f"{int(t['b_only'])}; exact McNemar p = {float(t['p_value']):.4g} "
+             f"(paper: p = {paper.paired_table()['p_value']}).", "",
+             f"Paper: {paper.paired_outcomes()}.", "",
+             "| level | controller | ours (%) | n | paper (%) |", "|---|---|---|---|---|"]
+    if n > 0:
+        for name, k in ((a, int(t["both_succeed"]) + int(t["a_only"])),
+                        (b, int(t["both_succeed"]) + int(t["b_only"]))):
+            lo, hi = wilson_interval(k, n)
+            lines.append(f"| overall | {name} | {_pct(k / n, 1)} [{_pct(lo, 1)}, {_pct(hi, 1)}] | {n} | "
+                         f"{paper.paired_rate('overall', name) or '—'} |")
+    for level, rates in pr["marginal"].items():
+        for name, rate in rates.items():
+            try:
+                shown = _pct(float(rate), 1)
+            except (TypeError, ValueError):
+                shown = str(rate)
+            lines.append(f"| {level} | {name} | {shown} | — | {paper.paired_rate(level, name) or '—'} |")
+    return lines + [""]
+
+
+def _figure_links(pngs: list[Path], out_path: Path) -> list[str]:
+    if not pngs:
+        return []
+    lines = ["## Figures", ""]
+    for p in pngs:
+        rel = Path(os.path.relpath(p.resolve(), out_path.parent.resolve())).as_posix()
+        lines.append(f"- [{rel}]({_md_link(rel)})")
+    return lines + [""]
+
+
+def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Path,
+           warnings: list[str]) -> str:
+    groups = _group_rows(rows)
+    lines = ["# bookrl evaluation report", "",
+             "Success rates in percent. One result: rate [Wilson 95 % CI]; several seeds: mean ± sample SD. "
+             f"Paper numbers from {paper.PAPER_DIR_REL}/ (each file names its table or figure; their physics "
+             "differs; compare the shape).", ""]
     if groups:
-        lines += ["| protocol | condition | controller | ours (%) | n | paper (%) |",
-                  "|---|---|---|---|---|---|"]
-        for key in sorted(groups, key=_sort_key):
-            g = groups[key]
-            seeds = [r.get("seed") for r in g if r.get("seed") is not None]
-            dup = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
-            if dup:
-                warnings.append(f"{key[0]}/{key[1]} at {key[2]:g} mm, {key[3]:g}×: seed(s) "
-                                f"{', '.join(map(str, dup))} appear more than once (all counted)")
-            lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {_ours(g)} | {_n(g)} | "
-                         f"{paper_value(*key) or '—'} |")
-        lines.append("")
-
-        failure_groups = [(k, g) for k, g in groups.items() if any(r.get("failures") for r in g)]
-        if failure_groups:
-            lines += ["## Failure modes (counts summed over seeds)", "",
-                      "| protocol | condition | controller | failures |", "|---|---|---|---|"]
-            for key, g in sorted(failure_groups, key=lambda kg: _sort_key(kg[0])):
-                tot: dict[str, int] = defaultdict(int)
-                for r in g:
-                    for mode, cnt in (r.get("failures") or {}).items():
-                        tot[str(mode)] += int(cnt)
-                txt = ", ".join(f"{m}: {c}" for m, c in sorted(tot.items(), key=lambda mc: -mc[1]))
-                lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {txt} |")
-            lines.append("")
-
+        lines += _results_table(groups, warnings)
+        lines += _failure_table(groups)
     for pr in paired:
-        t, a, b = pr["table"], pr["a"], pr["b"]
-        n = int(t["n"])
-        rel = os.path.relpath(pr["_path"], out_path.parent)
-        lines += [f"## Paired protocol ({rel})", ""]
-        lines.append(f"Outcomes over {n} matched conditions: both succeed {int(t['both_succeed'])}, "
-                     f"both fail {int(t['both_fail'])}, {a} only {int(t['a_only'])}, {b} only "
-                     f"{int(t['b_only'])}; exact McNemar p = {float(t['p_value']):.4g} "
-                     f"(paper: p = {PAPER_PAIRED_P}).")
-        lines.append("")
-        lines.append(f"Paper: {PAPER_PAIRED_TABLE}.")
-        lines.append("")
-        lines += ["| level | controller | ours (%) | n | paper (%) |", "|---|---|---|---|---|"]
-        if n > 0:
-            for name, k in ((a, int(t["both_succeed"]) + int(t["a_only"])),
-                            (b, int(t["both_succeed"]) + int(t["b_only"]))):
-                lo, hi = wilson_interval(k, n)
-                lines.append(f"| overall | {name} | {_pct(k / n, 1)} [{_pct(lo, 1)}, {_pct(hi, 1)}] | {n} | "
-                             f"{PAPER_PAIRED_RATES.get(('overall', name.lower()), '—')} |")
-        for level, rates in pr["marginal"].items():
-            for name, rate in rates.items():
-                try:
-                    shown = _pct(float(rate), 1)
-                except (TypeError, ValueError):
-                    shown = str(rate)
-                lines.append(f"| {level} | {name} | {shown} | — | "
-                             f"{PAPER_PAIRED_RATES.get((str(level).lower(), str(name).lower()), '—')} |")
-        lines.append("")
-
-    if pngs:
-        lines += ["## Figures", ""]
-        for p in pngs:
-            rel = Path(os.path.relpath(p.resolve(), out_path.parent.resolve())).as_posix()
-            lines.append(f"- [{rel}]({_md_link(rel)})")
-        lines.append("")
-
+        lines += _paired_section(pr, out_path)
+    lines += _figure_links(pngs, out_path)
     if warnings:
         lines += ["## Warnings", ""] + [f"- {w}" for w in warnings] + [""]
     return "\n".join(lines)

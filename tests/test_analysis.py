@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bookrl.analysis import figures
+from bookrl.analysis import figures, paper
 from bookrl.analysis.stats import (
     mcnemar_exact,
     paired_table,
@@ -22,11 +22,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 # ------------------------------------------------------------------ stats
 
-def test_mcnemar_matches_paper_and_exact_formula():
+def test_mcnemar_matches_the_exact_formula():
     exact = 2 * sum(math.comb(15, k) for k in range(3)) / 2**15  # = 242 / 32768
     assert exact == pytest.approx(0.0073853, abs=1e-7)
     assert mcnemar_exact(13, 2) == pytest.approx(exact, abs=1e-12)
-    assert abs(mcnemar_exact(13, 2) - 0.00738) < 1e-4
     assert mcnemar_exact(2, 13) == mcnemar_exact(13, 2)
     assert mcnemar_exact(0, 0) == 1.0
     assert mcnemar_exact(5, 5) == 1.0
@@ -84,12 +83,59 @@ def test_paired_table_counts():
 
 
 def test_paired_table_reproduces_paper_hardware_study():
-    # 6 both, 9 neither, 2 nominal-only, 13 residual-only (A = nominal, B = residual)
-    a = np.array([1] * 6 + [0] * 9 + [1] * 2 + [0] * 13, dtype=bool)
-    b = np.array([1] * 6 + [0] * 9 + [0] * 2 + [1] * 13, dtype=bool)
+    # The paper's table (conf/protocol/paper/paired.yaml): both, neither, A only, B only.
+    pt = paper.paired_table()
+    counts = [pt[k] for k in ("both_succeed", "both_fail", "a_only", "b_only")]
+    a = np.repeat([1, 0, 1, 0], counts).astype(bool)
+    b = np.repeat([1, 0, 0, 1], counts).astype(bool)
     t = paired_table(a, b)
-    assert t["rate_a"] == pytest.approx(8 / 30) and t["rate_b"] == pytest.approx(19 / 30)
-    assert t["p_value"] == pytest.approx(0.0074, abs=1e-4)
+    assert t["n"] == pt["n"]
+    assert 100 * t["rate_a"] == pytest.approx(paper.percent(paper.paired_rate("overall", "nominal")), abs=0.05)
+    assert 100 * t["rate_b"] == pytest.approx(paper.percent(paper.paired_rate("overall", "residual")), abs=0.05)
+    assert t["p_value"] == pytest.approx(float(pt["p_value"]), abs=1e-4)
+
+
+# ------------------------------------------------------------------ the paper's numbers
+
+def _protocol_yaml(name):
+    import yaml
+
+    return yaml.safe_load((REPO / "conf" / "protocol" / f"{name}.yaml").read_text())["protocol"]
+
+
+def test_paper_numbers_name_their_source_and_match_the_protocols():
+    from bookrl.analysis.labels import CONTROLLERS, PROTOCOLS
+
+    files = sorted(paper.PAPER_DIR.glob("*.yaml"))
+    assert {f.stem for f in files} == set(PROTOCOLS)
+    for f in files:
+        nums = paper.numbers(f.stem)
+        assert str(nums["source"]).startswith("paper "), f
+        if f.stem == "paired":
+            continue
+        proto = _protocol_yaml(f.stem)
+        assert nums["matched_on"] == (proto["sweep"] or "clearance_mm"), f
+        xs = [float(pt["x"]) for pt in proto["points"]]
+        for pt in nums["points"]:
+            assert any(math.isclose(pt["x"], x) for x in xs), (f, pt)
+            quotes = paper.point_quotes(f.stem, pt["x"])
+            assert set(quotes) <= set(CONTROLLERS) and quotes, (f, pt)
+            assert all(0.0 <= paper.percent(q) <= 100.0 for q in quotes.values()), (f, pt)
+
+
+def test_paper_paired_numbers_are_consistent():
+    nums = paper.numbers("paired")
+    t = nums["table"]
+    assert t["n"] == sum(t[k] for k in ("both_succeed", "both_fail", "a_only", "b_only"))
+    assert set(nums["rates"]) == {"overall", *_protocol_yaml("paired")["levels"]}
+    for c, succeed in ((nums["controller_a"], t["both_succeed"] + t["a_only"]),
+                       (nums["controller_b"], t["both_succeed"] + t["b_only"])):
+        overall = paper.percent(paper.paired_rate("overall", c))
+        assert overall == pytest.approx(100 * succeed / t["n"], abs=0.05)
+        levels = [paper.percent(paper.paired_rate(lv, c)) for lv in nums["rates"] if lv != "overall"]
+        assert overall == pytest.approx(np.mean(levels), abs=0.05)   # equal-sized levels
+    assert paper.summary_quote("controller_comparison", "residual", 3.0, 1.0) == "93.28 ± 2.25"
+    assert paper.percent("~98") == 98.0 and paper.summary_quote("evaluate", "nominal", 3.0, 1.0) == ""
 
 
 # ------------------------------------------------------------------ names and labels
@@ -117,7 +163,7 @@ def _assert_written(paths):
 def test_controller_bars(tmp_path):
     paths = figures.controller_bars(
         {"nominal": [0.271], "ppo_only": [0.0, 0.0, 0.0], "residual": [0.91, 0.95, 0.94]},
-        tmp_path, paper={"nominal": 27.10, "ppo_only": 0.0, "residual": 93.28},
+        tmp_path, paper=paper.point_percents("controller_comparison", 3.0),
     )
     _assert_written(paths)
     assert paths[0] == tmp_path / "controller_comparison.png"
@@ -131,12 +177,17 @@ def test_robustness_curves(tmp_path):
         "nominal": [[0.01], [0.10], [0.27], [0.45], [0.55]],
         "residual": [[0.08, 0.11, 0.09], [0.5, 0.6, 0.55], [0.92, 0.95, 0.93], [0.98] * 3, []],
     }
+    # The paper's values as a list aligned with x, and as an {x: value} dict of the points it gives.
+    ref = [paper.point_percents("robustness_clearance", xi).get("residual") for xi in x]
     paths = figures.robustness_curves(x, series, "Clearance (mm)", tmp_path, "robustness_clearance",
-                                      paper={"residual": [9.38, 54.35, 93.28, 98.0, 98.0]})
+                                      paper={"residual": ref})
     _assert_written(paths)
-    paths = figures.robustness_curves([0, 0.5, 1.0, 1.5], {"residual": [[0.96], [0.94], [0.91], [0.87]]},
+    scales = [0, 0.5, 1.0, 1.5]
+    ref = {xi: v for xi in scales if (v := paper.point_percents("robustness_perturbation", xi).get("residual"))}
+    assert 0.5 not in ref   # the paper gives no value there
+    paths = figures.robustness_curves(scales, {"residual": [[0.96], [0.94], [0.91], [0.87]]},
                                       "Perturbation scale", tmp_path, "robustness_perturbation",
-                                      paper={"residual": {0: 96.37, 1.0: 91.37, 1.5: 87.17}})
+                                      paper={"residual": ref})
     _assert_written(paths)
 
 
@@ -234,8 +285,10 @@ def test_report_cli_table(tmp_path):
     assert report == tmp_path / "report.md"
     text = report.read_text()
     table = [ln for ln in text.splitlines() if ln.startswith("| controller_comparison")]
-    assert any("| nominal |" in ln and "30.00" in ln and "27.10" in ln for ln in table)
-    assert any("| residual |" in ln and "93.00 ± 2.83 (2 seeds)" in ln and "93.28 ± 2.25" in ln for ln in table)
+    quotes = paper.point_quotes("controller_comparison", 3.0)   # the paper column, as the paper prints it
+    assert any("| nominal |" in ln and "30.00" in ln and f"| {quotes['nominal']} |" in ln for ln in table)
+    assert any("| residual |" in ln and "93.00 ± 2.83 (2 seeds)" in ln and f"| {quotes['residual']} |" in ln
+               for ln in table)
     assert "(figs/controller_comparison.png)" in text
 
     out = tmp_path / "elsewhere" / "r.md"
@@ -253,7 +306,10 @@ def test_report_cli_paired(tmp_path):
     res = _run_report(tmp_path)
     assert res.returncode == 0, res.stderr
     text = (tmp_path / "report.md").read_text()
-    assert "| overall | residual | 63.3" in text and "| Loose | nominal | 40.0 | — | 40 |" in text
+    assert f"| overall | residual | 63.3 [45.5, 78.1] | 30 | {paper.paired_rate('overall', 'residual')} |" in text
+    assert f"| Loose | nominal | 40.0 | — | {paper.paired_rate('loose', 'nominal')} |" in text
+    assert f"Paper: {paper.paired_outcomes()}." in text
+    assert f"(paper: p = {paper.paired_table()['p_value']})" in text
 
 
 def test_report_cli_bad_input(tmp_path):

@@ -148,12 +148,6 @@ def test_paired_conditions_design():
     assert np.all(rows["neigh_thickness"] == rows["neigh_thickness"][0])
 
 
-def test_mcnemar_paper_numbers():
-    from bookrl.analysis.stats import mcnemar_exact
-
-    assert mcnemar_exact(2, 13) == pytest.approx(0.0074, abs=1e-4)
-
-
 def test_paired_protocol_end_to_end(ckpt, tmp_path):
     # The default robot is the xArm7; the Panda keeps this test independent of the second embodiment.
     out = _in_process(tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", f"protocol.residual=[{ckpt}]")

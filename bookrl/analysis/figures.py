@@ -3,8 +3,8 @@
 Conventions:
 - success rates passed in are fractions in [0, 1] (as in ``summary.json`` and
   the training logs); figures show percent.
-- paper reference values (``paper=`` arguments) are in percent, as printed in
-  the paper / SPEC.md.
+- paper reference values (``paper=`` arguments) are in percent
+  (``bookrl.analysis.paper.point_percents``).
 
 Figures are built on ``matplotlib.figure.Figure`` directly (no pyplot), so no
 GUI backend is touched and no global figure state leaks; PNGs are rendered by

@@ -6,6 +6,7 @@
 # condition runs once per controller; exact two-sided McNemar test on the discordant pairs.
 #   python -m bookrl.protocol +protocol=paired protocol.residual=[r0.pt]
 # robot, env.control_hz, env.neighbours are ordinary overrides (e.g. robot=panda env.neighbours=static).
+# The paper's numbers: conf/protocol/paper/paired.yaml.
 defaults:
   - override /robot: xarm7
 
