@@ -29,14 +29,17 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from bookrl import banks
-from bookrl.analysis import paper
 from bookrl.analysis.labels import PROTOCOLS
+from bookrl.analysis import paper
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
 from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
 from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.scenario import paired_scenarios, take
 
 NEEDS_NO_CHECKPOINT = ("nominal",)
+AGGREGATE_SHOWN = ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")   # per aggregate, in the last line
+# Sweep values (mm, or x the training perturbation range) this close are the same point (protocol.point=...).
+SWEEP_POINT_ABS_TOL = 1e-9
 
 
 def note(msg: str) -> None:
@@ -129,7 +132,7 @@ def select_points(p) -> list[dict]:
         want = float(p.point)
     except (TypeError, ValueError):
         want = math.nan
-    chosen = [pt for pt in points if math.isclose(float(pt["x"]), want, abs_tol=1e-9)]
+    chosen = [pt for pt in points if math.isclose(float(pt["x"]), want, abs_tol=SWEEP_POINT_ABS_TOL)]
     require(len(chosen) == 1, f"protocol.point={p.point} not a sweep point of '{p.name}'; allowed: "
                               + ", ".join(f"{float(pt['x']):g}" for pt in points))
     return chosen
@@ -218,7 +221,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     (out_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
     figures = draw_figures(p, points, summaries, out_dir)
     return {"protocol": str(p.name), "robot": robot.name, "out_dir": str(out_dir), "runs": len(summaries),
-            "aggregate": [{k: a[k] for k in ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")} for a in agg],
+            "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
             "figures": figures}
 
 
@@ -251,7 +254,7 @@ def collect_sweep(p, sweep_dir: Path) -> dict:
     (sweep_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
     figures = draw_figures(p, points, summaries, sweep_dir)
     return {"protocol": str(p.name), "out_dir": str(sweep_dir), "runs": len(summaries),
-            "aggregate": [{k: a[k] for k in ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")} for a in agg],
+            "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
             "figures": figures}
 
 
@@ -283,18 +286,18 @@ def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list
     for li, name in enumerate(levels):
         m = rows["level"] == li
         if m.any():
-            out["levels"][name] = {**paired_table(sa[m], sb[m]), "clearance_mm": float(rows["clearance_m"][m][0] * 1000)}
+            clearance_mm = float(rows["clearance_m"][m][0] * 1000)
+            out["levels"][name] = {**paired_table(sa[m], sb[m]), "clearance_mm": clearance_mm}
     for slot in sorted({int(s) for s in rows["slot_index"]}):
         m = rows["slot_index"] == slot
         out["locations"][str(slot)] = paired_table(sa[m], sb[m])
     return out
 
 
-def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], levels, tables, meta) -> dict:
+def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str], levels) -> None:
+    """One line per condition: its design and both controllers' outcomes."""
     a, b = names
-    out_dir.mkdir(parents=True, exist_ok=True)
-    # Per condition.
-    with open(out_dir / "paired_conditions.csv", "w", newline="") as fh:
+    with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["id", "level", "clearance_mm", "slot", "lateral_mm", "yaw_deg",
                     f"{a}_success", f"{a}_failure", f"{b}_success", f"{b}_failure"])
@@ -303,34 +306,46 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
                         int(rows["slot_index"][i]), round(float(rows["p_lateral"][i]) * 1000, 3),
                         round(float(np.degrees(rows["p_yaw"][i])), 3),
                         int(ra["success"]), ra["failure_mode"], int(rb["success"]), rb["failure_mode"]])
-    # Table: one line per level, then overall.
-    head = ["level", "clearance_mm", "n", f"{a}_success", f"{a}_rate", f"{b}_success", f"{b}_rate",
+
+
+def _table_head(names: tuple[str, str]) -> list[str]:
+    a, b = names
+    return ["level", "clearance_mm", "n", f"{a}_success", f"{a}_rate", f"{b}_success", f"{b}_rate",
             "both_succeed", "both_fail", f"{a}_only", f"{b}_only", "mcnemar_p"]
+
+
+def _table_lines(tables) -> list[list]:
+    """One line per level, then overall (columns of _table_head)."""
     lines = []
     for name, t in list(tables["levels"].items()) + [("overall", tables["overall"])]:
         lines.append([name, f"{t['clearance_mm']:g}" if "clearance_mm" in t else "-", t["n"],
                       t["both_succeed"] + t["a_only"], f"{t['rate_a']:.3f}", t["both_succeed"] + t["b_only"],
                       f"{t['rate_b']:.3f}", t["both_succeed"], t["both_fail"], t["a_only"], t["b_only"],
                       f"{t['p_value']:.4g}"])
-    with open(out_dir / "paired_table.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(head)
-        w.writerows(lines)
-    o = tables["overall"]
-    pt = paper.paired_table()
+    return lines
+
+
+def _table_md(names: tuple[str, str], tables, meta) -> str:
+    """paired_table.md: the table beside the paper's discordant counts, then the per-location rates."""
+    a, b = names
+    o, pt = tables["overall"], paper.paired_table()
+    head = _table_head(names)
     md = [f"# Paired protocol: {a} (A) vs {b} (B)", "",
           f"{meta['robot']}, {meta['control_hz']} Hz control, {meta['neighbours']} neighbours, "
           f"checkpoint {meta['checkpoint']}. Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
           f"discordant pairs: p = {o['p_value']:.4g} (paper: {pt['b_only']} vs {pt['a_only']}, p = {pt['p_value']}).",
-          "",
-          "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    md += ["| " + " | ".join(str(x) for x in line) + " |" for line in lines]
+          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(str(x) for x in line) + " |" for line in _table_lines(tables)]
     md += ["", "Per shelf location (blocking factor):", "", f"| slot | n | {a} | {b} |", "|---|---|---|---|"]
     for slot, t in tables["locations"].items():
         md.append(f"| {slot} | {t['n']} | {t['rate_a']:.3f} | {t['rate_b']:.3f} |")
-    (out_dir / "paired_table.md").write_text("\n".join(md) + "\n")
+    return "\n".join(md) + "\n"
+
+
+def _level_summaries(rows, res_a, res_b, names: tuple[str, str], levels, tables, meta) -> list[dict]:
+    """One report summary per (controller, level): rate, Wilson interval, failure counts."""
     summaries = []
-    for name, res in ((a, res_a), (b, res_b)):
+    for name, res in zip(names, (res_a, res_b)):
         for li, level in enumerate(levels):
             sel = [r for r, lv in zip(res, rows["level"]) if lv == li]
             if not sel:
@@ -342,15 +357,39 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
                               "n": len(sel), "clearance_mm": float(tables["levels"][level]["clearance_mm"]),
                               "success_rate": k / len(sel), "ci_low": lo, "ci_high": hi,
                               "failures": {m: modes.count(m) for m in sorted(set(modes))},
-                              "checkpoint": meta["checkpoint"] if name == b else None})
+                              "checkpoint": meta["checkpoint"] if name == names[1] else None})
+    return summaries
+
+
+def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], levels, tables, meta) -> dict:
+    """paired_conditions.csv, paired_table.csv / .md and paired.json (the report's input) into out_dir."""
+    a, b = names
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _write_conditions_csv(out_dir / "paired_conditions.csv", rows, res_a, res_b, names, levels)
+    with open(out_dir / "paired_table.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(_table_head(names))
+        w.writerows(_table_lines(tables))
+    (out_dir / "paired_table.md").write_text(_table_md(names, tables, meta))
+    o = tables["overall"]
     paired = {
         "protocol": "paired", "controller_a": a, "controller_b": b,
         "table": {k: o[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
         "marginal": {lv: {a: t["rate_a"], b: t["rate_b"]} for lv, t in tables["levels"].items()},
-        "levels": tables["levels"], "locations": tables["locations"], "summaries": summaries, **meta,
+        "levels": tables["levels"], "locations": tables["locations"],
+        "summaries": _level_summaries(rows, res_a, res_b, names, levels, tables, meta), **meta,
     }
     (out_dir / "paired.json").write_text(json.dumps(paired, indent=1))
     return paired
+
+
+def _paired_runs(p) -> tuple[str, str, dict, list[dict]]:
+    """(a, b, A's one run, B's runs: one per checkpoint, none when B has no checkpoint)."""
+    a, b = str(p.controller_a), str(p.controller_b)
+    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}])
+    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}])
+    require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
+    return a, b, runs_a[0], runs_b
 
 
 def run_paired(cfg, out_dir: Path) -> dict:
@@ -364,14 +403,10 @@ def run_paired(cfg, out_dir: Path) -> dict:
             f"protocol.levels has {len(levels)} names but protocol.clearances_mm {len(clearances)} values")
     rows = paired_conditions(cfg.env, p, robot.dof)
     if p.get("n", None) is not None:   # smoke runs: the first n perturbations of every level
-        k = positive_int(p.n, "protocol.n")
-        rows = take(rows, np.flatnonzero(rows["perturbation"] < k))
-    a, b = str(p.controller_a), str(p.controller_b)
-    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}])
-    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}])
-    require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
+        rows = take(rows, np.flatnonzero(rows["perturbation"] < positive_int(p.n, "protocol.n")))
+    a, b, run_a, runs_b = _paired_runs(p)
     progress = bool(cfg.eval.progress)
-    res_a, wall_a = evaluate_rows(cfg, a, runs_a[0]["checkpoint"], rows, progress)
+    res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress)
     base_meta = {"robot": robot.name, "control_hz": int(cfg.env.control_hz), "neighbours": str(cfg.env.neighbours),
                  "levels_mm": dict(zip(levels, clearances)), "locations": [int(s) for s in p.locations]}
     out = {"protocol": "paired", "robot": robot.name, "out_dir": str(out_dir), "n": len(res_a),
@@ -382,14 +417,13 @@ def run_paired(cfg, out_dir: Path) -> dict:
 
         write_results(out_dir / f"paired_{a}.csv", res_a)
         return out
-    for k, run in enumerate(runs_b):
+    for run in runs_b:
         res_b, wall_b = evaluate_rows(cfg, b, run["checkpoint"], rows, progress)
         sub = out_dir if len(runs_b) == 1 else out_dir / run["tag"]
         tables = paired_tables(rows, res_a, res_b, levels)
         meta = {**base_meta, "checkpoint": run["checkpoint"], "seed": run["seed"],
                 "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)}}
-        paired = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)
-        t = paired["table"]
+        t = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)["table"]
         print(f"paired {run['tag']}: {a} {tables['overall']['rate_a']:.3f}, {b} {tables['overall']['rate_b']:.3f}; "
               f"both {t['both_succeed']}, neither {t['both_fail']}, {a} only {t['a_only']}, {b} only {t['b_only']}; "
               f"McNemar p = {t['p_value']:.4g}", file=sys.stderr, flush=True)
