@@ -38,6 +38,11 @@ __all__ = [
 
 # Colours of the controller variants (display names: bookrl.analysis.labels).
 _COLORS = {"nominal": "#7f7f7f", "ppo_only": "#d62728", "residual": "#1f77b4"}
+PNG_DPI = 200
+# Bar labels (percentage points): a label this close to the paper marker moves above it, by the gap.
+BAR_LABEL_CLEAR_PCT = 6.0
+BAR_LABEL_GAP_PCT = 2.0
+BAR_YMAX_PCT = 112   # room above 100 % for the labels
 _FALLBACK_COLORS = ["#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 
 Scalars = Mapping[str, tuple[np.ndarray, np.ndarray]]
@@ -68,7 +73,7 @@ def save_figure(fig: Figure, out_dir, stem: str) -> tuple[Path, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     png, pdf = out / f"{stem}.png", out / f"{stem}.pdf"
-    fig.savefig(png, dpi=200, bbox_inches="tight")
+    fig.savefig(png, dpi=PNG_DPI, bbox_inches="tight")
     fig.savefig(pdf, bbox_inches="tight")
     return png, pdf
 
@@ -107,9 +112,9 @@ def controller_bars(
         txt = f"{m:.1f}" if k < 2 else f"{m:.1f}±{s:.1f}"
         top = m + (s if k > 1 else 0.0)   # one value: no spread, label on the bar
         ref = (paper or {}).get(name)
-        if ref is not None and abs(ref - top) < 6.0:   # keep clear of the paper marker
-            top = max(top, ref + 2.0)
-        ax.text(xi, min(top, 100.0) + 2.0, txt, ha="center", va="bottom", fontsize=8)
+        if ref is not None and abs(ref - top) < BAR_LABEL_CLEAR_PCT:   # keep clear of the paper marker
+            top = max(top, ref + BAR_LABEL_GAP_PCT)
+        ax.text(xi, min(top, 100.0) + BAR_LABEL_GAP_PCT, txt, ha="center", va="bottom", fontsize=8)
     if paper:
         px = [xi for xi, n in zip(x, names) if paper.get(n) is not None]
         py = [paper[n] for n in names if paper.get(n) is not None]
@@ -119,7 +124,7 @@ def controller_bars(
     ax.set_xticks(x)
     ax.set_xticklabels([controller_label(n) for n in names])
     ax.set_ylabel("Success rate (%)")
-    ax.set_ylim(0, 112)
+    ax.set_ylim(0, BAR_YMAX_PCT)
     ax.set_title(title, fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     ax.set_axisbelow(True)
@@ -320,6 +325,46 @@ def _loc_index(key: str) -> tuple[int, str]:
     return (int(tail), tail) if re.fullmatch(r"\d+", tail) else (10**9, tail)
 
 
+def _draw_curve(ax, runs: list, key: str, label=None, color=None, scale: float = 1.0) -> bool:
+    """Mean (and sample-SD band over several runs) of one scalar; False when no run logs it."""
+    res = _aggregate_runs([r[key] for r in runs if key in r])
+    if res is None:
+        return False
+    x, m, s = res
+    line, = ax.plot(x, m * scale, label=label, color=color, lw=1.4)
+    if s is not None:
+        ax.fill_between(x, (m - s) * scale, (m + s) * scale, color=line.get_color(), alpha=0.18, linewidth=0)
+    return True
+
+
+def _finish_panel(ax, drawn: bool, title: str, ylabel: str, legend: dict | None = None) -> None:
+    if not drawn:
+        _no_data(ax, title)
+        return
+    ax.set_title(title, fontsize=9)
+    ax.set_ylabel(ylabel)
+    if legend is not None:
+        ax.legend(**legend)
+
+
+def _panels(axes, runs: list, keys: list[str]) -> None:
+    """The four panels (a)-(d) of training_dynamics."""
+    (ax_a, ax_b), (ax_c, ax_d) = axes
+    _finish_panel(ax_a, _draw_curve(ax_a, runs, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0),
+                  "(a) Rollout success (trailing window)", "Success (%)")
+    fail_keys = [k for k in keys if k.startswith("rollout/failure_frac/")]
+    drawn = [_draw_curve(ax_b, runs, k, label=k[len("rollout/failure_frac/"):], scale=100.0) for k in fail_keys]
+    _finish_panel(ax_b, any(drawn), "(b) Failure composition (among failures)", "Share of failed episodes (%)",
+                  {"fontsize": 7, "frameon": False, "ncol": 2})
+    loc_keys = sorted((k for k in keys if k.startswith("rollout/success_loc/")), key=_loc_index)
+    drawn = [_draw_curve(ax_c, runs, k, label=k.rsplit("/", 1)[-1], color=f"C{i % 10}", scale=100.0)
+             for i, k in enumerate(loc_keys)]
+    _finish_panel(ax_c, any(drawn), "(c) Success per shelf location", "Success (%)",
+                  {"title": "location", "fontsize": 6, "title_fontsize": 7, "frameon": False, "ncol": 5})
+    _finish_panel(ax_d, _draw_curve(ax_d, runs, "rollout/success_length", color="#2ca02c"),
+                  "(d) Mean successful-episode length", "Steps")
+
+
 def training_dynamics(
     scalars: Scalars | Sequence[Scalars],
     out_dir,
@@ -338,60 +383,9 @@ def training_dynamics(
     """
     runs = [scalars] if isinstance(scalars, Mapping) else list(scalars)
     keys = sorted({k for r in runs for k in r})
-
-    def curve(key):
-        return _aggregate_runs([r[key] for r in runs if key in r])
-
     fig = Figure(figsize=(9.0, 6.4))
     axes = fig.subplots(2, 2)
-    (ax_a, ax_b), (ax_c, ax_d) = axes
-
-    def draw(ax, key, label=None, color=None, scale=1.0):
-        res = curve(key)
-        if res is None:
-            return False
-        x, m, s = res
-        line, = ax.plot(x, m * scale, label=label, color=color, lw=1.4)
-        if s is not None:
-            ax.fill_between(x, (m - s) * scale, (m + s) * scale, color=line.get_color(), alpha=0.18, linewidth=0)
-        return True
-
-    title_a = "(a) Rollout success (trailing window)"
-    if not draw(ax_a, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0):
-        _no_data(ax_a, title_a)
-    else:
-        ax_a.set_title(title_a, fontsize=9)
-        ax_a.set_ylabel("Success (%)")
-
-    title_b = "(b) Failure composition (among failures)"
-    fail_keys = [k for k in keys if k.startswith("rollout/failure_frac/")]
-    drawn = [draw(ax_b, k, label=k[len("rollout/failure_frac/"):], scale=100.0) for k in fail_keys]
-    if not any(drawn):
-        _no_data(ax_b, title_b)
-    else:
-        ax_b.set_title(title_b, fontsize=9)
-        ax_b.set_ylabel("Share of failed episodes (%)")
-        ax_b.legend(fontsize=7, frameon=False, ncol=2)
-
-    title_c = "(c) Success per shelf location"
-    loc_keys = sorted((k for k in keys if k.startswith("rollout/success_loc/")), key=_loc_index)
-    cmap_colors = [f"C{i}" for i in range(10)]
-    drawn = [draw(ax_c, k, label=k.rsplit("/", 1)[-1], color=cmap_colors[i % 10], scale=100.0)
-             for i, k in enumerate(loc_keys)]
-    if not any(drawn):
-        _no_data(ax_c, title_c)
-    else:
-        ax_c.set_title(title_c, fontsize=9)
-        ax_c.set_ylabel("Success (%)")
-        ax_c.legend(title="location", fontsize=6, title_fontsize=7, frameon=False, ncol=5)
-
-    title_d = "(d) Mean successful-episode length"
-    if not draw(ax_d, "rollout/success_length", color="#2ca02c"):
-        _no_data(ax_d, title_d)
-    else:
-        ax_d.set_title(title_d, fontsize=9)
-        ax_d.set_ylabel("Steps")
-
+    _panels(axes, runs, keys)
     for ax in axes.flat:
         if ax.has_data():
             ax.set_xlabel("Frames (transitions)")
