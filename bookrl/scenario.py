@@ -129,7 +129,8 @@ def shelf_layout(row: dict, env_cfg) -> dict:
 
 # The 10 start perturbations of the paired study (paper Table III): (lateral sign, yaw sign).
 PAIRED_PERTURBATIONS = ((0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
-PAIRED_STAGE = "broad"   # stage and scale of the shelf draw; its start perturbations are replaced below
+PAIRED_STAGE = "broad"   # stage of the shelf draw (scale 0); its start perturbations are replaced below
+PAIRED_FILL_STREAM = 1   # third word of the fill draw's seed (seed, layout, 1): apart from sample_row's (seed, index)
 
 
 def paired_scenarios(env_cfg, dof: int, clearances_m, locations, lateral_m: float, yaw_deg: float, seed: int,
@@ -170,7 +171,7 @@ def _paired_shelf(env_cfg, dof: int, seed: int, layout: int, clearance_m: float,
     gaps = row["gaps"].copy()
     drawn = int(row["slot_index"])
     if drawn != slot:   # sample_row opened its own target gap: close it to an ordinary gap between books
-        fill = np.random.default_rng(np.random.SeedSequence([int(seed), int(layout), 1]))
+        fill = np.random.default_rng(np.random.SeedSequence([int(seed), int(layout), PAIRED_FILL_STREAM]))
         gaps[drawn] = _uniform(fill, env_cfg.shelf.other_gap_m)
     gaps[slot] = row["book_size"][1] + clearance_m
     row["slot_index"] = np.int64(slot)
