@@ -29,8 +29,8 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from bookrl import banks
-from bookrl.analysis.labels import PROTOCOLS
 from bookrl.analysis import paper
+from bookrl.analysis.labels import PROTOCOLS
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
 from bookrl.cli import run_main, hydra_output_dir, make_env, positive_int
 from bookrl.errors import BookRLError, cli_guard, require
