@@ -584,7 +584,12 @@ def unknown_key_message(full_key: str) -> str:
 
 
 def _check_env(c: _Checker) -> None:
-    e = "env."
+    for check in (_check_env_rates, _check_env_book_shelf, _check_env_grasp_control, _check_env_contact,
+                  _check_env_outcome):
+        check(c, "env.")
+
+
+def _check_env_rates(c: _Checker, e: str) -> None:
     c.count(e + "num_envs", 1)
     c.count(e + "num_workers", 0)
     phys = c.count(e + "physics_hz", 1)
@@ -601,6 +606,9 @@ def _check_env(c: _Checker) -> None:
     c.choice(e + "curriculum_stage", ("narrow", "broad"))
     c.choice(e + "neighbours", ("static", "dynamic"))
     c.count(e + "solver_iterations", 1)
+
+
+def _check_env_book_shelf(c: _Checker, e: str) -> None:
     for k in ("depth_m", "height_m", "thickness_m", "mass_kg"):
         c.positive(f"{e}book.{k}")
     for k in ("lateral_friction", "spinning_friction"):
@@ -618,6 +626,9 @@ def _check_env(c: _Checker) -> None:
         c.number(s + k)
     for k in ("neighbour_thickness_m", "neighbour_height_m", "neighbour_recess_m", "other_gap_m"):
         c.pair(s + k)
+
+
+def _check_env_grasp_control(c: _Checker, e: str) -> None:
     for k in ("rear_face_behind_tcp_m", "finger_lateral_friction", "finger_spinning_friction", "hover_m"):
         c.nonneg(f"{e}grasp.{k}")
     c.positive(e + "grasp.finger_coupling_max_force_n")
@@ -639,6 +650,9 @@ def _check_env(c: _Checker) -> None:
     if c.get(k + "drive.wrench_limit") is not None:
         c.vector(k + "drive.wrench_limit", 6, positive=True)
     c.nonneg(k + "drive.torque_floor_nm")
+
+
+def _check_env_contact(c: _Checker, e: str) -> None:
     for name in ("erp", "contact_erp"):
         if c.get(f"{e}contact.{name}") is not None:
             c.fraction(f"{e}contact.{name}")
@@ -655,6 +669,9 @@ def _check_env(c: _Checker) -> None:
         if stiff is not None:
             c.positive(f"{e}{key}_stiffness")
             c.positive(f"{e}{key}_damping")
+
+
+def _check_env_outcome(c: _Checker, e: str) -> None:
     for name in FaultConfig.__dataclass_fields__:
         if name == "topple_upright_max_dot":
             c.number(e + "fault.topple_upright_max_dot", -1, 1, what="allowed: -1 <= topple_upright_max_dot <= 1 (a cosine)")

@@ -11,22 +11,22 @@ import time
 from collections import defaultdict
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from bookrl.configview import ConfigView
+from bookrl.control.drive import servo_torque_caps
 from bookrl.control.fusion import MODES
 from bookrl.control.pipeline import Controller, ControllerSpec
-from bookrl.control.release import PHASE_GRASPED, PHASE_POST
 from bookrl.control.targets import apply_increment, clamp_lead
 from bookrl.errors import require
 from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec
 from bookrl.scenario import sample_scenarios, take, validate
-from bookrl.shelf import neighbour_rows, shelf_layout
+from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
 from bookrl.sim.pool import ScenePool
 from bookrl.sim.setup import SceneSetups
 from bookrl.task.observation import observation
+from bookrl.task.phase import PHASE_GRASPED, PHASE_POST
 from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
 from bookrl.task.start_pose import StartPosePlanner
@@ -41,16 +41,47 @@ METRICS = ("lead_depth_mm", "rear_depth_mm", "lateral_mm", "vertical_mm", "yaw_d
            "neighbour_disp_mm", "lateral_overlap_mm", "vertical_overlap_mm", "peak_force_n")
 
 
+def _check_sizes(env_cfg, mode: str):
+    """(num_envs, num_workers, physics_hz, control_hz) after the checks a task needs (the CLI's schema
+    makes them earlier, with the same messages)."""
+    require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
+    n, w = int(env_cfg.num_envs), int(env_cfg.num_workers)
+    require(n > 0, f"env.num_envs={n} not allowed; must be a positive integer")
+    require(w >= 0, f"env.num_workers={w} not allowed; must be >= 0 (0 = in-process)")
+    phys, ctrl = int(env_cfg.physics_hz), int(env_cfg.control_hz)
+    require(phys > 0 and ctrl > 0 and phys % ctrl == 0,
+            f"env.physics_hz={phys} / env.control_hz={ctrl}: physics rate must be a positive multiple of the control rate")
+    validate(float(env_cfg.clearance_mm) / 1000.0, float(env_cfg.perturbation_scale), str(env_cfg.curriculum_stage))
+    return n, w, phys, ctrl
+
+
+def episode_metrics(s, release_depth, max_neigh_disp, contact) -> dict:
+    """METRICS per scene from the true-frame task state, the release depth (m, NaN before release), the
+    largest neighbour displacement (m) and the contact maxima (N, 3: lateral / vertical overlap m,
+    shelf force N; None when env.contact.metrics is off: NaN)."""
+    if contact is None:
+        contact = np.full((len(release_depth), 3), np.nan)
+    return {
+        "lead_depth_mm": s.lead_depth * 1000, "rear_depth_mm": s.rear_depth * 1000,
+        "lateral_mm": s.lateral * 1000, "vertical_mm": s.vertical * 1000,
+        "yaw_deg": np.degrees(s.yaw), "upright": s.upright,
+        "release_depth_mm": release_depth * 1000, "neighbour_disp_mm": max_neigh_disp * 1000,
+        "lateral_overlap_mm": contact[:, 0] * 1000, "vertical_overlap_mm": contact[:, 1] * 1000,
+        "peak_force_n": contact[:, 2],
+    }
+
+
+def _scene_setups(rows: dict, layouts, start, shelf_cfg) -> SceneSetups:
+    """What the scenes are reset to: robot joints, book pose and body, neighbours, walls (k conditions)."""
+    return SceneSetups(q0=start.q, book_pos_m=start.book_pos, book_quat=rot_to_quat(start.book_rot),
+                       book_size_m=rows["book_size"], book_mass_kg=rows["book_mass"], book_friction=rows["book_friction"],
+                       neighbours=np.stack([neighbour_rows(take(rows, i), layouts[i], shelf_cfg) for i in range(len(layouts))]),
+                       wall_faces_y_m=np.array([lay.wall_faces_y_m for lay in layouts]))
+
+
 class InsertionTask:
     def __init__(self, robot: RobotSpec, env_cfg, nominal_cfg, mode: str, seed: int = 0):
-        require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
-        n, w = int(env_cfg.num_envs), int(env_cfg.num_workers)
-        require(n > 0, f"env.num_envs={n} not allowed; must be a positive integer")
-        require(w >= 0, f"env.num_workers={w} not allowed; must be >= 0 (0 = in-process)")
-        phys, ctrl = int(env_cfg.physics_hz), int(env_cfg.control_hz)
-        require(phys > 0 and ctrl > 0 and phys % ctrl == 0,
-                f"env.physics_hz={phys} / env.control_hz={ctrl}: physics rate must be a positive multiple of the control rate")
-        validate(float(env_cfg.clearance_mm) / 1000.0, float(env_cfg.perturbation_scale), str(env_cfg.curriculum_stage))
+        n, w, phys, ctrl = _check_sizes(env_cfg, mode)
         set_single_thread()
         # Plain read-only view: OmegaConf attribute access cost ~2.5 ms per reset row (measured), most of
         # the main process's reset work.
@@ -120,17 +151,10 @@ class InsertionTask:
         env = self.cfg
         sh = env.shelf
         layouts = [shelf_layout(take(rows, i), sh) for i in range(k)]
-        slot_y = np.array([lay.slot_y_m for lay in layouts])
-        origin = np.stack([np.full(k, sh.mouth_x_m), slot_y, np.full(k, sh.board_top_z_m)], 1)
-        est_origin = origin + np.stack([np.zeros(k), rows["e_lateral"], np.zeros(k)], 1)
-        est_rot = Rotation.from_euler("z", rows["e_yaw"][:, None]).as_matrix()
+        origin, est_origin, est_rot = slot_frames(layouts, rows, sh)
         size = rows["book_size"]
         start = self.start_pose.plan(rows, est_origin, est_rot)
-        setups = SceneSetups(q0=start.q, book_pos_m=start.book_pos, book_quat=rot_to_quat(start.book_rot),
-                             book_size_m=size, book_mass_kg=rows["book_mass"], book_friction=rows["book_friction"],
-                             neighbours=np.stack([neighbour_rows(take(rows, i), layouts[i], sh) for i in range(k)]),
-                             wall_faces_y_m=np.array([lay.wall_faces_y_m for lay in layouts]))
-        state = self.pool.reset(mask, setups)
+        state = self.pool.reset(mask, _scene_setups(rows, layouts, start, sh))
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
         self.est_origin[idx] = est_origin
@@ -204,25 +228,13 @@ class InsertionTask:
                                                 self.max_lead_m, self.max_lead_rad)
         q = self.state[:, self.L.q]
         q_cmd = self.kin.dls_step(q, self.tcp_pos, self.tcp_rot, self.J, self.tgt_pos, self.tgt_rot)
-        tau_max = self._servo_torque_limits()
+        tau_max = servo_torque_caps(self.J, self.cfg.control.drive)
         t0 = time.perf_counter()
         self.state = self.pool.step(q_cmd, cmd.grip, self.n_sub, tau_max)
         self.timers["physics_and_ipc"] += time.perf_counter() - t0
         self.steps += 1
         self.ctrl.advance(cmd.in_release)
         return self._outcome(policy_action if self.controller_mode != "nominal" else np.zeros_like(policy_action))
-
-    def _servo_torque_limits(self):
-        """Per-joint servo torque caps for env.control.drive.wrench_limit (None = the robot's vendor limits).
-
-        tau_j = sum_i |J_ij| w_i + floor: the torque joint j needs to produce the limiting wrench w along
-        every task axis at once. A conservative (loose) bound: the arm can push at least w along each
-        axis, and not much more than a few times w. Gravity is compensated separately in the scene.
-        """
-        drive = self.cfg.control.drive
-        if drive.wrench_limit is None:
-            return None
-        return np.einsum("nij,i->nj", np.abs(self.J), np.asarray(drive.wrench_limit, float)) + float(drive.torque_floor_nm)
 
     def _outcome(self, residual):
         """After the physics: terminations, success (held for hold_updates steps), reward, failure mode."""
@@ -254,21 +266,8 @@ class InsertionTask:
 
     def metrics(self) -> dict:
         """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones)."""
-        s = self.true_state
-        return {
-            "lead_depth_mm": s.lead_depth * 1000, "rear_depth_mm": s.rear_depth * 1000,
-            "lateral_mm": s.lateral * 1000, "vertical_mm": s.vertical * 1000,
-            "yaw_deg": np.degrees(s.yaw), "upright": s.upright,
-            "release_depth_mm": self.release_depth * 1000, "neighbour_disp_mm": self.max_neigh_disp * 1000,
-            **self.contact_maxima(),
-        }
-
-    def contact_maxima(self) -> dict:
-        """Per-episode book contact fidelity so far (bookrl.sim.contacts; NaN when env.contact.metrics is off)."""
-        c = self.state[:, self.L.contact]
-        if not self.cfg.contact.metrics:
-            c = np.full_like(c, np.nan)
-        return {"lateral_overlap_mm": c[:, 0] * 1000, "vertical_overlap_mm": c[:, 1] * 1000, "peak_force_n": c[:, 2]}
+        contact = self.state[:, self.L.contact] if self.cfg.contact.metrics else None
+        return episode_metrics(self.true_state, self.release_depth, self.max_neigh_disp, contact)
 
     def render(self, i: int, **kwargs) -> np.ndarray:
         return self.pool.render(int(i), **kwargs)

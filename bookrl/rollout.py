@@ -25,8 +25,8 @@ from bookrl.analysis.labels import controller_label
 from bookrl.cli import hydra_output_dir, run_main
 from bookrl.errors import cli_guard, require
 from bookrl.scenario import take
+from bookrl.task.phase import PHASE_NAMES
 
-PHASE_NAMES = {0.0: "grasped insertion", 0.5: "release", 1.0: "post-release seating"}
 FORMATS = ("mp4", "gif")
 
 

@@ -66,3 +66,17 @@ def neighbour_rows(row: dict, layout: ShelfLayout, shelf_cfg) -> np.ndarray:
     out["height_m"] = row["neigh_height"]
     out["z_bottom_m"] = shelf_cfg.board_top_z_m
     return out
+
+
+def slot_frames(layouts: list[ShelfLayout], rows: dict, shelf_cfg):
+    """Per condition: the true slot frame's origin (k, 3) (mouth, gap centre line, board top; axes =
+    world) and the perceived one (origin, rotation (k, 3, 3)): the true frame moved by the row's slot
+    perception errors e_lateral (m, along the row) and e_yaw (rad, about z)."""
+    from scipy.spatial.transform import Rotation
+
+    k = len(layouts)
+    slot_y = np.array([lay.slot_y_m for lay in layouts])
+    origin = np.stack([np.full(k, shelf_cfg.mouth_x_m), slot_y, np.full(k, shelf_cfg.board_top_z_m)], 1)
+    est_origin = origin + np.stack([np.zeros(k), rows["e_lateral"], np.zeros(k)], 1)
+    est_rot = Rotation.from_euler("z", rows["e_yaw"][:, None]).as_matrix()
+    return origin, est_origin, est_rot

@@ -116,7 +116,7 @@ def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
             if task.true_state.lead_depth[0] > 0.04:
                 a[0, 0], a[0, 1] = -1.0, 1.0   # hold the depth, push sideways with everything the action allows
             task.step(a)
-        overlap_mm = task.contact_maxima()["lateral_overlap_mm"][0]
+        overlap_mm = task.metrics()["lateral_overlap_mm"][0]
         assert overlap_mm > 0.05   # it did press on the neighbour
         assert overlap_mm <= 0.2
     finally:

@@ -9,6 +9,8 @@ import numpy as np
 MODES = ("nominal", "residual", "ppo_only")
 ACTION_DIM = 6              # x, y, z, yaw, pitch (motion, in per-step limits) and the release signal a_g
 ACTION_NAMES = ("x", "y", "z", "yaw", "pitch", "release")
+MOTION_DIM = 5              # columns 0..4: motion; column RELEASE_COLUMN: the release signal
+RELEASE_COLUMN = 5
 RELEASE_THRESHOLD = 0.5     # release is requested while grasped where a_g exceeds this (SPEC)
 FUSION_RULES = {"nominal": "nominal", "residual": "clip(nominal + policy, -1, 1)", "ppo_only": "clip(policy, -1, 1)"}
 
@@ -27,5 +29,5 @@ def fuse(mode: str, nominal: np.ndarray, policy: np.ndarray) -> np.ndarray:
         out = policy.copy()
     else:  # validated at config time; this is a programming error
         raise ValueError(f"controller mode '{mode}'; allowed: {', '.join(MODES)}")
-    out[:, :5] = np.clip(out[:, :5], -1.0, 1.0)
+    out[:, :MOTION_DIM] = np.clip(out[:, :MOTION_DIM], -1.0, 1.0)
     return out

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bookrl.control.fusion import ACTION_DIM, MOTION_DIM, RELEASE_COLUMN
+from bookrl.task.phase import PHASE_GRASPED, PHASE_POST
 from bookrl.task.slot_frame import TaskState, tool_yaw_pitch
 
 
@@ -44,21 +46,21 @@ class NominalGains:
 def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains):
     """Return (N,6) action in units: [x, y, z, yaw, pitch, a_g]; a_g = 1 requests release."""
     n = phase.shape[0]
-    a = np.zeros((n, 6))
+    a = np.zeros((n, ACTION_DIM))
     e_y, e_z = s.lateral, s.vertical - g.hover_m
     aligned = ((np.abs(e_y) < g.gate_lateral_m) & (np.abs(e_z) < g.gate_vertical_m)
                & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg)) & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg)))
     frac = np.clip(s.lead_depth / g.release_depth_m, 0.0, 1.0)
     forward = np.where(aligned, g.forward_max + (g.forward_min - g.forward_max) * frac, 0.0)
-    grasped = phase == 0.0
+    grasped = phase == PHASE_GRASPED
     a[:, 0] = np.where(grasped, forward, 0.0)
     a[:, 1] = -g.gain * e_y / unit[1]
     a[:, 2] = -g.gain * e_z / unit[2]
     a[:, 3] = -g.gain * s.yaw / unit[3]
     a[:, 4] = -g.gain * s.pitch / unit[4]
-    a[:, 5] = (grasped & aligned & (s.lead_depth >= g.release_depth_m)).astype(np.float64)
+    a[:, RELEASE_COLUMN] = (grasped & aligned & (s.lead_depth >= g.release_depth_m)).astype(np.float64)
     # Post-release push: tool centred on the book (y, z), approach axis square to the slot.
-    post = phase >= 1.0
+    post = phase >= PHASE_POST
     tool_yaw, tool_pitch = tool_yaw_pitch(s.tcp_rot)
     d = s.book_pos - s.tcp_pos
     remaining = seat_depth - s.lead_depth
@@ -68,5 +70,5 @@ def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit
     a[post, 2] = (g.gain * d[:, 2] / unit[2])[post]
     a[post, 3] = (-g.gain * tool_yaw / unit[3])[post]
     a[post, 4] = (-g.gain * tool_pitch / unit[4])[post]
-    a[:, :5] = np.clip(a[:, :5], -1.0, 1.0)
+    a[:, :MOTION_DIM] = np.clip(a[:, :MOTION_DIM], -1.0, 1.0)
     return a

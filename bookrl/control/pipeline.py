@@ -20,14 +20,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from bookrl.control.fusion import ACTION_DIM, ACTION_NAMES, FUSION_RULES, MODES, RELEASE_THRESHOLD, fuse
+from bookrl.control.fusion import (ACTION_DIM, ACTION_NAMES, FUSION_RULES, MODES, MOTION_DIM, RELEASE_COLUMN,
+                                   RELEASE_THRESHOLD, fuse)
 from bookrl.control.nominal import NominalGains, nominal_action
-from bookrl.control.release import PHASE_GRASPED, PHASE_RELEASE, ReleaseScript
+from bookrl.control.release import ReleaseScript
 from bookrl.errors import require
+from bookrl.task.phase import PHASE_GRASPED, PHASE_RELEASE
 from bookrl.task.slot_frame import TaskState
-
-MOTION_DIM = 5   # x, y, z (m), yaw, pitch (rad): the first five action columns
-
 
 @dataclass(frozen=True)
 class ControllerSpec:
@@ -123,7 +122,7 @@ class Controller:
         spec = self.spec
         act = fuse(spec.mode, self.nominal(s, seat_depth), policy_action)
         delta = act[:, :MOTION_DIM] * spec.unit
-        released = (self.phase == PHASE_GRASPED) & (act[:, 5] > spec.release_threshold)
+        released = (self.phase == PHASE_GRASPED) & (act[:, RELEASE_COLUMN] > spec.release_threshold)
         self.phase[released] = PHASE_RELEASE
         self.timer[released] = 0
         in_rel, dx, grip = spec.release.command(self.phase, self.timer)

@@ -1,4 +1,4 @@
-"""Task phases and the scripted release (phase 0.5): open, retreat, reclose. Pure numpy.
+"""The scripted release (phase 0.5, bookrl.task.phase): open, retreat, reclose. Pure numpy.
 
 Shared by the simulation (bookrl.insertion) and the deployment runtime (bookrl.runtime), so both
 run exactly the same sequence.
@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PHASE_GRASPED, PHASE_RELEASE, PHASE_POST = 0.0, 0.5, 1.0
+from bookrl.task.phase import PHASE_GRASPED, PHASE_POST, PHASE_RELEASE  # noqa: F401  (re-exported)
 GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2        # gripper command per scene and control step
 GRIPPER_COMMANDS = ("hold", "open", "close")      # names, indexed by the codes above
 

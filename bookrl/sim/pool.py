@@ -92,10 +92,9 @@ PARENT_POLL_S = 1.0   # a worker checks this often whether its parent still exis
 CLOSE_TIMEOUT_S = 5.0
 
 
-def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields, parent_pid, inherited=()):
-    import os
+def _detach_from_parent(inherited) -> None:
+    """A worker's process state before it builds anything."""
     import signal
-    import time
 
     # Inherited descriptors first: with fork, this process holds the parent's end of its own pipe
     # (and of every other worker's); while it does, EOF never arrives when the parent dies.
@@ -116,6 +115,41 @@ def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields, parent_pid, inherited
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _next_command(conn, parent_pid):
+    """(cmd, arg), or None once the parent is gone (pipe closed, or this process re-parented)."""
+    try:
+        # Poll with a timeout: a parent killed while another process still holds a copy of this
+        # pipe (a fork of the parent outside this module) is noticed through its pid.
+        while not conn.poll(PARENT_POLL_S):
+            if os.getppid() != parent_pid:
+                return None
+        return conn.recv()
+    except (EOFError, OSError):
+        return None
+
+
+def _serve(group, cmd, arg, lo):
+    """Carry out one command; the reply is the busy time (s), an image, or ("error", one line)."""
+    t0 = time.perf_counter()
+    try:
+        if cmd in ("step", "raw"):
+            (group.step if cmd == "step" else group.raw_step)(arg)
+        elif cmd == "reset":
+            group.reset()
+        elif cmd == "render":
+            i, kwargs = arg
+            return group.scenes[i - lo].render(**kwargs)
+        else:
+            return ("error", f"unknown command {cmd!r}")
+        return time.perf_counter() - t0
+    except Exception as err:  # noqa: BLE001  (the parent raises it; this worker stays usable)
+        return ("error", f"{type(err).__name__}: {err}")
+
+
+def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields, parent_pid, inherited=()):
+    _detach_from_parent(inherited)
     try:
         group = _SceneGroup(robot, env_cfg, lo, hi, _view(raws, n, fields))
     except Exception as err:  # noqa: BLE001  (reported to the parent as one line)
@@ -123,41 +157,14 @@ def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields, parent_pid, inherited
         return
     conn.send("ready")
     while True:
-        try:
-            # Poll with a timeout: a parent killed while another process still holds a copy of this
-            # pipe (a fork of the parent outside this module) is noticed through its pid.
-            while not conn.poll(PARENT_POLL_S):
-                if os.getppid() != parent_pid:
-                    group.close()
-                    return
-            cmd, arg = conn.recv()
-        except (EOFError, OSError):
+        msg = _next_command(conn, parent_pid)
+        if msg is None or msg[0] == "close":
             group.close()
-            return
-        t0 = time.perf_counter()
-        try:
-            if cmd == "step":
-                group.step(arg)
-                reply = time.perf_counter() - t0
-            elif cmd == "reset":
-                group.reset()
-                reply = time.perf_counter() - t0
-            elif cmd == "raw":
-                group.raw_step(arg)
-                reply = time.perf_counter() - t0
-            elif cmd == "render":
-                i, kwargs = arg
-                reply = group.scenes[i - lo].render(**kwargs)
-            elif cmd == "close":
-                group.close()
+            if msg is not None:
                 conn.send(None)
-                return
-            else:
-                reply = ("error", f"unknown command {cmd!r}")
-        except Exception as err:  # noqa: BLE001  (the parent raises it; this worker stays usable)
-            reply = ("error", f"{type(err).__name__}: {err}")
+            return
         try:
-            conn.send(reply)
+            conn.send(_serve(group, msg[0], msg[1], lo))
         except (BrokenPipeError, OSError):
             group.close()
             return

@@ -1,10 +1,12 @@
-"""Reward terms (SPEC): each a small function of the task state, weighted in `conf/reward/*.yaml`.
+"""Reward terms (SPEC): each a small function of the task state, weighted by `env.reward` (conf/env/default.yaml).
 
 `reward_terms` returns every weighted term by name so each can be logged; the reward is their sum.
 """
 from __future__ import annotations
 
 import numpy as np
+
+from bookrl.task.phase import PHASE_POST
 
 TERMS = ("progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2")
 
@@ -13,7 +15,7 @@ def reward_terms(w, prev_depth, depth, seat_depth, s, phase, success, dropped, r
     """w: weights. prev_depth/depth: leading-face depth before/after the step (m), capped at the seat
     target so pushing beyond it is not rewarded. residual: the learned action (N,6), L2 over motion dims."""
     progress_mm = (np.minimum(depth, seat_depth) - np.minimum(prev_depth, seat_depth)) * 1000.0
-    lateral_w = np.where(phase >= 1.0, w["lateral_post_per_mm"], w["lateral_per_mm"])
+    lateral_w = np.where(phase >= PHASE_POST, w["lateral_post_per_mm"], w["lateral_per_mm"])
     return {
         "progress": w["progress_per_mm"] * progress_mm,
         "lateral": -lateral_w * np.abs(s.lateral) * 1000.0,

@@ -1,4 +1,8 @@
-# Franka Panda from pybullet_data. Numbers: ../shared/facts/panda.md (vendor datasheet limits).
+# Franka Panda from pybullet_data (franka_panda/panda.urdf; moving joints 0-6 arm, 9-10 fingers; TCP link
+# panda_grasptarget, 0.105 m from panda_hand along z, vendor TCP 0.1034 m). Joint limits, velocities and
+# torques: Franka Emika's published robot specification ("Control parameters" of the Franka Control
+# Interface documentation); the pybullet_data model has placeholder inertias (0.1 kg m^2 on every link),
+# approximate masses and a finger effort of 20 N (vendor: 100 N continuous).
 name: panda
 urdf: pybullet_data:franka_panda/panda.urdf   # "pybullet_data:" prefix = file shipped with pybullet; else repo-relative
 base_position: [0.0, 0.0, 0.0]                # world position of the fixed base (m)
