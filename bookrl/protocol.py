@@ -99,7 +99,7 @@ def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool =
 
 
 def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, path, x=None) -> dict:
-    from bookrl.evaluate import summarise
+    from bookrl.evaluation import summarise
 
     s = summarise(results, run["controller"], robot, bank, clearance_mm, scale, wall, path)
     k = sum(r["success"] for r in results)
@@ -180,7 +180,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
 
 
 def run_bank_protocol(cfg, out_dir: Path) -> dict:
-    from bookrl.evaluate import write_results
+    from bookrl.evaluation import write_results
     from bookrl.robot import robot_from_cfg
 
     p = cfg.protocol
@@ -403,7 +403,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
            "rate": {a: float(np.mean([r["success"] for r in res_a]))}, "tables": []}
     if not runs_b:   # nothing to pair with: keep A's outcomes
         out_dir.mkdir(parents=True, exist_ok=True)
-        from bookrl.evaluate import write_results
+        from bookrl.evaluation import write_results
 
         write_results(out_dir / f"paired_{a}.csv", res_a)
         return out

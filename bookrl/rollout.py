@@ -229,7 +229,7 @@ def keyframe_figure(out_dir: Path, idx: int, fa, ra, fb, rb, names, num: int):
 # ------------------------------------------------------------------ command
 
 def rollout(cfg: DictConfig, out_dir: Path) -> dict:
-    from bookrl.evaluate import scenario_rows
+    from bookrl.evaluation import scenario_rows
     from bookrl.robot import robot_from_cfg
 
     ro = cfg.rollout

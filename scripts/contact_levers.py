@@ -18,7 +18,7 @@ from hydra import compose, initialize_config_dir
 
 from bookrl import banks
 from bookrl.cli import CONF_DIR, make_task
-from bookrl.evaluate import evaluate
+from bookrl.evaluation import evaluate
 from bookrl.scenario import take
 
 

@@ -6,7 +6,7 @@ Reads RUN_DIR/results/*.csv (protocol runs) or RUN_DIR/results.csv (evaluate) an
 row per file: success rate, per-episode deepest lateral overlap (median / p90 / max), vertical
 overlap (p90 / max) and peak shelf force (median / p90 / max). --first N: only the first N rows
 (the bank's first N conditions), as `eval.n=N` would run them. The last column counts only the
-successes whose deepest lateral overlap stayed within --valid-mm (default: bookrl.evaluate's 0.5 mm fidelity bound):
+successes whose deepest lateral overlap stayed within --valid-mm (default: bookrl.evaluation's 0.5 mm fidelity bound):
 what the success rate would be if a success bought by sinking into a neighbour did not count.
 """
 from __future__ import annotations
@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bookrl.evaluate import FIDELITY_MAX_OVERLAP_MM
+from bookrl.evaluation import FIDELITY_MAX_OVERLAP_MM
 
 
 def stats(rows, key):
-    """median / p90 / max, unrounded (evaluate.distribution rounds to 3 decimals for its JSON)."""
+    """median / p90 / max, unrounded (evaluation.distribution rounds to 3 decimals for its JSON)."""
     v = np.array([float(r[key]) for r in rows])
     return np.median(v), np.percentile(v, 90), v.max()
 

@@ -31,7 +31,7 @@ def _cfg(overrides):
 
 
 def nominal_csv(tmp: Path) -> str:
-    from bookrl.evaluate import evaluate
+    from bookrl.evaluation import evaluate
 
     evaluate(_cfg(["+experiment=nominal", *EVAL]), tmp / "nominal")
     return (tmp / "nominal" / "results.csv").read_text()
@@ -44,7 +44,7 @@ def tiny_residual_checkpoint(tmp: Path) -> Path:
 
 
 def residual_csv(tmp: Path, checkpoint: Path) -> str:
-    from bookrl.evaluate import evaluate
+    from bookrl.evaluation import evaluate
 
     evaluate(_cfg(["+experiment=residual", f"checkpoint={checkpoint}", *EVAL]), tmp / "residual")
     return (tmp / "residual" / "results.csv").read_text()

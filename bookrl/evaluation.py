@@ -1,0 +1,112 @@
+"""Evaluation of a controller on a frozen scenario bank, one episode per condition, and its results.
+
+    summary = evaluate(cfg, out_dir)   # results.csv (one row per condition) + summary.json in out_dir
+
+scenario_rows picks the conditions of cfg.eval; summarise and write_results are the summary and the
+results.csv that evaluation, protocols and reports share (python -m bookrl.evaluate is the command).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+
+import numpy as np
+from omegaconf import DictConfig
+
+from bookrl import banks
+from bookrl.cli import positive_int
+from bookrl.episodes import RESULT_FIELDS, run_controller
+from bookrl.errors import require
+from bookrl.scenario import sample_scenarios, take
+from bookrl.task.success import FAILURE_MODES
+
+
+def scenario_rows(cfg, dof: int):
+    """(rows, bank name, clearance_mm, perturbation_scale) for cfg.eval."""
+    name = str(cfg.eval.bank)
+    if name == "sampled":
+        n = positive_int(cfg.eval.n if cfg.eval.n is not None else 100, "eval.n")
+        rows = sample_scenarios(cfg.env, int(cfg.seed), n, float(cfg.env.clearance_mm) / 1000.0,
+                                float(cfg.env.perturbation_scale), "broad", dof)
+        return rows, name, float(cfg.env.clearance_mm), float(cfg.env.perturbation_scale)
+    rows, recipe = banks.load(name, cfg.env, dof)
+    if cfg.eval.n is not None:
+        k = positive_int(cfg.eval.n, "eval.n")
+        require(k <= recipe["n"], f"eval.n={k} exceeds bank '{name}' size {recipe['n']}")
+        rows = take(rows, slice(0, k))
+    return rows, name, recipe["clearance_mm"], recipe["perturbation_scale"]
+
+
+def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, results_path) -> dict:
+    modes = [r["failure_mode"] for r in results]
+    failures = {m: modes.count(m) for m in FAILURE_MODES[1:] if modes.count(m)}
+    n = len(results)
+    return {
+        "controller": controller, "robot": robot, "bank": bank, "n": n,
+        "clearance_mm": float(clearance_mm), "perturbation_scale": float(scale),
+        "success_rate": sum(r["success"] for r in results) / max(n, 1),
+        # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
+        "success_rate_within_overlap": _within_overlap(results, n),
+        "failures": failures,
+        **{key: distribution([r[field] for r in results]) for key, field in CONTACT_SUMMARY.items()},
+        "wall_s": round(float(wall_s), 2), "results_path": _display_path(results_path),
+    }
+
+
+FIDELITY_MAX_OVERLAP_MM = 0.5   # deepest lateral overlap a success may have and still count as physical
+
+
+def _within_overlap(results, n):
+    overlaps = [r.get("lateral_overlap_mm", float("nan")) for r in results]
+    if not results or not np.all(np.isfinite(overlaps)):
+        return None
+    return sum(r["success"] and o <= FIDELITY_MAX_OVERLAP_MM for r, o in zip(results, overlaps)) / n
+
+
+# summary key -> results field: per-episode contact maxima, summarised over the run
+CONTACT_SUMMARY = {"overlap_mm": "lateral_overlap_mm", "vertical_overlap_mm": "vertical_overlap_mm",
+                   "peak_force_n": "peak_force_n"}
+
+
+def distribution(values) -> dict | None:
+    """median / p90 / max of per-episode values (None when they were not measured)."""
+    v = np.asarray(values, dtype=np.float64)
+    if len(v) == 0 or not np.all(np.isfinite(v)):
+        return None
+    return {"median": round(float(np.median(v)), 3), "p90": round(float(np.percentile(v, 90)), 3),
+            "max": round(float(v.max()), 3)}
+
+
+def _display_path(path) -> str:
+    """Relative to the working directory when below it (no machine paths in shared summaries)."""
+    import os
+
+    rel = os.path.relpath(path)
+    return str(path) if rel.startswith("..") else rel
+
+
+def write_results(path, results):
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=RESULT_FIELDS)
+        w.writeheader()
+        for r in results:
+            w.writerow({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items() if k in RESULT_FIELDS})
+
+
+def evaluate(cfg: DictConfig, out_dir) -> dict:
+    from bookrl.robot import robot_from_cfg
+
+    robot = robot_from_cfg(cfg.robot)
+    rows, bank, clearance_mm, scale = scenario_rows(cfg, robot.dof)
+    total = len(rows["index"])
+    num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), total)
+    t0 = time.time()
+    results = run_controller(cfg, rows, num_envs, progress=bool(cfg.eval.progress))
+    wall = time.time() - t0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results_path = out_dir / "results.csv"
+    write_results(results_path, results)
+    summary = summarise(results, str(cfg.controller.mode), robot.name, bank, clearance_mm, scale, wall, results_path)
+    (out_dir / "summary.json").write_text(json.dumps({"protocol": "evaluate", **summary}, indent=1))
+    return summary
