@@ -14,6 +14,7 @@ so which scene runs it does not change results.
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 import torch
@@ -154,3 +155,27 @@ def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, prog
         return run_episodes(run_env, act, rows, progress=progress, on_step=on_step)
     finally:
         env.close()
+
+
+def run_config(cfg, controller: str, checkpoint):
+    """A copy of cfg that runs `controller` with `checkpoint` (its trained policy when one is given)."""
+    from omegaconf import open_dict
+
+    run_cfg = cfg.copy()
+    with open_dict(run_cfg):
+        run_cfg.controller.mode = controller
+        run_cfg.checkpoint = checkpoint
+        if checkpoint is not None:
+            run_cfg.eval.policy = "checkpoint"
+    return run_cfg
+
+
+def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False) -> tuple[list[dict], float]:
+    """One episode per row for one controller (and checkpoint); returns (results, wall seconds)."""
+    from bookrl.cli import positive_int
+
+    run_cfg = run_config(cfg, controller, checkpoint)
+    num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), len(rows["index"]))
+    t0 = time.time()
+    results = run_controller(run_cfg, rows, num_envs, mode=controller, progress=progress)
+    return results, time.time() - t0

@@ -20,13 +20,12 @@ import csv
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import hydra
 import numpy as np
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 
 from bookrl import banks
 from bookrl.analysis import paper
@@ -75,27 +74,6 @@ def plan_runs(runs_cfg) -> list[dict]:
             plan.append({"controller": controller, "checkpoint": path, "seed": checkpoint_seed(path, controller),
                          "tag": f"{controller}_{k}"})
     return plan
-
-
-def run_config(cfg, controller: str, checkpoint):
-    run_cfg = cfg.copy()
-    with open_dict(run_cfg):
-        run_cfg.controller.mode = controller
-        run_cfg.checkpoint = checkpoint
-        if checkpoint is not None:
-            run_cfg.eval.policy = "checkpoint"
-    return run_cfg
-
-
-def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False) -> tuple[list[dict], float]:
-    """One episode per row for one controller (and checkpoint); returns (results, wall seconds)."""
-    from bookrl.episodes import run_controller
-
-    run_cfg = run_config(cfg, controller, checkpoint)
-    num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), len(rows["index"]))
-    t0 = time.time()
-    results = run_controller(run_cfg, rows, num_envs, mode=controller, progress=progress)
-    return results, time.time() - t0
 
 
 def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, path, x=None) -> dict:
@@ -180,6 +158,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
 
 
 def run_bank_protocol(cfg, out_dir: Path) -> dict:
+    from bookrl.episodes import evaluate_rows
     from bookrl.evaluation import write_results
     from bookrl.robot import robot_from_cfg
 
@@ -383,6 +362,7 @@ def _paired_runs(p) -> tuple[str, str, dict, list[dict]]:
 
 
 def run_paired(cfg, out_dir: Path) -> dict:
+    from bookrl.episodes import evaluate_rows
     from bookrl.robot import robot_from_cfg
 
     p = cfg.protocol

@@ -111,8 +111,7 @@ def outcome_text(result: dict) -> tuple[str, bool]:
 
 def record(cfg, controller: str, checkpoint, rows: dict, ro) -> tuple[list[list[dict]], list[dict]]:
     """Run every row once (one scene each) and keep frames: per row a list of {img, t, phase, depth_mm}."""
-    from bookrl.episodes import run_controller
-    from bookrl.protocol import run_config
+    from bookrl.episodes import run_config, run_controller
 
     run_cfg = run_config(cfg, controller, checkpoint)
     with open_dict(run_cfg):
