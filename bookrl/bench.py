@@ -30,7 +30,7 @@ from bookrl.errors import cli_guard
 
 def bench_train(cfg) -> dict:
     """bench.mode=train: bench.train_batches PPO batches at the configured train sizes (the paper's by
-    default: 256 x 32, 10 epochs of one 8192 minibatch) in each curriculum stage, through bookrl.train
+    default: 256 x 32, 10 epochs of one 8192 minibatch) in each curriculum stage, through bookrl.training
     itself; per-batch collection and update times come from its CSV log. The first batch of each stage
     (start-up, stage switch) is left out of the rates."""
     import tempfile
@@ -39,7 +39,7 @@ def bench_train(cfg) -> dict:
     from omegaconf import OmegaConf
 
     from bookrl.analysis.figures import load_csv_scalars
-    from bookrl.train import train
+    from bookrl.training import train
 
     batches = positive_int(cfg.bench.train_batches, "bench.train_batches")
     run_cfg = cfg.copy()

@@ -38,7 +38,7 @@ def nominal_csv(tmp: Path) -> str:
 
 
 def tiny_residual_checkpoint(tmp: Path) -> Path:
-    from bookrl.train import train
+    from bookrl.training import train
 
     return train(_cfg(TRAIN), tmp / "train")
 

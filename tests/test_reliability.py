@@ -170,7 +170,7 @@ def test_contact_and_drive_keys_are_typed_and_range_checked():
 
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
-    from bookrl.train import train
+    from bookrl.training import train
 
     run = tmp_path_factory.mktemp("rel_run")
     return train(make_cfg(*TRAIN, "train.total_frames=128", "train.eval_n=0"), run)
@@ -404,7 +404,7 @@ def test_an_error_inside_training_with_workers_exits_within_30s_with_one_line(tm
 
 def test_an_error_after_the_env_is_built_closes_the_workers(tmp_path):
     """train() itself (no command-line checks): a failure between building the env and the loop."""
-    from bookrl.train import train
+    from bookrl.training import train
 
     cfg = make_cfg(*TRAIN[:2], "env.num_workers=2", "logger.backend=foo")
     with pytest.raises(BookRLError, match="logger 'foo' unknown"):

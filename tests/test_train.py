@@ -10,7 +10,7 @@ from bookrl.cli import make_env
 from bookrl.episodes import run_episodes
 from bookrl.policy import deterministic, make_actor, obs_normaliser
 from bookrl.scenario import sample_scenarios
-from bookrl.train import train
+from bookrl.training import train
 from tests.conftest import make_cfg
 
 TINY = ["train=tiny", "env.num_workers=0", "logger=csv"]
@@ -124,7 +124,7 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
 
 @pytest.mark.parametrize("backend, pattern", [("csv", "logs/scalars/train/success.csv"), ("tensorboard", "tb/events.out.tfevents.*")])
 def test_each_logger_writes_the_scalars_into_the_run_dir(backend, pattern, tmp_path):
-    from bookrl.train import make_logger
+    from bookrl.training import make_logger
 
     logger = make_logger(make_cfg(f"logger={backend}"), tmp_path)
     for step in range(3):

@@ -1,0 +1,433 @@
+"""Training of the residual (or PPO-only) policy with TorchRL PPO (python -m bookrl.train is the command).
+
+    path = train(cfg, run_dir)   # to cfg.train.total_frames; checkpoints in run_dir/checkpoints, the last one's path
+
+Collector -> GAE -> replay buffer (SamplerWithoutReplacement) -> ClipPPOLoss, observation
+normalisation like SB3 VecNormalize, two-stage curriculum, periodic checkpoints and evaluation.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from bookrl import checkpoint as ckpt
+from bookrl.cli import make_env, positive_int
+from bookrl.errors import require
+from bookrl.robot import robot_from_cfg
+from bookrl.task.reward import TERMS
+from bookrl.task.success import FAILURE_MODES
+
+PPO_DIAGNOSTICS = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction",
+                   "explained_variance")   # ClipPPOLoss outputs logged as ppo/<key> (those it returns)
+EVAL_MAX_ENVS = 64   # scenes of the periodic evaluation (fewer when train.eval_n is smaller)
+
+
+class EpisodeStats:
+    """Finished on-policy episodes in a trailing window of frames (the paper: last 1M transitions)."""
+
+    def __init__(self, window_frames: int, num_locations: int):
+        self.window = int(window_frames)
+        self.num_locations = num_locations
+        self.episodes = collections.deque()   # (frame, success, mode, slot, length)
+
+    def add(self, frame: int, batch) -> int:
+        nxt = batch["next"]
+        done = nxt["done"].reshape(-1)
+        if not done.any():
+            return 0
+        succ = nxt["success"].reshape(-1)[done].numpy()
+        mode = nxt["failure_mode"].reshape(-1)[done].numpy()
+        slot = nxt["slot_index"].reshape(-1)[done].numpy()
+        length = nxt["episode_steps"].reshape(-1)[done].numpy()
+        for s, m, k, n in zip(succ, mode, slot, length):
+            self.episodes.append((frame, bool(s), int(m), int(k), int(n)))
+        while self.episodes and self.episodes[0][0] < frame - self.window:
+            self.episodes.popleft()
+        return int(done.sum())
+
+    def scalars(self) -> dict:
+        if not self.episodes:
+            return {}
+        e = np.array([x[1:] for x in self.episodes])
+        succ, mode, slot, length = e[:, 0].astype(bool), e[:, 1], e[:, 2], e[:, 3]
+        out = {"rollout/success_trailing": float(succ.mean()), "rollout/episodes_trailing": float(len(succ))}
+        failed = mode[~succ]
+        for i, name in enumerate(FAILURE_MODES[1:], start=1):
+            out[f"rollout/failure_frac/{name}"] = float(np.mean(failed == i)) if len(failed) else 0.0
+        for k in range(self.num_locations):
+            if np.any(slot == k):
+                out[f"rollout/success_loc/{k}"] = float(succ[slot == k].mean())
+        if succ.any():
+            out["rollout/success_length"] = float(length[succ].mean())
+        return out
+
+
+class StopFlag:
+    """SIGINT / SIGTERM: finish the current batch, write a checkpoint, exit cleanly."""
+
+    def __init__(self):
+        self.stop = False
+        self._prev = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._prev[sig] = signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame):
+        if self.stop:   # second signal: give up at once
+            signal.signal(signum, self._prev[signum])
+            raise KeyboardInterrupt
+        self.stop = True
+        print(f"\nsignal {signum}: checkpointing after this batch", file=sys.stderr)
+
+    def restore(self):
+        for sig, handler in self._prev.items():
+            signal.signal(sig, handler)
+
+
+def make_logger(cfg, run_dir: Path):
+    from torchrl.record.loggers import CSVLogger
+
+    backend = str(cfg.logger.backend)
+    if backend == "csv":
+        return CSVLogger(exp_name="logs", log_dir=str(run_dir))
+    if backend == "tensorboard":   # event files under RUN_DIR/tb: tensorboard --logdir outputs/runs
+        from torchrl.record.loggers import TensorboardLogger
+
+        return TensorboardLogger(exp_name="tb", log_dir=str(run_dir))
+    require(backend == "wandb", f"logger '{backend}' unknown; allowed: csv, tensorboard, wandb")
+    from torchrl.record.loggers import WandbLogger
+
+    return WandbLogger(exp_name=run_dir.name, save_dir=str(run_dir), project=str(cfg.logger.project),
+                       offline=bool(cfg.logger.offline), config=OmegaConf.to_container(cfg, resolve=True))
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """A run's batch geometry (checked by train_sizes)."""
+    num_envs: int
+    frames_per_batch: int
+    total_frames: int
+    minibatch: int
+
+
+@dataclass
+class Run:
+    """What one training run holds: normalised env, networks, PPO pieces, logger, frame count."""
+    cfg: DictConfig
+    run_dir: Path
+    sizes: Sizes
+    env: Any            # TransformedEnv(batched env, observation normaliser)
+    actor: Any
+    critic: Any
+    loss_module: Any
+    gae: Any
+    optim: Any
+    params: list        # the loss module's parameters (optimised, gradient-clipped)
+    buffer: Any         # one batch, sampled in minibatches without replacement
+    logger: Any
+    stats: EpisodeStats
+    meta: dict          # the checkpoints' meta (ckpt.policy_meta)
+    frames: int         # transitions trained on so far
+
+    @property
+    def task(self):
+        return self.env.base_env.task
+
+    @property
+    def last_path(self) -> Path:
+        return checkpoint_path(self.run_dir)
+
+    @property
+    def switch_frame(self) -> int:
+        """Frame count from which the curriculum samples broad perturbations."""
+        return int(float(self.cfg.train.curriculum.switch_frac) * self.sizes.total_frames)
+
+    def save(self, path) -> Path:
+        return ckpt.save(path, ckpt.training_payload(self.actor, self.critic, self.optim, self.env.transform,
+                                                     self.task, self.frames, self.meta,
+                                                     OmegaConf.to_container(self.cfg, resolve=True)))
+
+
+@dataclass
+class Progress:
+    """Between batches: timing, the frame counts of the next checkpoint / evaluation, the progress bar."""
+    frames_start: int
+    next_ckpt: int
+    next_eval: int | None
+    evaluated_at: int | None = None   # frame count of the last evaluation (the final one is skipped if it is this)
+    bar: Any = None
+    tps: float = 0.0
+    t_start: float = 0.0
+
+    @classmethod
+    def starting_at(cls, frames: int, t) -> "Progress":
+        every, eval_every = int(t.checkpoint_every_frames), int(t.eval_every_frames)
+        progress = cls(frames, (frames // every + 1) * every,
+                       (frames // eval_every + 1) * eval_every if eval_every > 0 else None)
+        try:
+            from tqdm import tqdm
+
+            progress.bar = tqdm(total=int(t.total_frames), initial=frames, unit="fr", unit_scale=True, file=sys.stderr,
+                                dynamic_ncols=True)
+        except ImportError:
+            pass
+        progress.t_start = time.time()
+        return progress
+
+    def show(self, n: int, scalars: dict) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+            self.bar.set_postfix(tps=f"{self.tps:.0f}",
+                                 success=f"{scalars.get('rollout/success_trailing', float('nan')):.3f}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def checkpoint_path(run_dir: Path, frames: int | None = None) -> Path:
+    """<run dir>/checkpoints/last.pt, or the periodic checkpoint frames_<frames>.pt beside it."""
+    return run_dir / "checkpoints" / ("last.pt" if frames is None else f"frames_{frames:09d}.pt")
+
+
+def train_sizes(cfg) -> tuple[str, Sizes]:
+    """(controller mode, batch geometry), checked before anything is built."""
+    t = cfg.train
+    mode = str(cfg.controller.mode)
+    require(mode in ("residual", "ppo_only"),
+            f"controller '{mode}' is not trained; use +experiment=residual or ppo_only")
+    num_envs = positive_int(t.num_envs, "train.num_envs")
+    frames_per_batch = positive_int(t.frames_per_batch, "train.frames_per_batch")
+    total_frames = positive_int(t.total_frames, "train.total_frames")
+    require(frames_per_batch % num_envs == 0,
+            f"train.frames_per_batch={frames_per_batch} must be a multiple of train.num_envs={num_envs}")
+    minibatch = min(positive_int(t.minibatch_size, "train.minibatch_size"), frames_per_batch)
+    return mode, Sizes(num_envs, frames_per_batch, total_frames, minibatch)
+
+
+def resume_state(cfg, last_path: Path, mode: str):
+    """(path, checkpoint) to continue from: cfg.resume, else the run dir's own last.pt; (None, None) if neither."""
+    resume = cfg.resume if cfg.resume is not None else (last_path if last_path.exists() else None)
+    if resume is None:
+        return None, None
+    state = ckpt.load(resume)
+    ckpt.check_compatible(state, resume, mode, hidden=list(cfg.train.hidden))
+    return resume, state
+
+
+def make_ppo(t, actor, critic):
+    """(ClipPPOLoss, GAE, Adam over the loss's parameters, that parameter list) with every coefficient from t."""
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
+
+    loss_module = ClipPPOLoss(actor, critic, clip_epsilon=float(t.clip_epsilon), entropy_bonus=True,
+                              entropy_coeff=float(t.entropy_coeff), critic_coeff=float(t.critic_coeff),
+                              loss_critic_type=str(t.loss_critic_type), normalize_advantage=bool(t.normalize_advantage))
+    gae = GAE(gamma=float(t.gamma), lmbda=float(t.gae_lambda), value_network=critic, average_gae=False)
+    params = list(loss_module.parameters())
+    optim = torch.optim.Adam(params, lr=float(t.lr), eps=float(t.adam_eps))
+    return loss_module, gae, optim, params
+
+
+def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume) -> Run:
+    """Normalised env, networks and PPO pieces on `base`, restored from `state` (a checkpoint) if given."""
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+    from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
+    from torchrl.envs import TransformedEnv
+
+    from bookrl.policy import make_actor, make_critic, obs_normaliser
+
+    t = cfg.train
+    env = TransformedEnv(base, obs_normaliser(float(t.obs_clip)))
+    actor = make_actor(env.action_spec, hidden=tuple(t.hidden), init_std=float(t.init_std),
+                       init_std_release=float(t.init_std_release), last_layer_gain=float(t.last_layer_gain))
+    critic = make_critic(hidden=tuple(t.hidden))
+    env.reset()   # initialises the normaliser's statistics shapes
+    # make_ppo draws no random numbers and its loss holds the networks' own parameters, so restoring
+    # after it (the optimiser needs to exist) leaves the same state as restoring right after env.reset
+    loss_module, gae, optim, params = make_ppo(t, actor, critic)
+    frames = 0
+    if state is not None:
+        frames = ckpt.restore_training(state, actor, critic, optim, env.transform, base.task)
+        print(f"resumed from {resume} at {frames} frames", flush=True)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(sizes.frames_per_batch), sampler=SamplerWithoutReplacement(),
+                          batch_size=sizes.minibatch)
+    run = Run(cfg, run_dir, sizes, env, actor, critic, loss_module, gae, optim, params, buffer,
+              logger=make_logger(cfg, run_dir),
+              stats=EpisodeStats(int(t.trailing_frames), int(cfg.env.shelf.num_locations)),
+              meta=ckpt.policy_meta(mode, t.hidden, float(t.obs_clip), str(cfg.robot.name)), frames=frames)
+    run.task.set_curriculum(stage="broad" if frames >= run.switch_frame else "narrow")
+    return run
+
+
+def train(cfg: DictConfig, run_dir: Path) -> Path:
+    """Train to train.total_frames (resuming from cfg.resume or the run dir's last.pt); the last checkpoint's path."""
+    from torchrl.collectors import Collector
+
+    mode, sizes = train_sizes(cfg)
+    resume, state = resume_state(cfg, checkpoint_path(run_dir), mode)
+    print(f"run dir: {run_dir}\ncheckpoints: {checkpoint_path(run_dir).parent}", flush=True)
+    torch.manual_seed(int(cfg.seed))
+    np.random.seed(int(cfg.seed))
+    # The collector does not pay for contact-fidelity metrics (a contact query per substep, ~7 % of a
+    # physics step); the periodic evaluation measures them.
+    base = make_env(cfg, num_envs=sizes.num_envs, contact_metrics=False)
+    try:   # anything failing before the training loop's own try/finally must still close the workers
+        run = build_run(cfg, run_dir, base, mode, sizes, state, resume)
+        remaining = sizes.total_frames - run.frames
+        if remaining <= 0:
+            path = run.save(run.last_path)
+            run.env.close()
+            return path
+        collector = Collector(run.env, run.actor, frames_per_batch=sizes.frames_per_batch, total_frames=remaining,
+                              auto_register_policy_transforms=False)
+    except BaseException:
+        base.close()
+        raise
+    path, progress, stopped = train_loop(run, collector)
+    return finish(run, progress, path, stopped)
+
+
+def train_loop(run: Run, collector):
+    """Collect + update batch after batch until the collector is done or a signal asks to stop; the env is
+    closed and last.pt written on the way out, whatever happens. (last.pt, progress, stopped by a signal)"""
+    t = run.cfg.train
+    stop = StopFlag()
+    progress = Progress.starting_at(run.frames, t)
+    torch.set_num_threads(int(t.torch_threads))
+    t_collect = time.time()   # start of the next batch's collection (bench.mode=train reads perf/collect_s)
+    try:
+        for i, batch in enumerate(collector):
+            t_update = time.time()
+            perf = {"collect_s": t_update - t_collect, "collected_broad": float(run.task.stage == "broad")}
+            run.frames += batch.numel()
+            run.stats.add(run.frames, batch)
+            diag = ppo_update(run, batch)
+            collector.update_policy_weights_()
+            perf["update_s"] = time.time() - t_update
+            advance_curriculum(run)
+            progress.tps = (run.frames - progress.frames_start) / max(time.time() - progress.t_start, 1e-9)
+            scalars = run.stats.scalars()
+            if i % int(t.log_every_batches) == 0:
+                log_batch(run, scalars, diag, batch, perf, progress.tps)
+            progress.show(batch.numel(), scalars)
+            checkpoint_and_evaluate(run, progress)
+            if stop.stop:
+                break
+            t_collect = time.time()
+    finally:
+        stop.restore()
+        progress.close()
+        collector.shutdown()
+        path = run.save(run.last_path)
+        run.env.close()
+    return path, progress, stop.stop
+
+
+def ppo_update(run: Run, batch) -> dict:
+    """GAE on the batch, then train.epochs passes over it in minibatches; per-minibatch diagnostics."""
+    t = run.cfg.train
+    with torch.no_grad():
+        run.gae(batch)
+    run.buffer.empty()
+    run.buffer.extend(batch.reshape(-1))
+    diag = collections.defaultdict(list)
+    for _ in range(int(t.epochs)):
+        for _ in range(run.sizes.frames_per_batch // run.sizes.minibatch):
+            out = run.loss_module(run.buffer.sample())
+            loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+            run.optim.zero_grad()
+            loss.backward()
+            gn = torch.nn.utils.clip_grad_norm_(run.params, float(t.max_grad_norm))
+            run.optim.step()
+            for k in PPO_DIAGNOSTICS:
+                if k in out.keys():
+                    diag[k].append(float(out[k].detach().mean()))
+            diag["grad_norm"].append(float(gn))
+    return diag
+
+
+def advance_curriculum(run: Run) -> None:
+    if run.task.stage == "narrow" and run.frames >= run.switch_frame:
+        run.task.set_curriculum(stage="broad")
+        print(f"\ncurriculum: broad perturbations from {run.frames} frames", file=sys.stderr)
+
+
+def log_batch(run: Run, scalars: dict, diag: dict, batch, perf: dict, tps: float) -> None:
+    """One batch's scalars (rollout statistics, PPO diagnostics, reward terms, timing, stage) to the logger."""
+    for k, v in diag.items():
+        scalars[f"ppo/{k}"] = float(np.mean(v))
+    nxt = batch["next"]
+    for k in TERMS:
+        scalars[f"reward/{k}"] = float(nxt[f"reward_{k}"].mean())
+    scalars["reward/total"] = float(nxt["reward"].mean())
+    scalars["perf/transitions_per_s"] = tps
+    for k in ("update_s", "collect_s", "collected_broad"):
+        scalars[f"perf/{k}"] = perf[k]
+    scalars["curriculum/broad"] = float(run.task.stage == "broad")
+    for k, v in scalars.items():
+        run.logger.log_scalar(k, v, step=run.frames)
+
+
+def checkpoint_and_evaluate(run: Run, progress: Progress) -> None:
+    """The periodic checkpoint (frames_<n>.pt and last.pt) and evaluation, when their frame counts are reached."""
+    t = run.cfg.train
+    if run.frames >= progress.next_ckpt:
+        run.save(checkpoint_path(run.run_dir, run.frames))
+        run.save(run.last_path)
+        progress.next_ckpt += int(t.checkpoint_every_frames)
+    if progress.next_eval is not None and run.frames >= progress.next_eval:
+        evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
+        progress.evaluated_at = run.frames
+        progress.next_eval += int(t.eval_every_frames)
+
+
+def finish(run: Run, progress: Progress, path: Path, stopped: bool) -> Path:
+    """Final evaluation (unless stopped by a signal or just evaluated), train_summary.json, the dynamics figure."""
+    if not stopped and int(run.cfg.train.eval_n) > 0 and progress.evaluated_at != run.frames:
+        evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
+    summary = {"frames": run.frames, "wall_s": round(time.time() - progress.t_start, 1),
+               "transitions_per_s": round(progress.tps, 1),
+               **{k: v for k, v in run.stats.scalars().items() if k == "rollout/success_trailing"}}
+    (run.run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))
+    print(json.dumps(summary), file=sys.stderr)
+    if str(run.cfg.logger.backend) == "csv":   # the paper's four panels from this run's logs
+        from bookrl.analysis.figures import load_csv_scalars, training_dynamics
+
+        png, _ = training_dynamics(load_csv_scalars(run.run_dir / "logs"), run.run_dir)
+        print(f"training dynamics: {png}", file=sys.stderr)
+    return path
+
+
+def evaluate_policy(cfg, actor, train_env, logger, frames):
+    """Deterministic policy on a small frozen bank, normalised with the current (frozen copy of the) stats."""
+    from torchrl.envs import TransformedEnv
+    from bookrl import banks
+    from bookrl.episodes import run_episodes
+    from bookrl.policy import deterministic, obs_normaliser
+    from bookrl.scenario import take
+
+    t = cfg.train
+    rows, _ = banks.load(str(t.eval_bank), cfg.env, robot_from_cfg(cfg.robot).dof)
+    rows = take(rows, slice(0, int(t.eval_n)))
+    norm = obs_normaliser(float(t.obs_clip))
+    norm.load_state_dict(train_env.transform.state_dict())
+    norm[0].freeze()
+    env = TransformedEnv(make_env(cfg, num_envs=min(int(t.eval_n), EVAL_MAX_ENVS)), norm)
+    try:
+        res = run_episodes(env, deterministic(actor), rows)
+    finally:
+        env.close()
+    rate = float(np.mean([r["success"] for r in res]))
+    logger.log_scalar("eval/success", rate, step=frames)
+    print(f"\neval at {frames} frames: success {rate:.3f} on {len(res)} conditions of {t.eval_bank}", file=sys.stderr)
+    return rate
