@@ -60,7 +60,8 @@ def main():
     ap.add_argument("--cost-only", action="store_true", help="only the physics cost, no evaluation")
     args = ap.parse_args()
     rows = []
-    print("| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) | physics us/step/scene | wall (s) |")
+    print("| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) "
+          "| physics us/step/scene | wall (s) |")
     print("|---|---|---|---|---|---|---|")
     for setting in args.settings:
         overrides = [f"+experiment={args.experiment}", f"eval.bank={args.bank}", f"eval.n={args.n}",

@@ -24,7 +24,7 @@ linux_only = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="re
 
 
 def error_lines(text: str) -> list[str]:
-    return [l for l in text.strip().splitlines() if l.strip() and not l.startswith("pybullet build time")]
+    return [line for line in text.strip().splitlines() if line.strip() and not line.startswith("pybullet build time")]
 
 
 def run_cli(module, args, monkeypatch, capsys, tmp_path):
@@ -90,7 +90,8 @@ TRAIN_CASES = [
     (["logger.backend=foo"], "logger.backend='foo' not allowed; allowed: csv, tensorboard, wandb"),
     (["train.checkpoint_every_frames=0"], "train.checkpoint_every_frames=0 not allowed"),
     (["train.curriculum.switch_frac=nan"], "train.curriculum.switch_frac=nan not allowed; must be a fraction in [0, 1]"),
-    (["train.total_frames=100"], "train.total_frames=100 not allowed; must be at least one batch (train.frames_per_batch = 8 x 16 = 128)"),
+    (["train.total_frames=100"],
+     "train.total_frames=100 not allowed; must be at least one batch (train.frames_per_batch = 8 x 16 = 128)"),
     (["train.epochs=0"], "train.epochs=0 not allowed"),
     (["train.log_every_batches=0"], "train.log_every_batches=0 not allowed"),
     (["train.eval_bank=nope"], "train.eval_bank='nope': bank 'nope' not found"),
@@ -396,7 +397,7 @@ def test_an_error_inside_training_with_workers_exits_within_30s_with_one_line(tm
                 os.kill(w, signal.SIGKILL)
         raise
     assert time.time() - t0 < 30 and proc.returncode == 2
-    errors = [l for l in err.splitlines() if "error" in l.lower() or "Traceback" in l]
+    errors = [line for line in err.splitlines() if "error" in line.lower() or "Traceback" in line]
     assert len(errors) == 1 and errors[0].startswith("error: scene worker 0"), err[-2000:]
     assert not any(_alive(w) for w in workers)
     assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["frames"] > 0

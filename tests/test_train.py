@@ -122,7 +122,8 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     assert 0 < data["frames"] < 1000000 and last.endswith("last.pt")
 
 
-@pytest.mark.parametrize("backend, pattern", [("csv", "logs/scalars/train/success.csv"), ("tensorboard", "tb/events.out.tfevents.*")])
+@pytest.mark.parametrize("backend, pattern", [("csv", "logs/scalars/train/success.csv"),
+                                              ("tensorboard", "tb/events.out.tfevents.*")])
 def test_each_logger_writes_the_scalars_into_the_run_dir(backend, pattern, tmp_path):
     from bookrl.training import make_logger
 
