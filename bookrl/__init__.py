@@ -5,4 +5,5 @@ scenario (sampled / frozen bank) -> sim.scene (one PyBullet client per scene) ->
 (task state in the slot frame) -> control.nominal + control.fusion -> kinematics (batched IK)
 -> physics -> task.observation / task.reward / task.success -> env (TorchRL) -> train / evaluate.
 """
+
 __version__ = "0.1.0"

@@ -7,6 +7,7 @@ recipe and the SHA-256 of its content; the arrays themselves are regenerated on 
 `outputs/banks/` and verified against that hash on every load, so a change to the sampling code or
 to the ranges cannot silently change a benchmark.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -29,8 +30,10 @@ RECIPES = {
     "controller_3mm": dict(seed=3001, n=2000, clearance_mm=3.0, perturbation_scale=1.0),
     "deploy_3p84mm": dict(seed=3002, n=512, clearance_mm=3.84, perturbation_scale=1.0),
     **{f"clearance_{c}mm": dict(seed=3003, n=500, clearance_mm=float(c), perturbation_scale=1.0) for c in (1, 2, 3, 4, 5)},
-    **{f"perturbation_{s.replace('.', 'p')}": dict(seed=3004, n=500, clearance_mm=3.0, perturbation_scale=float(s))
-       for s in ("0.0", "0.5", "1.0", "1.5")},
+    **{
+        f"perturbation_{s.replace('.', 'p')}": dict(seed=3004, n=500, clearance_mm=3.0, perturbation_scale=float(s))
+        for s in ("0.0", "0.5", "1.0", "1.5")
+    },
     "easy_5mm": dict(seed=3005, n=16, clearance_mm=5.0, perturbation_scale=0.0),
     # Book variation (env.book.ranges): every condition its own book; the others use the default book.
     "books_3mm": dict(seed=3007, n=500, clearance_mm=3.0, perturbation_scale=1.0, book_random=True),
@@ -50,9 +53,16 @@ def content_hash(rows: dict) -> str:
 
 def generate(name: str, env_cfg, dof: int, recipe: dict | None = None) -> dict:
     recipe = recipe or recipe_of(name)
-    return sample_scenarios(env_cfg, recipe["seed"], recipe["n"], recipe["clearance_mm"] / 1000.0,
-                            recipe["perturbation_scale"], "broad", dof,
-                            random_book=bool(recipe.get("book_random", False)))
+    return sample_scenarios(
+        env_cfg,
+        recipe["seed"],
+        recipe["n"],
+        recipe["clearance_mm"] / 1000.0,
+        recipe["perturbation_scale"],
+        "broad",
+        dof,
+        random_book=bool(recipe.get("book_random", False)),
+    )
 
 
 def recipe_of(name: str) -> dict:
@@ -77,13 +87,18 @@ def read_manifest() -> dict:
 
 def check_entry(name: str, entry, recipe: dict) -> str:
     """The manifest's record of a bank agrees with the recipe in this file; returns its hash."""
-    require(isinstance(entry, dict) and isinstance(entry.get("sha256"), str),
-            f"bank '{name}' has no hash in banks/manifest.json; run python -m bookrl.banks --write")
+    require(
+        isinstance(entry, dict) and isinstance(entry.get("sha256"), str),
+        f"bank '{name}' has no hash in banks/manifest.json; run python -m bookrl.banks --write",
+    )
     for key in ("seed", "n", "clearance_mm", "perturbation_scale", "book_random"):
         want = recipe.get(key, False if key == "book_random" else None)
         got = entry.get(key, False if key == "book_random" else None)
-        require(got == want, f"banks/manifest.json says bank '{name}' has {key}={got}, but its recipe "
-                             f"(bookrl/banks.py) has {key}={want}; {FIX_MANIFEST}")
+        require(
+            got == want,
+            f"banks/manifest.json says bank '{name}' has {key}={got}, but its recipe "
+            f"(bookrl/banks.py) has {key}={want}; {FIX_MANIFEST}",
+        )
     return entry["sha256"]
 
 
@@ -91,7 +106,7 @@ def write_manifest(env_cfg, dof: int, names=None) -> dict:
     """Regenerate banks and record their hashes (run after an intended change to sampling)."""
     try:
         manifest = read_manifest()
-    except BookRLError:   # an unreadable manifest is rewritten from the recipes
+    except BookRLError:  # an unreadable manifest is rewritten from the recipes
         manifest = {}
     for name in names or RECIPES:
         rows = generate(name, env_cfg, dof)
@@ -122,7 +137,7 @@ def write_cache(path, rows: dict) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, **rows)
-        os.chmod(tmp, 0o644)   # mkstemp makes it private; the cache is as readable as the rest of outputs/
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is as readable as the rest of outputs/
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -142,8 +157,10 @@ def load(name: str, env_cfg, dof: int) -> tuple[dict, dict]:
         rows = generate(name, env_cfg, dof)
         got = content_hash(rows)
         if got != expected:
-            raise BookRLError(f"bank '{name}' regenerates with sha256 {got} but banks/manifest.json says "
-                              f"{expected}: the sampling code or the env ranges changed")
+            raise BookRLError(
+                f"bank '{name}' regenerates with sha256 {got} but banks/manifest.json says "
+                f"{expected}: the sampling code or the env ranges changed"
+            )
         write_cache(path, rows)
     return rows, recipe
 
@@ -163,8 +180,10 @@ def main():
     if args.write:
         write_manifest(env, dof)
     for name, entry in read_manifest().items():
-        print(f"{name:22s} n={entry['n']:5d} clearance={entry['clearance_mm']:.2f} mm "
-              f"scale={entry['perturbation_scale']:.1f} sha256={entry['sha256'][:12]}")
+        print(
+            f"{name:22s} n={entry['n']:5d} clearance={entry['clearance_mm']:.2f} mm "
+            f"scale={entry['perturbation_scale']:.1f} sha256={entry['sha256'][:12]}"
+        )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ also measures a reference configuration in the same run and reports both raw bou
 ratio. The env runs as training runs it (no contact-fidelity metrics; bench.contact_metrics=true
 measures what they cost).
 """
+
 from __future__ import annotations
 
 import json
@@ -24,7 +25,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from bookrl.cli import run_main, make_env, positive_int
+from bookrl.cli import make_env, positive_int, run_main
 from bookrl.errors import cli_guard
 
 
@@ -52,7 +53,7 @@ def bench_train(cfg) -> dict:
     t.checkpoint_every_frames = t.total_frames
     run_cfg.logger.backend = "csv"
     run_cfg.resume = None
-    if str(run_cfg.controller.mode) == "nominal":   # the default composition: bench the paper's residual
+    if str(run_cfg.controller.mode) == "nominal":  # the default composition: bench the paper's residual
         run_cfg.controller.mode = "residual"
     with tempfile.TemporaryDirectory() as tmp:
         train(run_cfg, Path(tmp))
@@ -61,19 +62,28 @@ def bench_train(cfg) -> dict:
     stage = broad > 0.5
     keep = np.ones(len(stage), bool)
     keep[0] = False
-    keep[np.flatnonzero(np.diff(stage.astype(int)) != 0) + 1] = False   # first batch of the broad stage
+    keep[np.flatnonzero(np.diff(stage.astype(int)) != 0) + 1] = False  # first batch of the broad stage
     rate = lambda m: fpb * int(m.sum()) / float((collect[m] + update[m]).sum())  # noqa: E731
-    out = {"train_tps": round(rate(keep), 1),
-           "collect_tps": round(fpb * int(keep.sum()) / float(collect[keep].sum()), 1),
-           "update_s_per_batch": round(float(update[keep].mean()), 3),
-           "narrow_tps": round(rate(keep & ~stage), 1) if (keep & ~stage).any() else None,
-           "broad_tps": round(rate(keep & stage), 1) if (keep & stage).any() else None,
-           "batches_timed": int(keep.sum()), "frames_per_batch": fpb, "epochs": int(t.epochs),
-           "minibatch_size": int(t.minibatch_size), "num_envs": int(t.num_envs),
-           "num_workers": int(cfg.env.num_workers), "torch_threads": int(t.torch_threads)}
-    print(f"train: {out['train_tps']:.0f} transitions/s end to end (narrow {out['narrow_tps']}, broad "
-          f"{out['broad_tps']}); collection {out['collect_tps']:.0f}/s; update {out['update_s_per_batch']:.2f} s "
-          f"per batch of {fpb}", file=sys.stderr)
+    out = {
+        "train_tps": round(rate(keep), 1),
+        "collect_tps": round(fpb * int(keep.sum()) / float(collect[keep].sum()), 1),
+        "update_s_per_batch": round(float(update[keep].mean()), 3),
+        "narrow_tps": round(rate(keep & ~stage), 1) if (keep & ~stage).any() else None,
+        "broad_tps": round(rate(keep & stage), 1) if (keep & stage).any() else None,
+        "batches_timed": int(keep.sum()),
+        "frames_per_batch": fpb,
+        "epochs": int(t.epochs),
+        "minibatch_size": int(t.minibatch_size),
+        "num_envs": int(t.num_envs),
+        "num_workers": int(cfg.env.num_workers),
+        "torch_threads": int(t.torch_threads),
+    }
+    print(
+        f"train: {out['train_tps']:.0f} transitions/s end to end (narrow {out['narrow_tps']}, broad "
+        f"{out['broad_tps']}); collection {out['collect_tps']:.0f}/s; update {out['update_s_per_batch']:.2f} s "
+        f"per batch of {fpb}",
+        file=sys.stderr,
+    )
     return out
 
 
@@ -95,7 +105,7 @@ def bench(cfg) -> dict:
     out["raw_bound_tps"] = best(runs, "raw_bound_tps")
     out["ratio"] = round(out["env_tps"] / out["raw_bound_tps"], 3)
     out["repeats"] = repeats
-    if int(cfg.bench.dynamic_steps) > 0:   # the same env with movable neighbour books
+    if int(cfg.bench.dynamic_steps) > 0:  # the same env with movable neighbour books
         dyn_cfg = with_overrides(cfg, ["env.neighbours=dynamic", f"bench.steps={int(cfg.bench.dynamic_steps)}"])
         print("movable neighbours (env.neighbours=dynamic):", file=sys.stderr)
         out["dynamic_tps"] = measure(dyn_cfg)["env_tps"]
@@ -118,8 +128,10 @@ def with_overrides(cfg, overrides):
     for item in overrides:
         require("=" in str(item), f"bench.reference entry '{item}' is not key=value")
         key, value = str(item).split("=", 1)
-        require(OmegaConf.select(out, key, default="__missing__") != "__missing__",
-                f"bench.reference key '{key}' does not exist in the configuration")
+        require(
+            OmegaConf.select(out, key, default="__missing__") != "__missing__",
+            f"bench.reference key '{key}' does not exist in the configuration",
+        )
         OmegaConf.update(out, key, yaml.safe_load(value), merge=False)
     return out
 
@@ -155,21 +167,34 @@ def measure(cfg) -> dict:
     other = env_s - sum(timers.values())
     breakdown = {k: round(v / env_s, 3) for k, v in sorted(timers.items())}
     breakdown["control_obs_reward_torchrl"] = round(other / env_s, 3)
-    print(f"scenes {n} over {task.pool.num_workers} workers, physics {cfg.env.physics_hz} Hz, control "
-          f"{cfg.env.control_hz} Hz ({task.n_sub} substeps); build {build_s:.1f} s", file=sys.stderr)
+    print(
+        f"scenes {n} over {task.pool.num_workers} workers, physics {cfg.env.physics_hz} Hz, control "
+        f"{cfg.env.control_hz} Hz ({task.n_sub} substeps); build {build_s:.1f} s",
+        file=sys.stderr,
+    )
     print(f"env: {env_tps:8.0f} transitions/s ({steps} steps, {resets} episode resets)", file=sys.stderr)
     print(f"raw: {raw_tps:8.0f} transitions/s (stepSimulation alone, same scenes and workers)", file=sys.stderr)
     print("env time shares: " + ", ".join(f"{k} {v:.0%}" for k, v in breakdown.items()), file=sys.stderr)
     if busy.get("step_max"):
         phys = timers.get("physics_and_ipc", 0.0)
-        print(f"inside physics_and_ipc: slowest worker busy {busy['step_max'] / env_s:.0%} of env time "
-              f"(mean worker {busy['step_mean'] / env_s:.0%}); pipe round trips + waiting "
-              f"{(phys - busy['step_max']) / env_s:.0%}", file=sys.stderr)
+        print(
+            f"inside physics_and_ipc: slowest worker busy {busy['step_max'] / env_s:.0%} of env time "
+            f"(mean worker {busy['step_mean'] / env_s:.0%}); pipe round trips + waiting "
+            f"{(phys - busy['step_max']) / env_s:.0%}",
+            file=sys.stderr,
+        )
         breakdown["worker_busy_max"] = round(busy["step_max"] / env_s, 3)
         breakdown["worker_busy_mean"] = round(busy["step_mean"] / env_s, 3)
-    return {"env_tps": round(env_tps, 1), "raw_bound_tps": round(raw_tps, 1), "ratio": round(env_tps / raw_tps, 3),
-            "num_envs": n, "num_workers": int(task.pool.num_workers), "physics_hz": int(cfg.env.physics_hz),
-            "control_hz": int(cfg.env.control_hz), "time_shares": breakdown}
+    return {
+        "env_tps": round(env_tps, 1),
+        "raw_bound_tps": round(raw_tps, 1),
+        "ratio": round(env_tps / raw_tps, 3),
+        "num_envs": n,
+        "num_workers": int(task.pool.num_workers),
+        "physics_hz": int(cfg.env.physics_hz),
+        "control_hz": int(cfg.env.control_hz),
+        "time_shares": breakdown,
+    }
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")

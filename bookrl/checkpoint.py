@@ -5,6 +5,7 @@ config, frame count, curriculum stage and RNG states. It is written to a tempora
 so a kill never leaves a half-written one. `training_payload` is the one definition of what a
 checkpoint holds; `load` / `check_compatible` / `restore_training` / `restore_policy` read it.
 """
+
 from __future__ import annotations
 
 import os
@@ -23,16 +24,28 @@ META_KEYS = ("mode", "obs_dim", "act_dim", "hidden", "obs_clip")
 
 def policy_meta(mode: str, hidden, obs_clip: float, robot: str) -> dict:
     """The checkpoint's 'meta': what evaluation and export need to rebuild and check the policy."""
-    return {"mode": mode, "obs_dim": OBS_DIM, "act_dim": ACTION_DIM, "hidden": list(hidden),
-            "obs_clip": float(obs_clip), "robot": robot}
+    return {
+        "mode": mode,
+        "obs_dim": OBS_DIM,
+        "act_dim": ACTION_DIM,
+        "hidden": list(hidden),
+        "obs_clip": float(obs_clip),
+        "robot": robot,
+    }
 
 
 def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: dict, config: dict) -> dict:
     """Everything a run resumes from: networks, optimiser, normaliser statistics, progress, RNG states."""
     return {
-        "actor": actor.state_dict(), "critic": critic.state_dict(), "optim": optim.state_dict(),
-        "obs_norm": obs_norm.state_dict(), "frames": frames, "stage": task.stage,
-        "sample_counter": task.sample_counter, "meta": meta, "config": config,
+        "actor": actor.state_dict(),
+        "critic": critic.state_dict(),
+        "optim": optim.state_dict(),
+        "obs_norm": obs_norm.state_dict(),
+        "frames": frames,
+        "stage": task.stream.stage,
+        "sample_counter": task.stream.counter,
+        "meta": meta,
+        "config": config,
         "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()},
     }
 
@@ -50,40 +63,50 @@ def load(path) -> dict:
     path = Path(path)
     if path.is_dir():
         inside = [p for p in (path / "checkpoints" / "last.pt", path / "last.pt") if p.is_file()]
-        raise BookRLError(f"checkpoint '{path}' is a directory; pass a checkpoint file"
-                          + (f", e.g. {inside[0]}" if inside else " (a run's <run dir>/checkpoints/last.pt)"))
+        raise BookRLError(
+            f"checkpoint '{path}' is a directory; pass a checkpoint file"
+            + (f", e.g. {inside[0]}" if inside else " (a run's <run dir>/checkpoints/last.pt)")
+        )
     require(path.is_file(), f"checkpoint '{path}' not found")
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # truncated / not a torch file
         raise BookRLError(f"checkpoint '{path}' is corrupt or not a bookrl checkpoint ({type(err).__name__})") from None
     found = data.get("format") if isinstance(data, dict) else "?"
-    require(isinstance(data, dict) and found == FORMAT,
-            f"checkpoint '{path}' is not a bookrl checkpoint (format {found}; expected {FORMAT})")
+    require(
+        isinstance(data, dict) and found == FORMAT,
+        f"checkpoint '{path}' is not a bookrl checkpoint (format {found}; expected {FORMAT})",
+    )
     meta = data.get("meta")
-    require(isinstance(meta, dict),
-            f"checkpoint '{path}' has no 'meta' (controller, sizes); it was not written by bookrl.train")
+    require(isinstance(meta, dict), f"checkpoint '{path}' has no 'meta' (controller, sizes); it was not written by bookrl.train")
     missing = [k for k in META_KEYS if k not in meta]
     require(not missing, f"checkpoint '{path}' meta lacks {', '.join(missing)}; it was not written by bookrl.train")
     return data
 
 
-def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM,
-                     hidden=None) -> None:
+def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM, hidden=None) -> None:
     """The checkpoint fits this controller and env (and, to resume training, train.hidden)."""
     saved = data.get("meta")
-    require(isinstance(saved, dict) and all(k in saved for k in META_KEYS),
-            f"checkpoint '{path}' has no complete 'meta'; it was not written by bookrl.train")
-    require(saved["mode"] == mode, f"checkpoint '{path}' was trained as controller '{saved['mode']}', "
-                                   f"not '{mode}'; use +experiment={saved['mode']}")
-    require(saved["obs_dim"] == obs_dim and saved["act_dim"] == act_dim,
-            f"checkpoint '{path}' has observation/action size {saved['obs_dim']}/{saved['act_dim']}; "
-            f"this env has {obs_dim}/{act_dim}")
+    require(
+        isinstance(saved, dict) and all(k in saved for k in META_KEYS),
+        f"checkpoint '{path}' has no complete 'meta'; it was not written by bookrl.train",
+    )
+    require(
+        saved["mode"] == mode,
+        f"checkpoint '{path}' was trained as controller '{saved['mode']}', not '{mode}'; use +experiment={saved['mode']}",
+    )
+    require(
+        saved["obs_dim"] == obs_dim and saved["act_dim"] == act_dim,
+        f"checkpoint '{path}' has observation/action size {saved['obs_dim']}/{saved['act_dim']}; "
+        f"this env has {obs_dim}/{act_dim}",
+    )
     if hidden is not None:
         have = [int(h) for h in saved["hidden"]]
-        require(have == [int(h) for h in hidden],
-                f"train.hidden={list(hidden)} does not match checkpoint '{path}' (hidden {have}); "
-                f"resume with train.hidden=[{','.join(map(str, have))}] or start a new run")
+        require(
+            have == [int(h) for h in hidden],
+            f"train.hidden={list(hidden)} does not match checkpoint '{path}' (hidden {have}); "
+            f"resume with train.hidden=[{','.join(map(str, have))}] or start a new run",
+        )
 
 
 def restore_training(data: dict, actor, critic, optim, obs_norm, task) -> int:
@@ -93,7 +116,7 @@ def restore_training(data: dict, actor, critic, optim, obs_norm, task) -> int:
     critic.load_state_dict(data["critic"])
     optim.load_state_dict(data["optim"])
     obs_norm.load_state_dict(data["obs_norm"])
-    task.sample_counter = int(data["sample_counter"])
+    task.stream.counter = int(data["sample_counter"])
     torch.set_rng_state(data["rng"]["torch"])
     np.random.set_state(data["rng"]["numpy"])
     return int(data["frames"])

@@ -1,4 +1,5 @@
 """Shared command-line plumbing: early override checks, building the task/env from a config."""
+
 from __future__ import annotations
 
 import sys
@@ -22,7 +23,7 @@ def check_group_overrides(argv=None) -> None:
     Hydra's own message for this spans several lines and suggests a stack trace variable; users
     should see the bad value and the allowed ones instead.
     """
-    for arg in (sys.argv[1:] if argv is None else argv):
+    for arg in sys.argv[1:] if argv is None else argv:
         if "=" not in arg or arg.startswith("hydra."):
             continue
         key, value = arg.split("=", 1)
@@ -30,7 +31,7 @@ def check_group_overrides(argv=None) -> None:
         if group not in GROUPS:
             continue
         allowed = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
-        for choice in value.split(","):   # multirun lists
+        for choice in value.split(","):  # multirun lists
             if choice and choice not in allowed:
                 print(f"error: unknown {group} '{choice}'; allowed: {', '.join(allowed)}", file=sys.stderr)
                 sys.exit(2)
@@ -62,9 +63,9 @@ def precheck(argv, frozen_bank: bool = True):
     from bookrl.config_schema import validate
 
     if any(a.startswith("-") and a not in OPTION_FLAGS for a in argv):
-        return None   # --cfg, --help, -cn ...: Hydra's own business
+        return None  # --cfg, --help, -cn ...: Hydra's own business
     overrides = first_of_sweeps([a for a in argv if a not in OPTION_FLAGS])
-    if GlobalHydra.instance().is_initialized():   # called from inside a Hydra app (tests): nothing to add
+    if GlobalHydra.instance().is_initialized():  # called from inside a Hydra app (tests): nothing to add
         return None
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -183,8 +184,9 @@ def hydra_output_dir() -> Path:
     return Path(HydraConfig.get().runtime.output_dir)
 
 
-def make_task(cfg, num_envs: int | None = None, mode: str | None = None, seed: int | None = None,
-              contact_metrics: bool | None = None):
+def make_task(
+    cfg, num_envs: int | None = None, mode: str | None = None, seed: int | None = None, contact_metrics: bool | None = None
+):
     """contact_metrics overrides env.contact.metrics (training collects without them: they cost time)."""
     from bookrl.insertion import InsertionTask
 
@@ -194,8 +196,9 @@ def make_task(cfg, num_envs: int | None = None, mode: str | None = None, seed: i
         env_cfg.num_envs = int(num_envs)
     if contact_metrics is not None:
         env_cfg.contact.metrics = bool(contact_metrics)
-    return InsertionTask(robot, env_cfg, cfg.nominal, mode or str(cfg.controller.mode),
-                         seed=int(cfg.seed if seed is None else seed))
+    return InsertionTask(
+        robot, env_cfg, cfg.nominal, mode or str(cfg.controller.mode), seed=int(cfg.seed if seed is None else seed)
+    )
 
 
 def make_env(cfg, **kwargs):

@@ -14,6 +14,7 @@ fractions in [0, 1], seeds in [0, 2^32), bank names exist, a frozen bank's fixed
 overridden). Every command runs it before building any scene; each failure is one line naming
 the key, the value and what is allowed (`BookRLError`, exit code 2 at the command line).
 """
+
 from __future__ import annotations
 
 import math
@@ -26,10 +27,11 @@ from omegaconf import MISSING, OmegaConf
 from bookrl.errors import BookRLError
 
 SCHEMA_NAME = "bookrl_schema"
-SEED_MAX = 2 ** 32
+SEED_MAX = 2**32
 
 
 # ------------------------------------------------------------------ robot
+
 
 @dataclass
 class RobotConfig:
@@ -50,6 +52,7 @@ class RobotConfig:
 
 
 # ------------------------------------------------------------------ env
+
 
 @dataclass
 class BookRangesConfig:
@@ -140,8 +143,9 @@ class ReleaseConfig:
 @dataclass
 class DriveConfig:
     """The arm's position servo (conf/env/default.yaml)."""
+
     gravity_compensation: bool = MISSING
-    wrench_limit: Optional[List[float]] = None   # 6 values: force (N) x, y, z, torque (N m) x, y, z
+    wrench_limit: Optional[List[float]] = None  # 6 values: force (N) x, y, z, torque (N m) x, y, z
     torque_floor_nm: float = MISSING
 
 
@@ -161,11 +165,12 @@ class ControlConfig:
 @dataclass
 class ContactConfig:
     """Contact model and its measurement (values in conf/env/default.yaml; docs/contact_fidelity.md)."""
+
     metrics: bool = MISSING
     erp: float = MISSING
     contact_erp: float = MISSING
     solver_residual_threshold: float = MISSING
-    engine: Dict[str, Any] = field(default_factory=dict)   # extra setPhysicsEngineParameter keywords
+    engine: Dict[str, Any] = field(default_factory=dict)  # extra setPhysicsEngineParameter keywords
     static_maximal: bool = MISSING
     book_shape: str = MISSING
     book_margin_m: float = MISSING
@@ -235,6 +240,7 @@ class EnvConfig:
 
 # ------------------------------------------------------------------ the other groups
 
+
 @dataclass
 class NominalConfig:
     gain: float = MISSING
@@ -302,7 +308,7 @@ class TrainConfig:
 @dataclass
 class LoggerConfig:
     backend: str = MISSING
-    project: Optional[str] = None   # wandb only (conf/logger/wandb.yaml sets it)
+    project: Optional[str] = None  # wandb only (conf/logger/wandb.yaml sets it)
     offline: Optional[bool] = None  # wandb only
 
 
@@ -310,7 +316,7 @@ class LoggerConfig:
 class BenchConfig:
     warmup_steps: int = MISSING
     steps: int = MISSING
-    reference: List[str] = field(default_factory=list)   # overrides of a reference model measured alongside
+    reference: List[str] = field(default_factory=list)  # overrides of a reference model measured alongside
     repeats: int = MISSING
     contact_metrics: bool = MISSING
     mode: str = MISSING
@@ -327,7 +333,7 @@ class CameraConfig:
 
 @dataclass
 class RolloutConfig:
-    ids: Any = MISSING   # a list of condition ids (a single id is accepted too)
+    ids: Any = MISSING  # a list of condition ids (a single id is accepted too)
     format: str = MISSING
     every: int = MISSING
     width: int = MISSING
@@ -351,15 +357,16 @@ class ProtocolPoint:
 @dataclass
 class ProtocolRun:
     controller: str = MISSING
-    checkpoints: Any = None   # a list of checkpoint paths (usually "${protocol.residual}")
+    checkpoints: Any = None  # a list of checkpoint paths (usually "${protocol.residual}")
 
 
 @dataclass
 class ProtocolConfig:
     """Union of the bank protocols' keys and the paired protocol's keys (each file sets its own)."""
+
     name: str = MISSING
     n: Optional[int] = None
-    residual: Any = field(default_factory=list)   # checkpoint paths (a single path is accepted too)
+    residual: Any = field(default_factory=list)  # checkpoint paths (a single path is accepted too)
     ppo_only: Any = field(default_factory=list)
     # bank protocols
     figure: Optional[str] = None
@@ -383,7 +390,7 @@ class ProtocolConfig:
 
 @dataclass
 class ExportConfig:
-    out: Optional[str] = None   # python -m bookrl.export export.out=DIR
+    out: Optional[str] = None  # python -m bookrl.export export.out=DIR
 
 
 @dataclass
@@ -396,8 +403,8 @@ class BookRLConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
-    rollout: Optional[RolloutConfig] = None     # +rollout=default (bookrl.rollout adds it)
-    protocol: Optional[ProtocolConfig] = None   # +protocol=NAME
+    rollout: Optional[RolloutConfig] = None  # +rollout=default (bookrl.rollout adds it)
+    protocol: Optional[ProtocolConfig] = None  # +protocol=NAME
     export: ExportConfig = field(default_factory=ExportConfig)
     seed: int = MISSING
     checkpoint: Optional[str] = None
@@ -412,6 +419,7 @@ register()
 
 
 # ------------------------------------------------------------------ validation
+
 
 def _fail(key: str, value, allowed: str):
     raise BookRLError(f"{key}={_show(value)} not allowed; {allowed}")
@@ -472,8 +480,11 @@ class _Checker:
 
     def pair(self, key, positive=True):
         v = self.get(key)
-        ok = isinstance(v, list) and len(v) == 2 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        ok = (
+            isinstance(v, list)
+            and len(v) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        )
         ok = ok and v[0] <= v[1] and (v[0] >= 0 if positive else True)
         if not ok:
             _fail(key, v, "must be a range [low, high] with 0 <= low <= high")
@@ -481,8 +492,11 @@ class _Checker:
 
     def vector(self, key, length, positive=False):
         v = self.get(key)
-        ok = isinstance(v, list) and len(v) == length and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        ok = (
+            isinstance(v, list)
+            and len(v) == length
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        )
         if ok and positive:
             ok = all(x > 0 for x in v)
         if not ok:
@@ -515,7 +529,7 @@ def validate(cfg, explicit: set[str] | None = None, frozen_bank: bool = True) ->
         raise BookRLError(f"{missing[0]} has no value (???); set it in conf/ or on the command line")
     try:
         data = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else dict(cfg)
-    except Exception as err:   # an interpolation that does not resolve, or resolves to a wrong type
+    except Exception as err:  # an interpolation that does not resolve, or resolves to a wrong type
         raise BookRLError(f"config does not resolve: {one_line(err)}") from None
     c = _Checker(data)
     _check_unknown_keys(data)
@@ -584,8 +598,7 @@ def unknown_key_message(full_key: str) -> str:
 
 
 def _check_env(c: _Checker) -> None:
-    for check in (_check_env_rates, _check_env_book_shelf, _check_env_grasp_control, _check_env_contact,
-                  _check_env_outcome):
+    for check in (_check_env_rates, _check_env_book_shelf, _check_env_grasp_control, _check_env_contact, _check_env_outcome):
         check(c, "env.")
 
 
@@ -595,9 +608,11 @@ def _check_env_rates(c: _Checker, e: str) -> None:
     phys = c.count(e + "physics_hz", 1)
     ctrl = c.count(e + "control_hz", 1)
     if phys % ctrl:
-        raise BookRLError(f"env.control_hz={ctrl} not allowed with env.physics_hz={phys}: the physics rate must be "
-                          f"a whole multiple of the control rate (divisors of {phys}: "
-                          f"{', '.join(str(d) for d in range(1, phys + 1) if phys % d == 0)})")
+        raise BookRLError(
+            f"env.control_hz={ctrl} not allowed with env.physics_hz={phys}: the physics rate must be "
+            f"a whole multiple of the control rate (divisors of {phys}: "
+            f"{', '.join(str(d) for d in range(1, phys + 1) if phys % d == 0)})"
+        )
     ep = c.positive(e + "episode_s", what="must be > 0 (seconds per episode)")
     if round(ep * ctrl) < 1:
         _fail(e + "episode_s", ep, f"an episode must last at least one control step (1/{ctrl} s)")
@@ -616,8 +631,16 @@ def _check_env_book_shelf(c: _Checker, e: str) -> None:
     for k in ("depth_m", "height_m", "thickness_m", "density_kg_m3", "lateral_friction"):
         c.pair(f"{e}book.ranges.{k}")
     s = e + "shelf."
-    for k in ("slot_depth_m", "neighbour_mass_kg", "board_width_m", "base_board_thickness_m", "back_board_thickness_m",
-              "back_board_height_m", "wall_thickness_m", "wall_height_m"):
+    for k in (
+        "slot_depth_m",
+        "neighbour_mass_kg",
+        "board_width_m",
+        "base_board_thickness_m",
+        "back_board_thickness_m",
+        "back_board_height_m",
+        "wall_thickness_m",
+        "wall_height_m",
+    ):
         c.positive(s + k)
     c.count(s + "num_locations", 1)
     for k in ("lateral_friction", "wall_gap_m", "spine_radius_m", "base_board_overhang_m"):
@@ -664,8 +687,10 @@ def _check_env_contact(c: _Checker, e: str) -> None:
     for key in ("contact.book", "grasp.pad"):
         stiff, damp = c.get(f"{e}{key}_stiffness"), c.get(f"{e}{key}_damping")
         if (stiff is None) != (damp is None):
-            raise BookRLError(f"{e}{key}_stiffness={_show(stiff)} with {e}{key}_damping={_show(damp)} not allowed; "
-                              "set both (a contact spring, N/m and N s/m) or neither")
+            raise BookRLError(
+                f"{e}{key}_stiffness={_show(stiff)} with {e}{key}_damping={_show(damp)} not allowed; "
+                "set both (a contact spring, N/m and N s/m) or neither"
+            )
         if stiff is not None:
             c.positive(f"{e}{key}_stiffness")
             c.positive(f"{e}{key}_damping")
@@ -706,8 +731,10 @@ def _bank_size(name: str) -> int:
 def _check_eval(c: _Checker, bank_names) -> None:
     bank = c.get("eval.bank")
     if bank not in bank_names + ("sampled",):
-        raise BookRLError(f"eval.bank={_show(bank)}: bank '{bank}' not found; available: {', '.join(bank_names)}, "
-                          "or sampled (a fresh draw from seed + env.*)")
+        raise BookRLError(
+            f"eval.bank={_show(bank)}: bank '{bank}' not found; available: {', '.join(bank_names)}, "
+            "or sampled (a fresh draw from seed + env.*)"
+        )
     n = c.get("eval.n")
     if n is not None:
         c.count("eval.n", 1)
@@ -725,8 +752,7 @@ def _check_train(c: _Checker, bank_names) -> None:
         raise BookRLError(f"train.frames_per_batch={fpb} must be a multiple of train.num_envs={num_envs}")
     total = c.count(t + "total_frames", 1)
     if total < fpb:
-        _fail(t + "total_frames", total, f"must be at least one batch (train.frames_per_batch = "
-                                         f"{num_envs} x {steps} = {fpb})")
+        _fail(t + "total_frames", total, f"must be at least one batch (train.frames_per_batch = {num_envs} x {steps} = {fpb})")
     c.count(t + "epochs", 1)
     c.count(t + "minibatch_size", 1)
     c.positive(t + "lr")
@@ -784,8 +810,10 @@ def _check_protocol(c: _Checker, bank_names) -> None:
             _fail(f"protocol.{key}", v, "must be a list of checkpoint paths, e.g. [r0.pt,r1.pt]")
     for i, pt in enumerate(p.get("points") or []):
         if pt.get("bank") not in bank_names:
-            raise BookRLError(f"protocol.points[{i}].bank={_show(pt.get('bank'))}: bank '{pt.get('bank')}' not found; "
-                              f"available: {', '.join(bank_names)}")
+            raise BookRLError(
+                f"protocol.points[{i}].bank={_show(pt.get('bank'))}: bank '{pt.get('bank')}' not found; "
+                f"available: {', '.join(bank_names)}"
+            )
         if p.get("n") is not None and p["n"] > _bank_size(pt["bank"]):
             _fail("protocol.n", p["n"], f"bank '{pt['bank']}' has {_bank_size(pt['bank'])} conditions")
     if p.get("seed") is not None:
@@ -798,13 +826,23 @@ def _check_protocol(c: _Checker, bank_names) -> None:
 # ------------------------------------------------------------------ frozen banks fix their conditions
 
 # The recipe's own keys (env key -> recipe key, the value the env key would have without a recipe).
-_RECIPE_KEYS = {"clearance_mm": "clearance_mm", "perturbation_scale": "perturbation_scale",
-                "book.randomize": "book_random"}
+_RECIPE_KEYS = {"clearance_mm": "clearance_mm", "perturbation_scale": "perturbation_scale", "book.randomize": "book_random"}
 # Everything else a bank's rows are drawn from (bookrl.scenario.sample_row): the bank was drawn with the
 # values of conf/env/default.yaml, so another value here would be ignored by the frozen rows.
-_DRAWN_FROM = ("perturbation", "book.ranges", "book.depth_m", "book.thickness_m", "book.height_m", "book.mass_kg",
-               "book.lateral_friction", "shelf.num_locations", "shelf.neighbour_thickness_m",
-               "shelf.neighbour_height_m", "shelf.neighbour_recess_m", "shelf.other_gap_m")
+_DRAWN_FROM = (
+    "perturbation",
+    "book.ranges",
+    "book.depth_m",
+    "book.thickness_m",
+    "book.height_m",
+    "book.mass_kg",
+    "book.lateral_friction",
+    "shelf.num_locations",
+    "shelf.neighbour_thickness_m",
+    "shelf.neighbour_height_m",
+    "shelf.neighbour_recess_m",
+    "shelf.other_gap_m",
+)
 
 
 def _flat(d, prefix=""):
@@ -830,7 +868,7 @@ def frozen_banks_of(data: dict) -> list[tuple[str, str]]:
     if data.get("protocol") is not None:
         if data["protocol"].get("points"):
             out += [(f"protocol.points[{i}].bank", pt["bank"]) for i, pt in enumerate(data["protocol"]["points"])]
-        return out   # protocols choose their banks; eval.bank is not used
+        return out  # protocols choose their banks; eval.bank is not used
     if data["eval"]["bank"] != "sampled":
         out.append(("eval.bank", data["eval"]["bank"]))
     return out
@@ -858,23 +896,34 @@ def check_frozen_bank(cfg, data: dict, explicit: set[str] | None = None) -> None
             fixed = recipe.get(rkey, False if rkey == "book_random" else None)
             if set_by_user(key) and env[key] != fixed:
                 hint = _sweep_hint(key, env[key], points)
-                raise BookRLError(f"env.{key}={_show(env[key])} conflicts with frozen bank '{name}' ({where}), "
-                                  f"which fixes {rkey}={_show(fixed)}; {hint}")
+                raise BookRLError(
+                    f"env.{key}={_show(env[key])} conflicts with frozen bank '{name}' ({where}), "
+                    f"which fixes {rkey}={_show(fixed)}; {hint}"
+                )
         for key in env:
             drawn = any(key == d or key.startswith(d + ".") for d in _DRAWN_FROM)
             if drawn and key in default and env[key] != default[key]:
-                raise BookRLError(f"env.{key}={_show(env[key])} conflicts with frozen bank '{name}' ({where}), "
-                                  f"drawn with env.{key}={_show(default[key])} (conf/env/default.yaml); "
-                                  f"use eval.bank=sampled to draw conditions from other ranges")
+                raise BookRLError(
+                    f"env.{key}={_show(env[key])} conflicts with frozen bank '{name}' ({where}), "
+                    f"drawn with env.{key}={_show(default[key])} (conf/env/default.yaml); "
+                    f"use eval.bank=sampled to draw conditions from other ranges"
+                )
 
 
 def _sweep_hint(key: str, value, points) -> str:
     from bookrl import banks
 
     rkey = _RECIPE_KEYS[key]
-    match = [n for n, r in banks.RECIPES.items() if r.get(rkey, False) == value
-             and all(r.get(k2, False) == banks.RECIPES["controller_3mm"].get(k2, False)
-                     for k2 in ("clearance_mm", "perturbation_scale", "book_random") if k2 != rkey)]
+    match = [
+        n
+        for n, r in banks.RECIPES.items()
+        if r.get(rkey, False) == value
+        and all(
+            r.get(k2, False) == banks.RECIPES["controller_3mm"].get(k2, False)
+            for k2 in ("clearance_mm", "perturbation_scale", "book_random")
+            if k2 != rkey
+        )
+    ]
     if points is not None:
         return "protocols evaluate each point on its own bank; drop the override"
     if match:

@@ -4,6 +4,7 @@ OmegaConf's attribute access costs ~20 us per lookup; the task reads dozens of v
 (scenario sampling, shelf layout), which made OmegaConf most of the main process's reset work.
 Written here because OmegaConf has no fast read-only mode; ~20 lines.
 """
+
 from __future__ import annotations
 
 from omegaconf import OmegaConf
@@ -38,10 +39,12 @@ class ConfigView(dict):
 
     def plain(self) -> dict:
         """Nested plain dicts (what the scene workers take)."""
+
         def unwrap(v):
             if isinstance(v, dict):
                 return {k: unwrap(x) for k, x in v.items()}
             if isinstance(v, list):
                 return [unwrap(x) for x in v]
             return v
+
         return unwrap(self)

@@ -11,6 +11,7 @@ trainer or evaluator needs: "success", "failure_mode" (index into bookrl.task.su
 ("reward_<term>"); and "metrics" (float64), the episode's numbers so far (at a done step: its final
 numbers): the true-slot-frame errors, release depth, neighbour displacement and contact maxima.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,17 +33,19 @@ class BookInsertionEnv(EnvBase):
         n = task.n
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.task = task
-        self._rows, self._cursor = None, 0          # set_scenarios
+        self._rows, self._cursor = None, 0  # set_scenarios
         self.condition = np.full(n, -1, dtype=np.int64)
         f32 = torch.float32
-        obs = {"observation": Unbounded(shape=(n, OBS_DIM), dtype=f32),
-               "success": Categorical(2, shape=(n, 1), dtype=torch.bool),
-               "failure_mode": Categorical(len(FAILURE_MODES), shape=(n, 1), dtype=torch.int64),
-               "slot_index": Categorical(int(task.cfg.shelf.num_locations), shape=(n, 1), dtype=torch.int64),
-               "episode_steps": Unbounded(shape=(n, 1), dtype=torch.int64),
-               "phase": Unbounded(shape=(n, 1), dtype=f32),
-               "condition": Unbounded(shape=(n, 1), dtype=torch.int64),
-               "metrics": Composite({k: Unbounded(shape=(n, 1), dtype=torch.float64) for k in METRICS}, shape=(n,))}
+        obs = {
+            "observation": Unbounded(shape=(n, OBS_DIM), dtype=f32),
+            "success": Categorical(2, shape=(n, 1), dtype=torch.bool),
+            "failure_mode": Categorical(len(FAILURE_MODES), shape=(n, 1), dtype=torch.int64),
+            "slot_index": Categorical(int(task.cfg.shelf.num_locations), shape=(n, 1), dtype=torch.int64),
+            "episode_steps": Unbounded(shape=(n, 1), dtype=torch.int64),
+            "phase": Unbounded(shape=(n, 1), dtype=f32),
+            "condition": Unbounded(shape=(n, 1), dtype=torch.int64),
+            "metrics": Composite({k: Unbounded(shape=(n, 1), dtype=torch.float64) for k in METRICS}, shape=(n,)),
+        }
         for k in TERMS:
             obs[f"reward_{k}"] = Unbounded(shape=(n, 1), dtype=f32)
         self.observation_spec = Composite(obs, shape=(n,))
@@ -71,8 +74,7 @@ class BookInsertionEnv(EnvBase):
     # TorchRL hooks -----------------------------------------------------------
     def _set_seed(self, seed):
         if seed is not None:
-            self.task.seed = int(seed)
-            self.task.sample_counter = 0
+            self.task.stream.reseed(seed)
 
     def _td(self, obs, terms=None, info=None):
         n, task = self.task.n, self.task

@@ -11,6 +11,7 @@ after the first reset and after every step (with the step's "next" tensordict) f
 such as video frames. A row's outcome depends only on the row (each reset restores a pristine scene),
 so which scene runs it does not change results.
 """
+
 from __future__ import annotations
 
 import sys
@@ -28,9 +29,14 @@ RESULT_FIELDS = ("id", "slot", "success", "failure_mode", "steps") + METRICS
 
 def _result(nxt, i: int) -> dict:
     mode = int(nxt["failure_mode"][i, 0])
-    return {"id": int(nxt["condition"][i, 0]), "slot": int(nxt["slot_index"][i, 0]),
-            "success": mode == 0, "failure_mode": FAILURE_MODES[mode], "steps": int(nxt["episode_steps"][i, 0]),
-            **{k: float(nxt["metrics", k][i, 0]) for k in METRICS}}
+    return {
+        "id": int(nxt["condition"][i, 0]),
+        "slot": int(nxt["slot_index"][i, 0]),
+        "success": mode == 0,
+        "failure_mode": FAILURE_MODES[mode],
+        "steps": int(nxt["episode_steps"][i, 0]),
+        **{k: float(nxt["metrics", k][i, 0]) for k in METRICS},
+    }
 
 
 class EpisodeRunner:
@@ -43,7 +49,7 @@ class EpisodeRunner:
 
     def __init__(self, env, act, on_step=None):
         self.env, self.act, self.on_step = env, act, on_step
-        self.base = getattr(env, "base_env", env)   # a TransformedEnv (normalised observations) or the env itself
+        self.base = getattr(env, "base_env", env)  # a TransformedEnv (normalised observations) or the env itself
         self.n = int(self.base.batch_size[0])
         self.td = None
 
@@ -96,7 +102,7 @@ class EpisodeRunner:
                             bar.update(1)
         finally:
             self.base.set_scenarios(None)
-            self.td = None   # the stream restarts with a reset next time
+            self.td = None  # the stream restarts with a reset next time
             if bar is not None:
                 bar.close()
         return results
@@ -115,6 +121,7 @@ def _progress(total: int):
 
 # ------------------------------------------------------------------ controllers
 
+
 def controller_actor(cfg, env):
     """(act, transform) for the configured controller and `eval.policy`: act is td -> td with "action"
     set; transform is the checkpoint's frozen observation normaliser to wrap the env with (or None).
@@ -130,15 +137,18 @@ def controller_actor(cfg, env):
         gen = torch.Generator().manual_seed(int(cfg.seed))
         return (lambda td: td.set("action", torch.rand(n, 6, generator=gen) * 2 - 1)), None
     require(policy == "checkpoint", f"eval.policy '{policy}' unknown; allowed: checkpoint, zero, random")
-    require(cfg.checkpoint is not None,
-            f"controller '{mode}' needs checkpoint=PATH (or eval.policy=zero|random for an untrained policy)")
+    require(
+        cfg.checkpoint is not None,
+        f"controller '{mode}' needs checkpoint=PATH (or eval.policy=zero|random for an untrained policy)",
+    )
     from bookrl.checkpoint import load_policy
 
     return load_policy(str(cfg.checkpoint), cfg, env)
 
 
-def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False,
-                   on_step=None, prepare=None) -> list[dict]:
+def run_controller(
+    cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None, prepare=None
+) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
     the checkpoint's normaliser), run every row once, close. prepare(env) runs after the build
     (e.g. rendering extras)."""

@@ -1,4 +1,5 @@
 """User-facing errors: one line naming the bad value and what is allowed, non-zero exit."""
+
 from __future__ import annotations
 
 import functools
@@ -54,7 +55,7 @@ def _validate(cfg, frozen_bank: bool) -> None:
         from hydra.core.hydra_config import HydraConfig
 
         overrides = list(HydraConfig.get().overrides.task)
-    except (ValueError, ImportError):   # not inside a Hydra run (called from Python)
+    except (ValueError, ImportError):  # not inside a Hydra run (called from Python)
         pass
     check_override_types(cfg, overrides)
     validate(cfg, explicit=override_keys(overrides), frozen_bank=frozen_bank)

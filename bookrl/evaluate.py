@@ -6,6 +6,7 @@
 Writes results.csv (one row per condition) and summary.json into the Hydra run dir and prints, as
 its last line, one JSON object with the headline numbers (bookrl.evaluation does the work).
 """
+
 from __future__ import annotations
 
 import json

@@ -5,6 +5,7 @@
 scenario_rows picks the conditions of cfg.eval; summarise and write_results are the summary and the
 results.csv that evaluation, protocols and reports share (python -m bookrl.evaluate is the command).
 """
+
 from __future__ import annotations
 
 import csv
@@ -27,8 +28,9 @@ def scenario_rows(cfg, dof: int):
     name = str(cfg.eval.bank)
     if name == "sampled":
         n = positive_int(cfg.eval.n if cfg.eval.n is not None else 100, "eval.n")
-        rows = sample_scenarios(cfg.env, int(cfg.seed), n, float(cfg.env.clearance_mm) / 1000.0,
-                                float(cfg.env.perturbation_scale), "broad", dof)
+        rows = sample_scenarios(
+            cfg.env, int(cfg.seed), n, float(cfg.env.clearance_mm) / 1000.0, float(cfg.env.perturbation_scale), "broad", dof
+        )
         return rows, name, float(cfg.env.clearance_mm), float(cfg.env.perturbation_scale)
     rows, recipe = banks.load(name, cfg.env, dof)
     if cfg.eval.n is not None:
@@ -43,18 +45,23 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
     failures = {m: modes.count(m) for m in FAILURE_MODES[1:] if modes.count(m)}
     n = len(results)
     return {
-        "controller": controller, "robot": robot, "bank": bank, "n": n,
-        "clearance_mm": float(clearance_mm), "perturbation_scale": float(scale),
+        "controller": controller,
+        "robot": robot,
+        "bank": bank,
+        "n": n,
+        "clearance_mm": float(clearance_mm),
+        "perturbation_scale": float(scale),
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
         # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
         "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
         **{key: distribution([r[field] for r in results]) for key, field in CONTACT_SUMMARY.items()},
-        "wall_s": round(float(wall_s), 2), "results_path": _display_path(results_path),
+        "wall_s": round(float(wall_s), 2),
+        "results_path": _display_path(results_path),
     }
 
 
-FIDELITY_MAX_OVERLAP_MM = 0.5   # deepest lateral overlap a success may have and still count as physical
+FIDELITY_MAX_OVERLAP_MM = 0.5  # deepest lateral overlap a success may have and still count as physical
 
 
 def _within_overlap(results, n):
@@ -65,8 +72,11 @@ def _within_overlap(results, n):
 
 
 # summary key -> results field: per-episode contact maxima, summarised over the run
-CONTACT_SUMMARY = {"overlap_mm": "lateral_overlap_mm", "vertical_overlap_mm": "vertical_overlap_mm",
-                   "peak_force_n": "peak_force_n"}
+CONTACT_SUMMARY = {
+    "overlap_mm": "lateral_overlap_mm",
+    "vertical_overlap_mm": "vertical_overlap_mm",
+    "peak_force_n": "peak_force_n",
+}
 
 
 def distribution(values) -> dict | None:
@@ -74,8 +84,11 @@ def distribution(values) -> dict | None:
     v = np.asarray(values, dtype=np.float64)
     if len(v) == 0 or not np.all(np.isfinite(v)):
         return None
-    return {"median": round(float(np.median(v)), 3), "p90": round(float(np.percentile(v, 90)), 3),
-            "max": round(float(v.max()), 3)}
+    return {
+        "median": round(float(np.median(v)), 3),
+        "p90": round(float(np.percentile(v, 90)), 3),
+        "max": round(float(v.max()), 3),
+    }
 
 
 def _display_path(path) -> str:

@@ -14,6 +14,7 @@ the network (bookrl.runtime.ResidualRuntime reads it): controller mode, observat
 unit sizes (= per-step limits), release threshold and script, control / physics rates, nominal
 gains, robot and the frames trained. The last printed line is the output directory.
 """
+
 from __future__ import annotations
 
 import copy
@@ -27,12 +28,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from bookrl.cli import run_main, hydra_output_dir
+from bookrl.cli import hydra_output_dir, run_main
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.runtime import META_FORMAT
 from bookrl.task.observation import OBS_DIM
-
 
 
 class FrozenPolicy(nn.Module):
@@ -57,8 +57,8 @@ def norm_loc_scale(vecnorm) -> tuple[torch.Tensor, torch.Tensor]:
 
     require(float(vecnorm.decay) == 1.0, f"observation normaliser with decay {vecnorm.decay}; export supports decay = 1")
     loc = vecnorm._loc.get(OBS_KEY)
-    second = vecnorm._var.get(OBS_KEY)   # VecNormV2 stores the running E[x^2] under "var"
-    second = torch.maximum(second, loc.pow(2))   # RunningObsNorm's clamp
+    second = vecnorm._var.get(OBS_KEY)  # VecNormV2 stores the running E[x^2] under "var"
+    second = torch.maximum(second, loc.pow(2))  # RunningObsNorm's clamp
     scale = (second - loc.pow(2)).sqrt().clamp_min(vecnorm.eps)
     return loc.clone(), scale
 
@@ -84,11 +84,15 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
     for key in ("actor", "obs_norm", "meta"):
         require(key in data, f"checkpoint '{path}' has no '{key}'; it was not written by bookrl.train")
     meta = data["meta"]
-    require(meta.get("mode") in ("residual", "ppo_only"),
-            f"checkpoint '{path}' has controller mode '{meta.get('mode')}'; export needs residual or ppo_only")
-    require(meta.get("obs_dim") == OBS_DIM and meta.get("act_dim") == ACTION_DIM,
-            f"checkpoint '{path}' has observation/action size {meta.get('obs_dim')}/{meta.get('act_dim')}; "
-            f"export needs {OBS_DIM}/{ACTION_DIM}")
+    require(
+        meta.get("mode") in ("residual", "ppo_only"),
+        f"checkpoint '{path}' has controller mode '{meta.get('mode')}'; export needs residual or ppo_only",
+    )
+    require(
+        meta.get("obs_dim") == OBS_DIM and meta.get("act_dim") == ACTION_DIM,
+        f"checkpoint '{path}' has observation/action size {meta.get('obs_dim')}/{meta.get('act_dim')}; "
+        f"export needs {OBS_DIM}/{ACTION_DIM}",
+    )
     spec = Bounded(low=-1.0, high=1.0, shape=(1, ACTION_DIM), dtype=torch.float32)
     try:
         actor, norm = _restore(data, spec)
@@ -96,15 +100,21 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise BookRLError(f"checkpoint '{path}': policy does not load ({first[:160]})") from None
     vecnorm = norm[0]
-    require(bool(vecnorm.initialized) and vecnorm._loc is not None,
-            f"checkpoint '{path}' has no observation statistics (normaliser never initialised)")
+    require(
+        bool(vecnorm.initialized) and vecnorm._loc is not None,
+        f"checkpoint '{path}' has no observation statistics (normaliser never initialised)",
+    )
     loc, scale = norm_loc_scale(vecnorm)
-    require(loc.shape == (OBS_DIM,) and bool(torch.isfinite(loc).all() and torch.isfinite(scale).all()),
-            f"checkpoint '{path}' has invalid observation statistics (shape {tuple(loc.shape)} or non-finite)")
-    mlp = actor.module[0].module[0]   # ProbabilisticActor -> TensorDictModule -> Sequential(mean MLP, scale)
+    require(
+        loc.shape == (OBS_DIM,) and bool(torch.isfinite(loc).all() and torch.isfinite(scale).all()),
+        f"checkpoint '{path}' has invalid observation statistics (shape {tuple(loc.shape)} or non-finite)",
+    )
+    mlp = actor.module[0].module[0]  # ProbabilisticActor -> TensorDictModule -> Sequential(mean MLP, scale)
     layers = [copy.deepcopy(m) for m in mlp]
-    require(all(isinstance(m, (nn.Linear, nn.ReLU)) for m in layers),
-            f"checkpoint '{path}': actor has layers other than Linear/ReLU; export does not support it")
+    require(
+        all(isinstance(m, (nn.Linear, nn.ReLU)) for m in layers),
+        f"checkpoint '{path}': actor has layers other than Linear/ReLU; export does not support it",
+    )
     clip = float(norm[1].high)
     return FrozenPolicy(nn.Sequential(*layers).eval(), loc, scale, clip, _tanh_lim()).eval()
 
@@ -121,12 +131,11 @@ def reference_actions(data: dict, obs: torch.Tensor) -> torch.Tensor:
     actor, norm = _restore(data, spec)
     td = TensorDict({OBS_KEY: obs.to(torch.float32).clone()}, batch_size=[obs.shape[0]])
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-        td = norm._step(td, td)   # what TransformedEnv.step applies to "next"
+        td = norm._step(td, td)  # what TransformedEnv.step applies to "next"
         return actor(td)["action"]
 
 
-def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str | None = None,
-               norm: tuple | None = None) -> dict:
+def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str | None = None, norm: tuple | None = None) -> dict:
     """policy_meta.json content from a resolved config dict (the checkpoint's own, or the CLI's).
 
     The controller's part (action units, release threshold and script, nominal gains, fusion rule)
@@ -145,24 +154,33 @@ def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str 
         "frames_trained": None if frames is None else int(frames),
         "checkpoint": checkpoint,
         "observation": {
-            "dim": O.OBS_DIM, "names": list(O.OBS_NAMES), "clip": O.OBS_CLIP, "scales": list(O.OBS_SCALES),
+            "dim": O.OBS_DIM,
+            "names": list(O.OBS_NAMES),
+            "clip": O.OBS_CLIP,
+            "scales": list(O.OBS_SCALES),
             "scale_units": list(O.OBS_SCALE_UNITS),
             "frame": "perceived slot frame: x from the shelf mouth toward the back, y along the row, z up",
         },
         "action": spec["action"],
-        "per_step_limits": {**spec["per_step_limits"], "max_lead_m": float(c["max_lead_m"]),
-                            "max_lead_deg": float(c["max_lead_deg"])},
+        "per_step_limits": {
+            **spec["per_step_limits"],
+            "max_lead_m": float(c["max_lead_m"]),
+            "max_lead_deg": float(c["max_lead_deg"]),
+        },
         "rates": {"control_hz": int(env["control_hz"]), "physics_hz": int(env["physics_hz"])},
         "release": spec["release"],
         "nominal": spec["nominal"],
         "seat_depth_m": float(env["seat_depth_m"]),
-        "gripper": {"finger_max_m": float(robot["finger_max_m"]),
-                    "opening": "sum of both finger positions / (2 * finger_max_m)"},
+        "gripper": {"finger_max_m": float(robot["finger_max_m"]), "opening": "sum of both finger positions / (2 * finger_max_m)"},
         "book_size_m": [float(env["book"]["depth_m"]), float(env["book"]["thickness_m"]), float(env["book"]["height_m"])],
     }
     if norm is not None:
-        meta["normalisation"] = {"inside_policy": True, "mean": [float(v) for v in norm[0]],
-                                 "std": [float(v) for v in norm[1]], "clip": float(norm[2])}
+        meta["normalisation"] = {
+            "inside_policy": True,
+            "mean": [float(v) for v in norm[0]],
+            "std": [float(v) for v in norm[1]],
+            "clip": float(norm[2]),
+        }
     return meta
 
 
@@ -180,13 +198,15 @@ def export(cfg, out_dir: Path) -> dict:
         return meta
     path = str(cfg.checkpoint)
     data = ckpt.load(path)
-    require(isinstance(data.get("config"), dict) and "env" in data["config"],
-            f"checkpoint '{path}' has no saved config; it was not written by bookrl.train")
+    require(
+        isinstance(data.get("config"), dict) and "env" in data["config"],
+        f"checkpoint '{path}' has no saved config; it was not written by bookrl.train",
+    )
     policy = frozen_policy(data, path)
     # Check the scripted module against the library path before writing anything.
     gen = torch.Generator().manual_seed(0)
     probe = torch.rand(256, OBS_DIM, generator=gen) * 2 - 1
-    with warnings.catch_warnings():   # torch 2.x marks TorchScript deprecated; it is still the portable format
+    with warnings.catch_warnings():  # torch 2.x marks TorchScript deprecated; it is still the portable format
         warnings.filterwarnings("ignore", category=DeprecationWarning)
         scripted = torch.jit.script(policy)
     with torch.no_grad():
@@ -194,8 +214,13 @@ def export(cfg, out_dir: Path) -> dict:
     want = reference_actions(data, probe)
     err = float((got - want).abs().max())
     require(err <= 1e-5, f"checkpoint '{path}': exported policy differs from the checkpoint's by {err:.2e}")
-    meta = build_meta(data["config"], str(data["meta"]["mode"]), frames=data.get("frames"), checkpoint=path,
-                      norm=(policy.loc.tolist(), policy.scale.tolist(), policy.obs_clip))
+    meta = build_meta(
+        data["config"],
+        str(data["meta"]["mode"]),
+        frames=data.get("frames"),
+        checkpoint=path,
+        norm=(policy.loc.tolist(), policy.scale.tolist(), policy.obs_clip),
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     scripted.save(str(out_dir / "policy.pt"))
     (out_dir / "policy_meta.json").write_text(json.dumps(meta, indent=1))

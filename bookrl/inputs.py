@@ -1,4 +1,5 @@
 """Checks on what a user passes to the task / env API: one clear error naming the expected shape."""
+
 from __future__ import annotations
 
 import numpy as np

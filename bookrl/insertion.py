@@ -5,6 +5,7 @@ TCP pose -> ONE batched DLS IK call -> joint targets -> physics in the worker pr
 state, reward terms, success counter, failure classification. The TorchRL env (`bookrl.env`) is
 a thin wrapper around this class.
 """
+
 from __future__ import annotations
 
 import time
@@ -21,7 +22,7 @@ from bookrl.errors import require
 from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec
-from bookrl.scenario import sample_scenarios, take, validate
+from bookrl.scenario import ScenarioStream, take, validate
 from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
 from bookrl.sim.pool import ScenePool
 from bookrl.sim.setup import SceneSetups
@@ -33,12 +34,21 @@ from bookrl.task.start_pose import StartPosePlanner
 from bookrl.task.success import SuccessThresholds, classify, evaluate_success
 from bookrl.task.terminations import FaultThresholds, terminations
 
-
-
 # Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
 # release depth, neighbour displacement and the contact-fidelity maxima (bookrl.sim.contacts).
-METRICS = ("lead_depth_mm", "rear_depth_mm", "lateral_mm", "vertical_mm", "yaw_deg", "upright", "release_depth_mm",
-           "neighbour_disp_mm", "lateral_overlap_mm", "vertical_overlap_mm", "peak_force_n")
+METRICS = (
+    "lead_depth_mm",
+    "rear_depth_mm",
+    "lateral_mm",
+    "vertical_mm",
+    "yaw_deg",
+    "upright",
+    "release_depth_mm",
+    "neighbour_disp_mm",
+    "lateral_overlap_mm",
+    "vertical_overlap_mm",
+    "peak_force_n",
+)
 
 
 def _check_sizes(env_cfg, mode: str):
@@ -49,8 +59,10 @@ def _check_sizes(env_cfg, mode: str):
     require(n > 0, f"env.num_envs={n} not allowed; must be a positive integer")
     require(w >= 0, f"env.num_workers={w} not allowed; must be >= 0 (0 = in-process)")
     phys, ctrl = int(env_cfg.physics_hz), int(env_cfg.control_hz)
-    require(phys > 0 and ctrl > 0 and phys % ctrl == 0,
-            f"env.physics_hz={phys} / env.control_hz={ctrl}: physics rate must be a positive multiple of the control rate")
+    require(
+        phys > 0 and ctrl > 0 and phys % ctrl == 0,
+        f"env.physics_hz={phys} / env.control_hz={ctrl}: physics rate must be a positive multiple of the control rate",
+    )
     validate(float(env_cfg.clearance_mm) / 1000.0, float(env_cfg.perturbation_scale), str(env_cfg.curriculum_stage))
     return n, w, phys, ctrl
 
@@ -62,21 +74,32 @@ def episode_metrics(s, release_depth, max_neigh_disp, contact) -> dict:
     if contact is None:
         contact = np.full((len(release_depth), 3), np.nan)
     return {
-        "lead_depth_mm": s.lead_depth * 1000, "rear_depth_mm": s.rear_depth * 1000,
-        "lateral_mm": s.lateral * 1000, "vertical_mm": s.vertical * 1000,
-        "yaw_deg": np.degrees(s.yaw), "upright": s.upright,
-        "release_depth_mm": release_depth * 1000, "neighbour_disp_mm": max_neigh_disp * 1000,
-        "lateral_overlap_mm": contact[:, 0] * 1000, "vertical_overlap_mm": contact[:, 1] * 1000,
+        "lead_depth_mm": s.lead_depth * 1000,
+        "rear_depth_mm": s.rear_depth * 1000,
+        "lateral_mm": s.lateral * 1000,
+        "vertical_mm": s.vertical * 1000,
+        "yaw_deg": np.degrees(s.yaw),
+        "upright": s.upright,
+        "release_depth_mm": release_depth * 1000,
+        "neighbour_disp_mm": max_neigh_disp * 1000,
+        "lateral_overlap_mm": contact[:, 0] * 1000,
+        "vertical_overlap_mm": contact[:, 1] * 1000,
         "peak_force_n": contact[:, 2],
     }
 
 
 def _scene_setups(rows: dict, layouts, start, shelf_cfg) -> SceneSetups:
     """What the scenes are reset to: robot joints, book pose and body, neighbours, walls (k conditions)."""
-    return SceneSetups(q0=start.q, book_pos_m=start.book_pos, book_quat=rot_to_quat(start.book_rot),
-                       book_size_m=rows["book_size"], book_mass_kg=rows["book_mass"], book_friction=rows["book_friction"],
-                       neighbours=np.stack([neighbour_rows(take(rows, i), layouts[i], shelf_cfg) for i in range(len(layouts))]),
-                       wall_faces_y_m=np.array([lay.wall_faces_y_m for lay in layouts]))
+    return SceneSetups(
+        q0=start.q,
+        book_pos_m=start.book_pos,
+        book_quat=rot_to_quat(start.book_rot),
+        book_size_m=rows["book_size"],
+        book_mass_kg=rows["book_mass"],
+        book_friction=rows["book_friction"],
+        neighbours=np.stack([neighbour_rows(take(rows, i), layouts[i], shelf_cfg) for i in range(len(layouts))]),
+        wall_faces_y_m=np.array([lay.wall_faces_y_m for lay in layouts]),
+    )
 
 
 class InsertionTask:
@@ -86,7 +109,6 @@ class InsertionTask:
         # Plain read-only view: OmegaConf attribute access cost ~2.5 ms per reset row (measured), most of
         # the main process's reset work.
         self.robot, self.cfg, self.n = robot, ConfigView.of(env_cfg), n
-        self.seed = int(seed)
         self.n_sub = phys // ctrl
         self.control_hz = ctrl
         self.max_steps = int(round(float(env_cfg.episode_s) * ctrl))
@@ -97,14 +119,11 @@ class InsertionTask:
         self.faults = FaultThresholds.from_cfg(env_cfg.fault)
         self.reward_w = dict(env_cfg.reward)
         self.kin = Kinematics(robot, float(c.ik_damping))
-        self.clearance_m = float(env_cfg.clearance_mm) / 1000.0
-        self.scale = float(env_cfg.perturbation_scale)
-        self.stage = str(env_cfg.curriculum_stage)
-        self.sample_counter = 0
+        self.stream = ScenarioStream(self.cfg, seed, robot.dof)  # training conditions (seeded)
         self.start_pose = StartPosePlanner(robot, self.kin, self.cfg)
         self.pool = ScenePool(robot, self.cfg.plain(), n, w)
         self.L = self.pool.layout
-        self.timers = defaultdict(float)   # seconds spent per stage (the benchmark reports them)
+        self.timers = defaultdict(float)  # seconds spent per stage (the benchmark reports them)
         self._alloc()
 
     # ------------------------------------------------------------------ setup
@@ -117,27 +136,15 @@ class InsertionTask:
         # Perceived slot frame (controller + observation): origin and axes in the world.
         self.est_origin, self.est_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
         self.seat_depth, self.book_size = z(), z(3)
-        self.grasp_offset = z(3)   # book centre in the TCP frame at the start (drop detection)
+        self.grasp_offset = z(3)  # book centre in the TCP frame at the start (drop detection)
         self.tgt_pos, self.tgt_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
         self.state = np.zeros((n, self.L.size))
         self.slot_index = np.zeros(n, int)
-        self.ready = False   # a first reset has placed every scene
+        self.ready = False  # a first reset has placed every scene
         self.max_neigh_disp = z()
-        self.prev_book_pos = z(3)   # book centre at the previous control step (speed check)
+        self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
 
     # ------------------------------------------------------------------ scenarios
-    def sample(self, k: int) -> dict:
-        """Next k training conditions from this task's seeded stream (row i of the stream = (seed, i))."""
-        rows = sample_scenarios(self.cfg, self.seed, k, self.clearance_m, self.scale, self.stage, self.robot.dof,
-                                start=self.sample_counter)
-        self.sample_counter += k
-        return rows
-
-    def set_curriculum(self, stage: str | None = None, scale: float | None = None):
-        validate(self.clearance_m, self.scale if scale is None else scale, self.stage if stage is None else stage)
-        self.stage = self.stage if stage is None else stage
-        self.scale = self.scale if scale is None else float(scale)
-
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
         """Reset the masked scenes to `rows` (one scenario row per masked scene) or to sampled rows."""
@@ -146,7 +153,7 @@ class InsertionTask:
         idx = np.flatnonzero(mask)
         if len(idx) == 0:
             return self.observe()
-        rows = self.sample(len(idx)) if rows is None else rows
+        rows = self.stream.next(len(idx)) if rows is None else rows
         k = len(idx)
         env = self.cfg
         sh = env.shelf
@@ -188,11 +195,12 @@ class InsertionTask:
         s = self.state
         book_pos, book_quat = s[:, self.L.book_pos], s[:, self.L.book_quat].copy()
         bad = ~np.all(np.isfinite(book_quat), axis=1) | (np.linalg.norm(book_quat, axis=1) < 1e-9)
-        book_quat[bad] = (0.0, 0.0, 0.0, 1.0)   # blown-up scene: flagged as a fault in _outcome
+        book_quat[bad] = (0.0, 0.0, 0.0, 1.0)  # blown-up scene: flagged as a fault in _outcome
         # True slot frame: success, failure, reward. Perceived (seen) frame: observation and control.
         self.true_state = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.slot_origin, self.book_size)
-        self.seen_state = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size,
-                               self.est_rot)
+        self.seen_state = task_state(
+            book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size, self.est_rot
+        )
 
     @property
     def controller_mode(self) -> str:
@@ -224,8 +232,7 @@ class InsertionTask:
         self.release_depth[cmd.released] = self.true_state.lead_depth[cmd.released]
         d = cmd.delta
         tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, d[:, :3], d[:, 3], d[:, 4], self.est_rot)
-        self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot,
-                                                self.max_lead_m, self.max_lead_rad)
+        self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot, self.max_lead_m, self.max_lead_rad)
         q = self.state[:, self.L.q]
         q_cmd = self.kin.dls_step(q, self.tcp_pos, self.tcp_rot, self.J, self.tgt_pos, self.tgt_rot)
         tau_max = servo_torque_caps(self.J, self.cfg.control.drive)
@@ -240,25 +247,42 @@ class InsertionTask:
         """After the physics: terminations, success (held for hold_updates steps), reward, failure mode."""
         self._kinematics()
         s, th = self.true_state, self.thresholds
-        ends = terminations(s, np.all(np.isfinite(self.state), axis=1), self.prev_book_pos, self.control_hz,
-                            self.tcp_rot, self.grasp_offset, self.phase == PHASE_GRASPED, self.faults)
+        ends = terminations(
+            s,
+            np.all(np.isfinite(self.state), axis=1),
+            self.prev_book_pos,
+            self.control_hz,
+            self.tcp_rot,
+            self.grasp_offset,
+            self.phase == PHASE_GRASPED,
+            self.faults,
+        )
         self.prev_book_pos = s.book_pos.copy()
         fault, failed = ends.fault, ends.dropped | ends.grasp_lost
         released = self.phase >= PHASE_POST
         check = evaluate_success(s, released, self.slot_width, self.slot_depth, th)
         self.hold = np.where(check.flags["all"], self.hold + 1, 0)
         success = (self.hold >= th.hold_updates) & ~fault & ~failed
-        terms = reward_terms(self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase,
-                             success, failed, residual)
+        terms = reward_terms(
+            self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase, success, failed, residual
+        )
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
         terminated = success | fault | failed
         truncated = (self.steps >= self.max_steps) & ~terminated
         self.max_neigh_disp = np.maximum(self.max_neigh_disp, self.state[:, self.L.neigh_disp])
-        mode = classify(success, fault, ends.dropped, ends.grasp_lost, released,
-                        np.nan_to_num(self.release_depth, nan=-1.0), check.flags, th.insufficient_depth_release_m)
+        mode = classify(
+            success,
+            fault,
+            ends.dropped,
+            ends.grasp_lost,
+            released,
+            np.nan_to_num(self.release_depth, nan=-1.0),
+            check.flags,
+            th.insufficient_depth_release_m,
+        )
         obs = self.observe()
-        if np.any(fault):   # a blown-up scene must not poison the batch (NaN observation / reward)
+        if np.any(fault):  # a blown-up scene must not poison the batch (NaN observation / reward)
             obs = np.where(fault[:, None], np.nan_to_num(obs, nan=0.0, posinf=1.0, neginf=-1.0), obs)
             reward = np.where(np.isfinite(reward), reward, 0.0)
         info = {"failure_mode": mode, "success": success, "flags": check.flags, "steps": self.steps.copy()}
@@ -274,4 +298,3 @@ class InsertionTask:
 
     def close(self):
         self.pool.close()
-

@@ -4,6 +4,7 @@ pytorch-kinematics gives FK and the geometric Jacobian for all scenes in one cal
 and the joint-limit clamp on top of it are a few lines of linear algebra written here (the library's
 own IK solvers restart from random seeds and do not take our per-step damping and clamp).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -54,7 +55,7 @@ class Kinematics:
         """One damped-least-squares step from q toward the target pose, clamped to the joint limits."""
         lam = self.damping if damping is None else damping
         err = np.concatenate([target_pos - pos, rotation_error(rot, target_rot)], axis=1)  # (N,6)
-        JJt = J @ np.transpose(J, (0, 2, 1)) + (lam ** 2) * np.eye(6)[None]
+        JJt = J @ np.transpose(J, (0, 2, 1)) + (lam**2) * np.eye(6)[None]
         dq = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, err[..., None])[..., 0])
         return np.clip(q + dq, self.lower, self.upper)
 

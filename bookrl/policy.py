@@ -1,4 +1,5 @@
 """Actor and critic networks (SPEC: 12-256-256-6 and 12-256-256-1, ReLU) and the observation normaliser."""
+
 from __future__ import annotations
 
 import math
@@ -13,7 +14,7 @@ from bookrl.control.fusion import ACTION_DIM
 from bookrl.task.observation import OBS_DIM
 
 OBS_KEY = "observation"
-HIDDEN = (256, 256)   # SPEC hidden layers of both networks
+HIDDEN = (256, 256)  # SPEC hidden layers of both networks
 
 
 class RunningObsNorm(VecNormV2):
@@ -38,8 +39,15 @@ def obs_normaliser(clip: float = 10.0) -> Compose:
     )
 
 
-def make_actor(action_spec, hidden=HIDDEN, init_std: float = 0.3, init_std_release: float = 0.1,
-               last_layer_gain: float = 0.0, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM) -> ProbabilisticActor:
+def make_actor(
+    action_spec,
+    hidden=HIDDEN,
+    init_std: float = 0.3,
+    init_std_release: float = 0.1,
+    last_layer_gain: float = 0.0,
+    obs_dim: int = OBS_DIM,
+    act_dim: int = ACTION_DIM,
+) -> ProbabilisticActor:
     """Gaussian policy squashed by tanh into [-1, 1]; state-independent learnable std per dimension.
 
     last_layer_gain scales the initial weights of the mean head; 0 makes an untrained residual
@@ -57,8 +65,14 @@ def make_actor(action_spec, hidden=HIDDEN, init_std: float = 0.3, init_std_relea
         scale.state_independent_scale[-1] = math.log(init_std_release)
     net = nn.Sequential(mean, scale)
     module = TensorDictModule(net, in_keys=[OBS_KEY], out_keys=["loc", "scale"])
-    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=action_spec, distribution_class=TanhNormal,
-                              distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True)
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": -1.0, "high": 1.0},
+        return_log_prob=True,
+    )
 
 
 def deterministic(actor):

@@ -14,6 +14,7 @@ checkpoints of each controller), figures (PNG + PDF); the paired protocol writes
 paired_table.csv / .md and paired_conditions.csv instead. The last stdout line is one JSON object.
 Controllers other than nominal are skipped, with a note on stderr, when no checkpoint is given.
 """
+
 from __future__ import annotations
 
 import csv
@@ -36,7 +37,7 @@ from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.scenario import paired_scenarios, take
 
 NEEDS_NO_CHECKPOINT = ("nominal",)
-AGGREGATE_SHOWN = ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")   # per aggregate, in the last line
+AGGREGATE_SHOWN = ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")  # per aggregate, in the last line
 # Sweep values (mm, or x the training perturbation range) this close are the same point (protocol.point=...).
 SWEEP_POINT_ABS_TOL = 1e-9
 
@@ -46,6 +47,7 @@ def note(msg: str) -> None:
 
 
 # ------------------------------------------------------------------ runs and checkpoints
+
 
 def checkpoint_seed(path: str, controller: str):
     """The training seed recorded in a checkpoint (None if absent); fails early on a wrong checkpoint."""
@@ -71,8 +73,14 @@ def plan_runs(runs_cfg) -> list[dict]:
             note(f"controller '{controller}' skipped: no checkpoints (protocol.{controller}=[a.pt,b.pt,...])")
             continue
         for k, path in enumerate(ckpts):
-            plan.append({"controller": controller, "checkpoint": path, "seed": checkpoint_seed(path, controller),
-                         "tag": f"{controller}_{k}"})
+            plan.append(
+                {
+                    "controller": controller,
+                    "checkpoint": path,
+                    "seed": checkpoint_seed(path, controller),
+                    "tag": f"{controller}_{k}",
+                }
+            )
     return plan
 
 
@@ -82,14 +90,23 @@ def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, 
     s = summarise(results, run["controller"], robot, bank, clearance_mm, scale, wall, path)
     k = sum(r["success"] for r in results)
     lo, hi = wilson_interval(k, s["n"])
-    out = {"protocol": protocol, **s, "successes": int(k), "ci_low": lo, "ci_high": hi,
-           "seed": run["seed"], "checkpoint": run["checkpoint"], "run": run["tag"]}
+    out = {
+        "protocol": protocol,
+        **s,
+        "successes": int(k),
+        "ci_low": lo,
+        "ci_high": hi,
+        "seed": run["seed"],
+        "checkpoint": run["checkpoint"],
+        "run": run["tag"],
+    }
     if x is not None:
         out["point"] = float(x)
     return out
 
 
 # ------------------------------------------------------------------ bank protocols
+
 
 def select_points(p) -> list[dict]:
     points = [dict(OmegaConf.to_container(pt, resolve=True)) for pt in p.points]
@@ -101,8 +118,11 @@ def select_points(p) -> list[dict]:
     except (TypeError, ValueError):
         want = math.nan
     chosen = [pt for pt in points if math.isclose(float(pt["x"]), want, abs_tol=SWEEP_POINT_ABS_TOL)]
-    require(len(chosen) == 1, f"protocol.point={p.point} not a sweep point of '{p.name}'; allowed: "
-                              + ", ".join(f"{float(pt['x']):g}" for pt in points))
+    require(
+        len(chosen) == 1,
+        f"protocol.point={p.point} not a sweep point of '{p.name}'; allowed: "
+        + ", ".join(f"{float(pt['x']):g}" for pt in points),
+    )
     return chosen
 
 
@@ -114,11 +134,23 @@ def aggregate(summaries: list[dict]) -> list[dict]:
     out = []
     for (controller, bank), g in groups.items():
         agg = seed_aggregate([s["success_rate"] for s in g])
-        out.append({"protocol": g[0]["protocol"], "controller": controller, "bank": bank, "robot": g[0]["robot"],
-                    "clearance_mm": g[0]["clearance_mm"], "perturbation_scale": g[0]["perturbation_scale"],
-                    "point": g[0].get("point"), "n": g[0]["n"], "mean": agg["mean"], "sd": agg["sd"],
-                    "n_seeds": agg["n_seeds"], "rates": [s["success_rate"] for s in g],
-                    "seeds": [s.get("seed") for s in g]})
+        out.append(
+            {
+                "protocol": g[0]["protocol"],
+                "controller": controller,
+                "bank": bank,
+                "robot": g[0]["robot"],
+                "clearance_mm": g[0]["clearance_mm"],
+                "perturbation_scale": g[0]["perturbation_scale"],
+                "point": g[0].get("point"),
+                "n": g[0]["n"],
+                "mean": agg["mean"],
+                "sd": agg["sd"],
+                "n_seeds": agg["n_seeds"],
+                "rates": [s["success_rate"] for s in g],
+                "seeds": [s.get("seed") for s in g],
+            }
+        )
     return out
 
 
@@ -142,7 +174,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
             png, _ = controller_bars(res, out_dir, stem=stem, title=str(p.title), paper=ref or None)
             written.append(str(png))
         return written
-    if len(points) < 2:   # one job of a multirun: the collector draws the sweep when all jobs are done
+    if len(points) < 2:  # one job of a multirun: the collector draws the sweep when all jobs are done
         return written
     xs = [float(pt["x"]) for pt in points]
     series = {c: [by.get((c, pt["bank"]), []) for pt in points] for c in controllers}
@@ -151,8 +183,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
         vals = [paper.point_percents(str(p.name), pt["x"]).get(c) for pt in points]
         if any(v is not None for v in vals):
             ref[c] = vals
-    png, _ = robustness_curves(xs, series, str(p.xlabel), out_dir, stem=str(p.name), paper=ref or None,
-                               title=str(p.title))
+    png, _ = robustness_curves(xs, series, str(p.xlabel), out_dir, stem=str(p.name), paper=ref or None, title=str(p.title))
     written.append(str(png))
     return written
 
@@ -172,7 +203,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     res_dir.mkdir(parents=True, exist_ok=True)
     summaries = []
     for pt in points:
-        rows, recipe = banks.load(str(pt["bank"]), cfg.env, robot.dof)   # one frozen bank for every controller
+        rows, recipe = banks.load(str(pt["bank"]), cfg.env, robot.dof)  # one frozen bank for every controller
         if n is not None:
             require(n <= recipe["n"], f"protocol.n={n} exceeds bank '{pt['bank']}' size {recipe['n']}")
             rows = take(rows, slice(0, n))
@@ -180,18 +211,37 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
             results, wall = evaluate_rows(cfg, run["controller"], run["checkpoint"], rows, progress)
             path = res_dir / f"{pt['bank']}__{run['tag']}.csv"
             write_results(path, results)
-            s = run_summary(str(p.name), run, results, robot.name, pt["bank"], recipe["clearance_mm"],
-                            recipe["perturbation_scale"], wall, path, x=pt["x"])
+            s = run_summary(
+                str(p.name),
+                run,
+                results,
+                robot.name,
+                pt["bank"],
+                recipe["clearance_mm"],
+                recipe["perturbation_scale"],
+                wall,
+                path,
+                x=pt["x"],
+            )
             summaries.append(s)
-            print(f"{p.name} {pt['bank']} {run['tag']}: success {s['success_rate']:.3f} "
-                  f"[{s['ci_low']:.3f}, {s['ci_high']:.3f}] n={s['n']} ({wall:.1f} s)", file=sys.stderr, flush=True)
+            print(
+                f"{p.name} {pt['bank']} {run['tag']}: success {s['success_rate']:.3f} "
+                f"[{s['ci_low']:.3f}, {s['ci_high']:.3f}] n={s['n']} ({wall:.1f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
     (out_dir / "protocol_summary.json").write_text(json.dumps(summaries, indent=1))
     agg = aggregate(summaries)
     (out_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
     figures = draw_figures(p, points, summaries, out_dir)
-    return {"protocol": str(p.name), "robot": robot.name, "out_dir": str(out_dir), "runs": len(summaries),
-            "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
-            "figures": figures}
+    return {
+        "protocol": str(p.name),
+        "robot": robot.name,
+        "out_dir": str(out_dir),
+        "runs": len(summaries),
+        "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
+        "figures": figures,
+    }
 
 
 class SweepCollector(Callback):
@@ -222,9 +272,13 @@ def collect_sweep(p, sweep_dir: Path) -> dict:
     agg = aggregate(summaries)
     (sweep_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
     figures = draw_figures(p, points, summaries, sweep_dir)
-    return {"protocol": str(p.name), "out_dir": str(sweep_dir), "runs": len(summaries),
-            "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
-            "figures": figures}
+    return {
+        "protocol": str(p.name),
+        "out_dir": str(sweep_dir),
+        "runs": len(summaries),
+        "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
+        "figures": figures,
+    }
 
 
 # ------------------------------------------------------------------ paired protocol
@@ -243,8 +297,16 @@ def paired_conditions(env_cfg, p, dof: int) -> dict:
     require(len(locations) > 0, "paired: no shelf locations (protocol.locations is empty)")
     for c in clearances_mm:
         require(c >= MIN_PAIRED_CLEARANCE_MM, f"paired: clearance {c:g} mm too small (clearances are in mm, e.g. 3.84)")
-    return paired_scenarios(env_cfg, dof, [c / 1000.0 for c in clearances_mm], locations,
-                            float(p.lateral_mm) / 1000.0, float(p.yaw_deg), int(p.seed), bool(p.shared_layout))
+    return paired_scenarios(
+        env_cfg,
+        dof,
+        [c / 1000.0 for c in clearances_mm],
+        locations,
+        float(p.lateral_mm) / 1000.0,
+        float(p.yaw_deg),
+        int(p.seed),
+        bool(p.shared_layout),
+    )
 
 
 def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list[str]) -> dict:
@@ -268,29 +330,75 @@ def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str]
     a, b = names
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["id", "level", "clearance_mm", "slot", "lateral_mm", "yaw_deg",
-                    f"{a}_success", f"{a}_failure", f"{b}_success", f"{b}_failure"])
+        w.writerow(
+            [
+                "id",
+                "level",
+                "clearance_mm",
+                "slot",
+                "lateral_mm",
+                "yaw_deg",
+                f"{a}_success",
+                f"{a}_failure",
+                f"{b}_success",
+                f"{b}_failure",
+            ]
+        )
         for i, (ra, rb) in enumerate(zip(res_a, res_b)):
-            w.writerow([i, levels[int(rows["level"][i])], round(float(rows["clearance_m"][i]) * 1000, 3),
-                        int(rows["slot_index"][i]), round(float(rows["p_lateral"][i]) * 1000, 3),
-                        round(float(np.degrees(rows["p_yaw"][i])), 3),
-                        int(ra["success"]), ra["failure_mode"], int(rb["success"]), rb["failure_mode"]])
+            w.writerow(
+                [
+                    i,
+                    levels[int(rows["level"][i])],
+                    round(float(rows["clearance_m"][i]) * 1000, 3),
+                    int(rows["slot_index"][i]),
+                    round(float(rows["p_lateral"][i]) * 1000, 3),
+                    round(float(np.degrees(rows["p_yaw"][i])), 3),
+                    int(ra["success"]),
+                    ra["failure_mode"],
+                    int(rb["success"]),
+                    rb["failure_mode"],
+                ]
+            )
 
 
 def _table_head(names: tuple[str, str]) -> list[str]:
     a, b = names
-    return ["level", "clearance_mm", "n", f"{a}_success", f"{a}_rate", f"{b}_success", f"{b}_rate",
-            "both_succeed", "both_fail", f"{a}_only", f"{b}_only", "mcnemar_p"]
+    return [
+        "level",
+        "clearance_mm",
+        "n",
+        f"{a}_success",
+        f"{a}_rate",
+        f"{b}_success",
+        f"{b}_rate",
+        "both_succeed",
+        "both_fail",
+        f"{a}_only",
+        f"{b}_only",
+        "mcnemar_p",
+    ]
 
 
 def _table_lines(tables) -> list[list]:
     """One line per level, then overall (columns of _table_head)."""
     lines = []
     for name, t in list(tables["levels"].items()) + [("overall", tables["overall"])]:
-        lines.append([name, f"{t['clearance_mm']:g}" if "clearance_mm" in t else "-", t["n"],
-                      t["both_succeed"] + t["a_only"], f"{t['rate_a']:.3f}", t["both_succeed"] + t["b_only"],
-                      f"{t['rate_b']:.3f}", t["both_succeed"], t["both_fail"], t["a_only"], t["b_only"],
-                      f"{t['p_value']:.4g}"])
+        lines.append(
+            [
+                name,
+                f"{t['clearance_mm']:g}" if "clearance_mm" in t else "-",
+                t["n"],
+                t["both_succeed"] + t["a_only"],
+                f"{t['rate_a']:.3f}",
+                t["both_succeed"] + t["b_only"],
+                f"{t['rate_b']:.3f}",
+                t["both_succeed"],
+                t["both_fail"],
+                t["a_only"],
+                t["b_only"],
+                f"{t['p_value']:.4g}",
+            ]
+        )
     return lines
 
 
@@ -299,11 +407,16 @@ def _table_md(names: tuple[str, str], tables, meta) -> str:
     a, b = names
     o, pt = tables["overall"], paper.paired_table()
     head = _table_head(names)
-    md = [f"# Paired protocol: {a} (A) vs {b} (B)", "",
-          f"{meta['robot']}, {meta['control_hz']} Hz control, {meta['neighbours']} neighbours, "
-          f"checkpoint {meta['checkpoint']}. Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
-          f"discordant pairs: p = {o['p_value']:.4g} (paper: {pt['b_only']} vs {pt['a_only']}, p = {pt['p_value']}).",
-          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md = [
+        f"# Paired protocol: {a} (A) vs {b} (B)",
+        "",
+        f"{meta['robot']}, {meta['control_hz']} Hz control, {meta['neighbours']} neighbours, "
+        f"checkpoint {meta['checkpoint']}. Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
+        f"discordant pairs: p = {o['p_value']:.4g} (paper: {pt['b_only']} vs {pt['a_only']}, p = {pt['p_value']}).",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
     md += ["| " + " | ".join(str(x) for x in line) + " |" for line in _table_lines(tables)]
     md += ["", "Per shelf location (blocking factor):", "", f"| slot | n | {a} | {b} |", "|---|---|---|---|"]
     for slot, t in tables["locations"].items():
@@ -322,11 +435,21 @@ def _level_summaries(rows, res_a, res_b, names: tuple[str, str], levels, tables,
             k = sum(r["success"] for r in sel)
             lo, hi = wilson_interval(k, len(sel))
             modes = [r["failure_mode"] for r in sel if not r["success"]]
-            summaries.append({"protocol": "paired", "controller": name, "robot": meta["robot"], "level": level,
-                              "n": len(sel), "clearance_mm": float(tables["levels"][level]["clearance_mm"]),
-                              "success_rate": k / len(sel), "ci_low": lo, "ci_high": hi,
-                              "failures": {m: modes.count(m) for m in sorted(set(modes))},
-                              "checkpoint": meta["checkpoint"] if name == names[1] else None})
+            summaries.append(
+                {
+                    "protocol": "paired",
+                    "controller": name,
+                    "robot": meta["robot"],
+                    "level": level,
+                    "n": len(sel),
+                    "clearance_mm": float(tables["levels"][level]["clearance_mm"]),
+                    "success_rate": k / len(sel),
+                    "ci_low": lo,
+                    "ci_high": hi,
+                    "failures": {m: modes.count(m) for m in sorted(set(modes))},
+                    "checkpoint": meta["checkpoint"] if name == names[1] else None,
+                }
+            )
     return summaries
 
 
@@ -342,11 +465,15 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
     (out_dir / "paired_table.md").write_text(_table_md(names, tables, meta))
     o = tables["overall"]
     paired = {
-        "protocol": "paired", "controller_a": a, "controller_b": b,
+        "protocol": "paired",
+        "controller_a": a,
+        "controller_b": b,
         "table": {k: o[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
         "marginal": {lv: {a: t["rate_a"], b: t["rate_b"]} for lv, t in tables["levels"].items()},
-        "levels": tables["levels"], "locations": tables["locations"],
-        "summaries": _level_summaries(rows, res_a, res_b, names, levels, tables, meta), **meta,
+        "levels": tables["levels"],
+        "locations": tables["locations"],
+        "summaries": _level_summaries(rows, res_a, res_b, names, levels, tables, meta),
+        **meta,
     }
     (out_dir / "paired.json").write_text(json.dumps(paired, indent=1))
     return paired
@@ -369,19 +496,32 @@ def run_paired(cfg, out_dir: Path) -> dict:
     robot = robot_from_cfg(cfg.robot)
     levels = [str(x) for x in p.levels]
     clearances = [float(c) for c in p.clearances_mm]
-    require(len(levels) == len(clearances),
-            f"protocol.levels has {len(levels)} names but protocol.clearances_mm {len(clearances)} values")
+    require(
+        len(levels) == len(clearances),
+        f"protocol.levels has {len(levels)} names but protocol.clearances_mm {len(clearances)} values",
+    )
     rows = paired_conditions(cfg.env, p, robot.dof)
-    if p.get("n", None) is not None:   # smoke runs: the first n perturbations of every level
+    if p.get("n", None) is not None:  # smoke runs: the first n perturbations of every level
         rows = take(rows, np.flatnonzero(rows["perturbation"] < positive_int(p.n, "protocol.n")))
     a, b, run_a, runs_b = _paired_runs(p)
     progress = bool(cfg.eval.progress)
     res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress)
-    base_meta = {"robot": robot.name, "control_hz": int(cfg.env.control_hz), "neighbours": str(cfg.env.neighbours),
-                 "levels_mm": dict(zip(levels, clearances)), "locations": [int(s) for s in p.locations]}
-    out = {"protocol": "paired", "robot": robot.name, "out_dir": str(out_dir), "n": len(res_a),
-           "rate": {a: float(np.mean([r["success"] for r in res_a]))}, "tables": []}
-    if not runs_b:   # nothing to pair with: keep A's outcomes
+    base_meta = {
+        "robot": robot.name,
+        "control_hz": int(cfg.env.control_hz),
+        "neighbours": str(cfg.env.neighbours),
+        "levels_mm": dict(zip(levels, clearances)),
+        "locations": [int(s) for s in p.locations],
+    }
+    out = {
+        "protocol": "paired",
+        "robot": robot.name,
+        "out_dir": str(out_dir),
+        "n": len(res_a),
+        "rate": {a: float(np.mean([r["success"] for r in res_a]))},
+        "tables": [],
+    }
+    if not runs_b:  # nothing to pair with: keep A's outcomes
         out_dir.mkdir(parents=True, exist_ok=True)
         from bookrl.evaluation import write_results
 
@@ -391,12 +531,20 @@ def run_paired(cfg, out_dir: Path) -> dict:
         res_b, wall_b = evaluate_rows(cfg, b, run["checkpoint"], rows, progress)
         sub = out_dir if len(runs_b) == 1 else out_dir / run["tag"]
         tables = paired_tables(rows, res_a, res_b, levels)
-        meta = {**base_meta, "checkpoint": run["checkpoint"], "seed": run["seed"],
-                "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)}}
+        meta = {
+            **base_meta,
+            "checkpoint": run["checkpoint"],
+            "seed": run["seed"],
+            "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)},
+        }
         t = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)["table"]
-        print(f"paired {run['tag']}: {a} {tables['overall']['rate_a']:.3f}, {b} {tables['overall']['rate_b']:.3f}; "
-              f"both {t['both_succeed']}, neither {t['both_fail']}, {a} only {t['a_only']}, {b} only {t['b_only']}; "
-              f"McNemar p = {t['p_value']:.4g}", file=sys.stderr, flush=True)
+        print(
+            f"paired {run['tag']}: {a} {tables['overall']['rate_a']:.3f}, {b} {tables['overall']['rate_b']:.3f}; "
+            f"both {t['both_succeed']}, neither {t['both_fail']}, {a} only {t['a_only']}, {b} only {t['b_only']}; "
+            f"McNemar p = {t['p_value']:.4g}",
+            file=sys.stderr,
+            flush=True,
+        )
         out["rate"][run["tag"]] = tables["overall"]["rate_b"]
         out["tables"].append({"checkpoint": run["checkpoint"], "dir": str(sub), **t})
     return out
@@ -404,10 +552,13 @@ def run_paired(cfg, out_dir: Path) -> dict:
 
 # ------------------------------------------------------------------ entry point
 
+
 def run_protocol(cfg: DictConfig, out_dir: Path) -> dict:
     p = cfg.get("protocol", None)
-    require(p is not None and p.get("name", None) is not None,
-            f"no protocol chosen; use +protocol=NAME with NAME one of: {', '.join(PROTOCOLS)}")
+    require(
+        p is not None and p.get("name", None) is not None,
+        f"no protocol chosen; use +protocol=NAME with NAME one of: {', '.join(PROTOCOLS)}",
+    )
     if str(p.name) == "paired":
         return run_paired(cfg, out_dir)
     return run_bank_protocol(cfg, out_dir)

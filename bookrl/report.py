@@ -44,6 +44,7 @@ class ReportError(Exception):
 
 # ------------------------------------------------------------------ loading
 
+
 def _find_files(dirs: list[Path]) -> list[Path]:
     seen, out = set(), []
     for d in dirs:
@@ -121,8 +122,13 @@ def _validate_paired(d, path: Path) -> dict:
     marginal = d.get("marginal", {})
     if not isinstance(marginal, dict) or not all(isinstance(v, dict) for v in marginal.values()):
         raise ReportError(f"{path}: 'marginal' must map level -> {{controller: rate}}")
-    return {"table": t, "marginal": marginal, "a": str(d.get("controller_a", "A")),
-            "b": str(d.get("controller_b", "B")), "_path": path}
+    return {
+        "table": t,
+        "marginal": marginal,
+        "a": str(d.get("controller_a", "A")),
+        "b": str(d.get("controller_b", "B")),
+        "_path": path,
+    }
 
 
 def load_results(dirs: list[Path]) -> tuple[list[dict], list[dict]]:
@@ -141,6 +147,7 @@ def load_results(dirs: list[Path]) -> tuple[list[dict], list[dict]]:
 
 
 # ------------------------------------------------------------------ formatting
+
 
 def _pct(x: float, digits: int = 2) -> str:
     return f"{100.0 * x:.{digits}f}"
@@ -196,8 +203,9 @@ def _duplicate_seeds(key: tuple, g: list[dict]) -> str | None:
     dup = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
     if not dup:
         return None
-    return (f"{key[0]}/{key[1]} at {key[2]:g} mm, {key[3]:g}×: seed(s) "
-            f"{', '.join(map(str, dup))} appear more than once (all counted)")
+    return (
+        f"{key[0]}/{key[1]} at {key[2]:g} mm, {key[3]:g}×: seed(s) {', '.join(map(str, dup))} appear more than once (all counted)"
+    )
 
 
 def _results_table(groups: dict[tuple, list[dict]], warnings: list[str]) -> list[str]:
@@ -207,8 +215,7 @@ def _results_table(groups: dict[tuple, list[dict]], warnings: list[str]) -> list
         dup = _duplicate_seeds(key, g)
         if dup:
             warnings.append(dup)
-        lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {_ours(g)} | {_n(g)} | "
-                     f"{paper.summary_quote(*key) or '—'} |")
+        lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {_ours(g)} | {_n(g)} | {paper.summary_quote(*key) or '—'} |")
     return lines + [""]
 
 
@@ -216,8 +223,12 @@ def _failure_table(groups: dict[tuple, list[dict]]) -> list[str]:
     failure_groups = [(k, g) for k, g in groups.items() if any(r.get("failures") for r in g)]
     if not failure_groups:
         return []
-    lines = ["## Failure modes (counts summed over seeds)", "",
-             "| protocol | condition | controller | failures |", "|---|---|---|---|"]
+    lines = [
+        "## Failure modes (counts summed over seeds)",
+        "",
+        "| protocol | condition | controller | failures |",
+        "|---|---|---|---|",
+    ]
     for key, g in sorted(failure_groups, key=lambda kg: _sort_key(kg[0])):
         tot: dict[str, int] = defaultdict(int)
         for r in g:
@@ -232,19 +243,26 @@ def _paired_section(pr: dict, out_path: Path) -> list[str]:
     t, a, b = pr["table"], pr["a"], pr["b"]
     n = int(t["n"])
     rel = os.path.relpath(pr["_path"], out_path.parent)
-    lines = [f"## Paired protocol ({rel})", "",
-             f"Outcomes over {n} matched conditions: both succeed {int(t['both_succeed'])}, "
-             f"both fail {int(t['both_fail'])}, {a} only {int(t['a_only'])}, {b} only "
-             f"{int(t['b_only'])}; exact McNemar p = {float(t['p_value']):.4g} "
-             f"(paper: p = {paper.paired_table()['p_value']}).", "",
-             f"Paper: {paper.paired_outcomes()}.", "",
-             "| level | controller | ours (%) | n | paper (%) |", "|---|---|---|---|---|"]
+    lines = [
+        f"## Paired protocol ({rel})",
+        "",
+        f"Outcomes over {n} matched conditions: both succeed {int(t['both_succeed'])}, "
+        f"both fail {int(t['both_fail'])}, {a} only {int(t['a_only'])}, {b} only "
+        f"{int(t['b_only'])}; exact McNemar p = {float(t['p_value']):.4g} "
+        f"(paper: p = {paper.paired_table()['p_value']}).",
+        "",
+        f"Paper: {paper.paired_outcomes()}.",
+        "",
+        "| level | controller | ours (%) | n | paper (%) |",
+        "|---|---|---|---|---|",
+    ]
     if n > 0:
-        for name, k in ((a, int(t["both_succeed"]) + int(t["a_only"])),
-                        (b, int(t["both_succeed"]) + int(t["b_only"]))):
+        for name, k in ((a, int(t["both_succeed"]) + int(t["a_only"])), (b, int(t["both_succeed"]) + int(t["b_only"]))):
             lo, hi = wilson_interval(k, n)
-            lines.append(f"| overall | {name} | {_pct(k / n, 1)} [{_pct(lo, 1)}, {_pct(hi, 1)}] | {n} | "
-                         f"{paper.paired_rate('overall', name) or '—'} |")
+            lines.append(
+                f"| overall | {name} | {_pct(k / n, 1)} [{_pct(lo, 1)}, {_pct(hi, 1)}] | {n} | "
+                f"{paper.paired_rate('overall', name) or '—'} |"
+            )
     for level, rates in pr["marginal"].items():
         for name, rate in rates.items():
             try:
@@ -265,13 +283,16 @@ def _figure_links(pngs: list[Path], out_path: Path) -> list[str]:
     return lines + [""]
 
 
-def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Path,
-           warnings: list[str]) -> str:
+def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Path, warnings: list[str]) -> str:
     groups = _group_rows(rows)
-    lines = ["# bookrl evaluation report", "",
-             "Success rates in percent. One result: rate [Wilson 95 % CI]; several seeds: mean ± sample SD. "
-             f"Paper numbers from {paper.PAPER_DIR_REL}/ (each file names its table or figure; their physics "
-             "differs; compare the shape).", ""]
+    lines = [
+        "# bookrl evaluation report",
+        "",
+        "Success rates in percent. One result: rate [Wilson 95 % CI]; several seeds: mean ± sample SD. "
+        f"Paper numbers from {paper.PAPER_DIR_REL}/ (each file names its table or figure; their physics "
+        "differs; compare the shape).",
+        "",
+    ]
     if groups:
         lines += _results_table(groups, warnings)
         lines += _failure_table(groups)
@@ -284,6 +305,7 @@ def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Pat
 
 
 # ------------------------------------------------------------------ CLI
+
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m bookrl.report", description=__doc__.split("\n")[0])
@@ -301,8 +323,7 @@ def run(dirs: list[str], out: str | None = None) -> Path:
             raise ReportError(f"not a directory: {p}")
     rows, paired = load_results(paths)
     if not rows and not paired:
-        raise ReportError("no summary.json, protocol_summary.json or paired.json under: "
-                          + ", ".join(str(p) for p in paths))
+        raise ReportError("no summary.json, protocol_summary.json or paired.json under: " + ", ".join(str(p) for p in paths))
     out_path = Path(out) if out else paths[0] / "report.md"
     if out_path.exists() and out_path.is_dir():
         raise ReportError(f"--out is a directory: {out_path}")

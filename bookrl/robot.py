@@ -1,4 +1,5 @@
 """Robot description as data: the `conf/robot/*.yaml` group turned into a typed spec."""
+
 from __future__ import annotations
 
 import os

@@ -11,6 +11,7 @@ in-process scenes) with a frame every `rollout.every` control steps and a text o
 time, phase, insertion depth, outcome). Files go into the Hydra run dir; the last stdout line is one
 JSON object naming them and the episodes' outcomes.
 """
+
 from __future__ import annotations
 
 import json
@@ -32,6 +33,7 @@ FORMATS = ("mp4", "gif")
 
 # ------------------------------------------------------------------ scene extras
 
+
 def add_seated_ghost(scene, centre, half, edge_m: float = 0.0015, rgba=(0.1, 0.85, 0.2, 1.0)) -> int:
     """A visual-only wire box (12 thin edges) where the seated book belongs; no collision shape."""
     import pybullet as p
@@ -52,10 +54,12 @@ def add_seated_ghost(scene, centre, half, edge_m: float = 0.0015, rgba=(0.1, 0.8
             halves.append([r, r, hz])
             frames.append([sx * hx, sy * hy, 0.0])
     c = scene.c
-    vis = c.createVisualShapeArray(shapeTypes=[p.GEOM_BOX] * 12, halfExtents=halves, visualFramePositions=frames,
-                                   rgbaColors=[list(rgba)] * 12)
-    return c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=vis,
-                             basePosition=[float(v) for v in centre])
+    vis = c.createVisualShapeArray(
+        shapeTypes=[p.GEOM_BOX] * 12, halfExtents=halves, visualFramePositions=frames, rgbaColors=[list(rgba)] * 12
+    )
+    return c.createMultiBody(
+        baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=vis, basePosition=[float(v) for v in centre]
+    )
 
 
 def seated_pose(task, i: int):
@@ -68,12 +72,13 @@ def seated_pose(task, i: int):
 
 # ------------------------------------------------------------------ overlay
 
+
 def _font(size: int):
     from PIL import ImageFont
 
     try:
         return ImageFont.load_default(size=size)
-    except TypeError:   # Pillow < 10.1
+    except TypeError:  # Pillow < 10.1
         return ImageFont.load_default()
 
 
@@ -109,14 +114,15 @@ def outcome_text(result: dict) -> tuple[str, bool]:
 
 # ------------------------------------------------------------------ recording
 
+
 def record(cfg, controller: str, checkpoint, rows: dict, ro) -> tuple[list[list[dict]], list[dict]]:
     """Run every row once (one scene each) and keep frames: per row a list of {img, t, phase, depth_mm}."""
     from bookrl.episodes import run_config, run_controller
 
     run_cfg = run_config(cfg, controller, checkpoint)
     with open_dict(run_cfg):
-        run_cfg.env.visuals = True      # robot meshes for rendering
-        run_cfg.env.num_workers = 0     # scenes in this process: the ghost body is added to them directly
+        run_cfg.env.visuals = True  # robot meshes for rendering
+        run_cfg.env.num_workers = 0  # scenes in this process: the ghost body is added to them directly
     k = len(rows["index"])
     cam = dict(ro.camera)
     width, height, every = int(ro.width), int(ro.height), int(ro.every)
@@ -140,15 +146,21 @@ def record(cfg, controller: str, checkpoint, rows: dict, ro) -> tuple[list[list[
                 continue
             o = task.slot_origin[i]
             img = base.render(i, width=width, height=height, target=(o[0] - 0.02, o[1], o[2] + 0.12), **cam)
-            frames[c].append({"img": img, "t": int(td["episode_steps"][i, 0]) / hz, "phase": float(td["phase"][i, 0]),
-                              "depth_mm": float(td["metrics", "lead_depth_mm"][i, 0])})
+            frames[c].append(
+                {
+                    "img": img,
+                    "t": int(td["episode_steps"][i, 0]) / hz,
+                    "phase": float(td["phase"][i, 0]),
+                    "depth_mm": float(td["metrics", "lead_depth_mm"][i, 0]),
+                }
+            )
             finished[c] |= bool(done[i])
-        for i in np.flatnonzero(done):   # before the runner resets the scene: its snapshot has no ghost
+        for i in np.flatnonzero(done):  # before the runner resets the scene: its snapshot has no ghost
             if ghosts.get(i) is not None:
                 task.pool.local.scenes[i].c.removeBody(ghosts.pop(i))
 
     results = run_controller(run_cfg, rows, k, mode=controller, on_step=on_step)
-    for r in results:   # the bank's row index, and the depth as the overlay shows it
+    for r in results:  # the bank's row index, and the depth as the overlay shows it
         r["id"], r["lead_depth_mm"] = int(rows["index"][r["id"]]), round(r["lead_depth_mm"], 2)
     keep = ("id", "slot", "success", "failure_mode", "steps", "lead_depth_mm")
     return frames, [{key: r[key] for key in keep} for r in results]
@@ -157,15 +169,24 @@ def record(cfg, controller: str, checkpoint, rows: dict, ro) -> tuple[list[list[
 def overlay_frames(frames: list[dict], label: str, result: dict, hold: int, overlay: bool) -> list[np.ndarray]:
     out = []
     for f in frames:
-        lines = [f"{label}  t = {f['t']:.2f} s", f"phase {f['phase']:g}: {PHASE_NAMES.get(f['phase'], '?')}",
-                 f"insertion depth {f['depth_mm']:.1f} mm"]
+        lines = [
+            f"{label}  t = {f['t']:.2f} s",
+            f"phase {f['phase']:g}: {PHASE_NAMES.get(f['phase'], '?')}",
+            f"insertion depth {f['depth_mm']:.1f} mm",
+        ]
         out.append(annotate(f["img"], lines) if overlay else f["img"])
     last = frames[-1]
     final = out[-1]
     if overlay:
-        final = annotate(last["img"], [f"{label}  t = {last['t']:.2f} s",
-                                       f"phase {last['phase']:g}: {PHASE_NAMES.get(last['phase'], '?')}",
-                                       f"insertion depth {last['depth_mm']:.1f} mm"], outcome_text(result))
+        final = annotate(
+            last["img"],
+            [
+                f"{label}  t = {last['t']:.2f} s",
+                f"phase {last['phase']:g}: {PHASE_NAMES.get(last['phase'], '?')}",
+                f"insertion depth {last['depth_mm']:.1f} mm",
+            ],
+            outcome_text(result),
+        )
     out[-1] = final
     out.extend([final] * hold)
     return out
@@ -186,11 +207,19 @@ def write_video(path: Path, frames: list[np.ndarray], fps: float, fmt: str) -> P
         iio.imwrite(path, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
         return path
     h, w = frames[0].shape[:2]
-    ph, pw = h % 2, w % 2   # H.264 (yuv420p) needs even sizes
+    ph, pw = h % 2, w % 2  # H.264 (yuv420p) needs even sizes
     if ph or pw:
         frames = [np.pad(f, ((0, ph), (0, pw), (0, 0)), mode="edge") for f in frames]
-    with imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264", macro_block_size=1,
-                            pixelformat="yuv420p", ffmpeg_log_level="error") as writer:
+    with imageio.get_writer(
+        path,
+        format="FFMPEG",
+        mode="I",
+        fps=fps,
+        codec="libx264",
+        macro_block_size=1,
+        pixelformat="yuv420p",
+        ffmpeg_log_level="error",
+    ) as writer:
         for f in frames:
             writer.append_data(f)
     return path
@@ -220,12 +249,22 @@ def keyframe_figure(out_dir: Path, idx: int, fa, ra, fb, rb, names, num: int):
 
     ia, la = pick(fa, ra)
     ib, lb = pick(fb, rb)
-    png, _ = qualitative_sequence(ia, ib, la, lb, out_dir, stem=f"keyframes_{idx}",
-                                  row_titles=(controller_label(names[0]), controller_label(names[1])))
+    png, _ = qualitative_sequence(
+        ia, ib, la, lb, out_dir, stem=f"keyframes_{idx}", row_titles=(controller_label(names[0]), controller_label(names[1]))
+    )
     return png
 
 
 # ------------------------------------------------------------------ command
+
+
+def _chosen_ids(ro, bank: str, total: int) -> list[int]:
+    ids = [int(i) for i in (ro.ids if not isinstance(ro.ids, (int, str)) else [ro.ids])]
+    require(len(ids) > 0, "rollout.ids is empty")
+    for i in ids:
+        require(0 <= i < total, f"rollout.ids: condition {i} not in bank '{bank}' (0..{total - 1})")
+    return ids
+
 
 def rollout(cfg: DictConfig, out_dir: Path) -> dict:
     from bookrl.evaluation import scenario_rows
@@ -238,18 +277,17 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
         require(int(ro[key]) > 0, f"rollout.{key}={ro[key]} not allowed; must be a positive integer")
     robot = robot_from_cfg(cfg.robot)
     rows, bank, _, _ = scenario_rows(cfg, robot.dof)
-    total = len(rows["index"])
-    ids = [int(i) for i in (ro.ids if not isinstance(ro.ids, (int, str)) else [ro.ids])]
-    require(len(ids) > 0, "rollout.ids is empty")
-    for i in ids:
-        require(0 <= i < total, f"rollout.ids: condition {i} not in bank '{bank}' (0..{total - 1})")
+    ids = _chosen_ids(ro, bank, len(rows["index"]))
     sel = take(rows, np.asarray(ids))
     mode = str(cfg.controller.mode)
     paired = bool(ro.side_by_side) or bool(ro.keyframes)
     if paired:
-        require(mode != "nominal", "rollout.side_by_side / rollout.keyframes compare nominal with a learned "
-                                   "controller: use +experiment=residual checkpoint=PATH")
-    controllers = (["nominal", mode] if paired else [mode])
+        require(
+            mode != "nominal",
+            "rollout.side_by_side / rollout.keyframes compare nominal with a learned "
+            "controller: use +experiment=residual checkpoint=PATH",
+        )
+    controllers = ["nominal", mode] if paired else [mode]
     recorded = {}
     for c in controllers:
         recorded[c] = record(cfg, c, None if c == "nominal" else cfg.checkpoint, sel, ro)
@@ -260,8 +298,10 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
     ext = "gif" if fmt == "gif" else "mp4"
     videos, keyframes = [], []
     for j, idx in enumerate(ids):
-        clips = {c: overlay_frames(recorded[c][0][j], controller_label(c), recorded[c][1][j], hold, bool(ro.overlay))
-                 for c in controllers}
+        clips = {
+            c: overlay_frames(recorded[c][0][j], controller_label(c), recorded[c][1][j], hold, bool(ro.overlay))
+            for c in controllers
+        }
         if bool(ro.side_by_side):
             path = out_dir / f"rollout_{bank}_{idx}_nominal_vs_{mode}.{ext}"
             videos.append(str(write_video(path, side_by_side(clips["nominal"], clips[mode]), fps, fmt)))
@@ -273,9 +313,16 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
             fa, ra = recorded["nominal"][0][j], recorded["nominal"][1][j]
             fb, rb = recorded[mode][0][j], recorded[mode][1][j]
             keyframes.append(str(keyframe_figure(out_dir, idx, fa, ra, fb, rb, ("nominal", mode), ro.num_keyframes)))
-    return {"bank": bank, "ids": ids, "robot": robot.name, "out_dir": str(out_dir), "fps": fps,
-            "videos": videos, "keyframes": keyframes,
-            "results": {c: recorded[c][1] for c in controllers}}
+    return {
+        "bank": bank,
+        "ids": ids,
+        "robot": robot.name,
+        "out_dir": str(out_dir),
+        "fps": fps,
+        "videos": videos,
+        "keyframes": keyframes,
+        "results": {c: recorded[c][1] for c in controllers},
+    }
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")

@@ -35,6 +35,7 @@ The controller step itself (nominal, fusion, release request, scripted release, 
 bookrl.control.pipeline's, the code the simulation runs; the gripper-opening normalisation is
 InsertionTask.opening's (sum of fingers / twice the stroke).
 """
+
 from __future__ import annotations
 
 import json
@@ -52,10 +53,9 @@ from bookrl.task.observation import OBS_DIM, observation
 from bookrl.task.slot_frame import TaskState, rot_to_quat, seated_lead_depth, task_state
 
 
-
 def _rot(r) -> np.ndarray:
     r = np.asarray(r, dtype=np.float64)
-    if r.shape == (4,):   # xyzw quaternion
+    if r.shape == (4,):  # xyzw quaternion
         from bookrl.task.slot_frame import quat_to_rot
 
         return quat_to_rot(r[None])[0]
@@ -66,40 +66,52 @@ def _rot(r) -> np.ndarray:
 @dataclass
 class RobotState:
     """Geometric state in the perceived slot frame (one robot)."""
-    book_pos: np.ndarray      # (3,) book centre
-    book_rot: np.ndarray      # (3,3) book axes (depth, thickness, height) as columns, or (4,) xyzw quaternion
-    tcp_pos: np.ndarray       # (3,)
-    tcp_rot: np.ndarray       # (3,3) TCP axes as columns (z = approach), or (4,) quaternion
-    opening: float            # gripper opening, normalised to [0, 1]
-    book_size: np.ndarray     # (3,) depth, thickness, height (m)
+
+    book_pos: np.ndarray  # (3,) book centre
+    book_rot: np.ndarray  # (3,3) book axes (depth, thickness, height) as columns, or (4,) xyzw quaternion
+    tcp_pos: np.ndarray  # (3,)
+    tcp_rot: np.ndarray  # (3,3) TCP axes as columns (z = approach), or (4,) quaternion
+    opening: float  # gripper opening, normalised to [0, 1]
+    book_size: np.ndarray  # (3,) depth, thickness, height (m)
 
     @classmethod
     def from_world(cls, T_book, T_tcp, T_slot, opening, book_size) -> "RobotState":
         """4x4 poses in one common frame (robot base or world) -> state in the slot frame T_slot."""
         T_book, T_tcp, T_slot = (np.asarray(T, dtype=np.float64) for T in (T_book, T_tcp, T_slot))
         Ft, o = T_slot[:3, :3].T, T_slot[:3, 3]
-        return cls(Ft @ (T_book[:3, 3] - o), Ft @ T_book[:3, :3], Ft @ (T_tcp[:3, 3] - o), Ft @ T_tcp[:3, :3],
-                   float(opening), np.asarray(book_size, dtype=np.float64))
+        return cls(
+            Ft @ (T_book[:3, 3] - o),
+            Ft @ T_book[:3, :3],
+            Ft @ (T_tcp[:3, 3] - o),
+            Ft @ T_tcp[:3, :3],
+            float(opening),
+            np.asarray(book_size, dtype=np.float64),
+        )
 
 
 class Command(NamedTuple):
-    delta: np.ndarray         # (5,) dx, dy, dz (m), dyaw, dpitch (rad) in the slot frame
-    release_request: bool     # True on the step at which release was requested (phase 0 -> 0.5)
-    phase: float              # phase this command belongs to (0, 0.5 or 1)
-    gripper: str              # "hold" | "open" | "close"
-    action: np.ndarray        # (6,) fused action in units of the per-step limits (a_g in column 5)
+    delta: np.ndarray  # (5,) dx, dy, dz (m), dyaw, dpitch (rad) in the slot frame
+    release_request: bool  # True on the step at which release was requested (phase 0 -> 0.5)
+    phase: float  # phase this command belongs to (0, 0.5 or 1)
+    gripper: str  # "hold" | "open" | "close"
+    action: np.ndarray  # (6,) fused action in units of the per-step limits (a_g in column 5)
 
 
 def task_state_of(state: RobotState) -> TaskState:
     """TaskState (batch of 1) of a slot-frame state: bookrl.task.slot_frame.task_state with an identity frame."""
     book_quat = rot_to_quat(_rot(state.book_rot)[None])
     z = np.zeros((1, 3))
-    return task_state(np.asarray(state.book_pos, dtype=np.float64)[None], book_quat,
-                      np.asarray(state.tcp_pos, dtype=np.float64)[None], _rot(state.tcp_rot)[None], z,
-                      np.asarray(state.book_size, dtype=np.float64)[None])
+    return task_state(
+        np.asarray(state.book_pos, dtype=np.float64)[None],
+        book_quat,
+        np.asarray(state.tcp_pos, dtype=np.float64)[None],
+        _rot(state.tcp_rot)[None],
+        z,
+        np.asarray(state.book_size, dtype=np.float64)[None],
+    )
 
 
-META_FORMAT = "bookrl-policy-1"   # policy_meta.json's format tag (written by bookrl.export)
+META_FORMAT = "bookrl-policy-1"  # policy_meta.json's format tag (written by bookrl.export)
 
 
 def load_meta(meta) -> dict:
@@ -111,8 +123,10 @@ def load_meta(meta) -> dict:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise BookRLError(f"policy meta '{path}' is not valid JSON ({type(err).__name__})") from None
-    require(isinstance(data, dict) and data.get("format") == META_FORMAT,
-            f"policy meta '{path}' is not a bookrl policy meta (format {data.get('format') if isinstance(data, dict) else '?'})")
+    require(
+        isinstance(data, dict) and data.get("format") == META_FORMAT,
+        f"policy meta '{path}' is not a bookrl policy meta (format {data.get('format') if isinstance(data, dict) else '?'})",
+    )
     return data
 
 
@@ -123,12 +137,14 @@ class ResidualRuntime:
         self.meta = m = load_meta(meta)
         mode = "nominal" if nominal_only else str(m["controller_mode"])
         require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
-        require((policy is None) == (mode == "nominal"),
-                f"controller '{mode}' {'needs a policy (policy.pt)' if policy is None else 'takes no policy'}")
+        require(
+            (policy is None) == (mode == "nominal"),
+            f"controller '{mode}' {'needs a policy (policy.pt)' if policy is None else 'takes no policy'}",
+        )
         self.policy = policy
         self.spec = ControllerSpec.from_meta(m, mode=mode, control_hz=control_hz)
-        self.control_hz = self.spec.control_hz   # the release script's step counts follow it
-        self.seat_depth_m = float(m["seat_depth_m"])          # for the default book (book_size_m)
+        self.control_hz = self.spec.control_hz  # the release script's step counts follow it
+        self.seat_depth_m = float(m["seat_depth_m"])  # for the default book (book_size_m)
         self.default_book_depth_m = float(m["book_size_m"][0])
         self.reset()
 
@@ -197,8 +213,9 @@ class ResidualRuntime:
         seat = self.seat_depth(state)
         policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, ACTION_DIM))
         cmd = self.ctrl.command(s, seat, policy)
-        out = Command(cmd.delta[0].copy(), bool(cmd.released[0]), self.phase, GRIPPER_COMMANDS[int(cmd.grip[0])],
-                      cmd.action[0].copy())
+        out = Command(
+            cmd.delta[0].copy(), bool(cmd.released[0]), self.phase, GRIPPER_COMMANDS[int(cmd.grip[0])], cmd.action[0].copy()
+        )
         self.steps += 1
         self.ctrl.advance(cmd.in_release)
         return out
@@ -206,7 +223,7 @@ class ResidualRuntime:
 
 def apply_delta(target, delta, T_slot):
     """Accumulate a command into a 4x4 TCP target (same rule as the sim: bookrl.control.targets.apply_increment)."""
-    from bookrl.control.targets import apply_increment   # pulls bookrl.kinematics (torch), not PyBullet
+    from bookrl.control.targets import apply_increment  # pulls bookrl.kinematics (torch), not PyBullet
 
     target = np.asarray(target, dtype=np.float64)
     F = np.asarray(T_slot, dtype=np.float64)[:3, :3][None]

@@ -4,6 +4,7 @@ A scenario batch is a dict of numpy arrays with a leading row dimension. Row `i`
 with `seed` depends only on (seed, i): the first K rows of an n-row draw equal a K-row draw, and a
 condition is reproducible from its two integers alone.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -34,8 +35,9 @@ def _uniform(rng, lo_hi, size=None):
     return rng.uniform(lo, hi, size)
 
 
-def sample_row(env_cfg, seed: int, index: int, clearance_m: float, scale: float, stage: str, dof: int,
-               random_book: bool | None = None) -> dict:
+def sample_row(
+    env_cfg, seed: int, index: int, clearance_m: float, scale: float, stage: str, dof: int, random_book: bool | None = None
+) -> dict:
     """One condition from (seed, index). Order of draws is fixed: changing it changes every bank hash.
 
     random_book: None = env_cfg.book.randomize; the book draws come last, so a fixed-book row is unchanged.
@@ -78,18 +80,58 @@ def stack_rows(rows: list[dict]) -> dict:
     return {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
 
 
-def sample_scenarios(env_cfg, seed: int, n: int, clearance_m: float, scale: float, stage: str, dof: int,
-                     start: int = 0, random_book: bool | None = None) -> dict:
+def sample_scenarios(
+    env_cfg,
+    seed: int,
+    n: int,
+    clearance_m: float,
+    scale: float,
+    stage: str,
+    dof: int,
+    start: int = 0,
+    random_book: bool | None = None,
+) -> dict:
     validate(clearance_m, scale, stage)
-    return stack_rows([sample_row(env_cfg, seed, start + i, clearance_m, scale, stage, dof, random_book)
-                       for i in range(n)])
+    return stack_rows([sample_row(env_cfg, seed, start + i, clearance_m, scale, stage, dof, random_book) for i in range(n)])
+
+
+class ScenarioStream:
+    """A task's training conditions: row i of the stream is (seed, i); the curriculum stage and the
+    perturbation scale can change between draws (bookrl.training switches the stage mid-run)."""
+
+    def __init__(self, env_cfg, seed: int, dof: int):
+        self.env_cfg, self.dof = env_cfg, int(dof)
+        self.seed, self.counter = int(seed), 0
+        self.clearance_m = float(env_cfg.clearance_mm) / 1000.0
+        self.scale, self.stage = float(env_cfg.perturbation_scale), str(env_cfg.curriculum_stage)
+
+    def next(self, k: int) -> dict:
+        """The next k conditions of the stream."""
+        rows = sample_scenarios(
+            self.env_cfg, self.seed, k, self.clearance_m, self.scale, self.stage, self.dof, start=self.counter
+        )
+        self.counter += k
+        return rows
+
+    def reseed(self, seed: int) -> None:
+        self.seed, self.counter = int(seed), 0
+
+    def set_curriculum(self, stage: str | None = None, scale: float | None = None) -> None:
+        stage = self.stage if stage is None else str(stage)
+        scale = self.scale if scale is None else float(scale)
+        validate(self.clearance_m, scale, stage)
+        self.stage, self.scale = stage, scale
 
 
 def validate(clearance_m: float, scale: float, stage: str) -> None:
-    require(np.isfinite(clearance_m) and 0.0 < clearance_m <= 0.03,
-            f"clearance {clearance_m * 1000:g} mm is impossible; allowed: 0 < clearance_mm <= 30")
-    require(np.isfinite(scale) and 0.0 <= scale <= 3.0,
-            f"perturbation_scale {scale:g} not allowed; allowed: 0 <= perturbation_scale <= 3")
+    require(
+        np.isfinite(clearance_m) and 0.0 < clearance_m <= 0.03,
+        f"clearance {clearance_m * 1000:g} mm is impossible; allowed: 0 < clearance_mm <= 30",
+    )
+    require(
+        np.isfinite(scale) and 0.0 <= scale <= 3.0,
+        f"perturbation_scale {scale:g} not allowed; allowed: 0 <= perturbation_scale <= 3",
+    )
     require(stage in STAGES, f"curriculum stage '{stage}' unknown; allowed: {', '.join(STAGES)}")
 
 
@@ -101,12 +143,13 @@ def take(batch: dict, idx) -> dict:
 
 # The 10 start perturbations of the paired study (paper Table III): (lateral sign, yaw sign).
 PAIRED_PERTURBATIONS = ((0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
-PAIRED_STAGE = "broad"   # stage of the shelf draw (scale 0); its start perturbations are replaced below
-PAIRED_FILL_STREAM = 1   # third word of the fill draw's seed (seed, layout, 1): apart from sample_row's (seed, index)
+PAIRED_STAGE = "broad"  # stage of the shelf draw (scale 0); its start perturbations are replaced below
+PAIRED_FILL_STREAM = 1  # third word of the fill draw's seed (seed, layout, 1): apart from sample_row's (seed, index)
 
 
-def paired_scenarios(env_cfg, dof: int, clearances_m, locations, lateral_m: float, yaw_deg: float, seed: int,
-                     shared_layout: bool) -> dict:
+def paired_scenarios(
+    env_cfg, dof: int, clearances_m, locations, lateral_m: float, yaw_deg: float, seed: int, shared_layout: bool
+) -> dict:
     """The matched conditions of the paired protocol: len(clearances_m) levels x 10 perturbations.
 
     Condition k = 10 * level + i has perturbation PAIRED_PERTURBATIONS[i] and its target gap at slot
@@ -126,8 +169,9 @@ def paired_scenarios(env_cfg, dof: int, clearances_m, locations, lateral_m: floa
     for level, clearance_m in enumerate(clearances_m):
         for i, signs in enumerate(PAIRED_PERTURBATIONS):
             k = len(rows)
-            row = _paired_shelf(env_cfg, dof, seed, 0 if shared_layout else k, clearance_m,
-                                int(locations[(i + level) % len(locations)]))
+            row = _paired_shelf(
+                env_cfg, dof, seed, 0 if shared_layout else k, clearance_m, int(locations[(i + level) % len(locations)])
+            )
             row["index"] = np.int64(k)
             row["p_lateral"] = np.float64(signs[0] * float(lateral_m))
             row["p_yaw"] = np.float64(np.radians(signs[1] * float(yaw_deg)))
@@ -142,7 +186,7 @@ def _paired_shelf(env_cfg, dof: int, seed: int, layout: int, clearance_m: float,
     row = sample_row(env_cfg, seed, layout, clearance_m, 0.0, PAIRED_STAGE, dof)
     gaps = row["gaps"].copy()
     drawn = int(row["slot_index"])
-    if drawn != slot:   # sample_row opened its own target gap: close it to an ordinary gap between books
+    if drawn != slot:  # sample_row opened its own target gap: close it to an ordinary gap between books
         fill = np.random.default_rng(np.random.SeedSequence([int(seed), int(layout), PAIRED_FILL_STREAM]))
         gaps[drawn] = _uniform(fill, env_cfg.shelf.other_gap_m)
     gaps[slot] = row["book_size"][1] + clearance_m

@@ -5,6 +5,7 @@
 the scene workers receive through shared memory and place their bodies from (bookrl.sim.shelf_bodies).
 No randomness here: everything comes from the scenario row and env.shelf.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,24 +15,26 @@ import numpy as np
 from bookrl.scenario import NUM_NEIGHBOURS
 
 # One neighbour book, as the scene places it (all float64; side is -1 left of the slot, +1 right of it).
-NEIGHBOUR_DTYPE = np.dtype([
-    ("x_front_m", np.float64),     # world x of its front (mouth-side) face
-    ("y_face_m", np.float64),      # world y of its slot-side face
-    ("side", np.float64),          # -1: the slot lies at +y of this book; +1: at -y
-    ("thickness_m", np.float64),
-    ("height_m", np.float64),
-    ("z_bottom_m", np.float64),    # world z of its bottom face (the base-board top)
-])
+NEIGHBOUR_DTYPE = np.dtype(
+    [
+        ("x_front_m", np.float64),  # world x of its front (mouth-side) face
+        ("y_face_m", np.float64),  # world y of its slot-side face
+        ("side", np.float64),  # -1: the slot lies at +y of this book; +1: at -y
+        ("thickness_m", np.float64),
+        ("height_m", np.float64),
+        ("z_bottom_m", np.float64),  # world z of its bottom face (the base-board top)
+    ]
+)
 
 
 @dataclass(frozen=True)
 class ShelfLayout:
     """World-frame y positions of one condition's row (the row is centred on the robot, y = 0)."""
 
-    neighbour_y_m: np.ndarray          # (NUM_NEIGHBOURS,) centres of the neighbour books
-    slot_y_m: float                    # centre of the target gap
-    slot_width_m: float                # width of the target gap
-    wall_faces_y_m: tuple[float, float]   # inner faces of the left and right side walls
+    neighbour_y_m: np.ndarray  # (NUM_NEIGHBOURS,) centres of the neighbour books
+    slot_y_m: float  # centre of the target gap
+    slot_width_m: float  # width of the target gap
+    wall_faces_y_m: tuple[float, float]  # inner faces of the left and right side walls
 
 
 def shelf_layout(row: dict, shelf_cfg) -> ShelfLayout:
@@ -50,8 +53,12 @@ def shelf_layout(row: dict, shelf_cfg) -> ShelfLayout:
     slot_left = centres[k] + thick[k] / 2
     slot_y = slot_left + gaps[k] / 2
     wall = float(shelf_cfg.wall_gap_m)
-    return ShelfLayout(neighbour_y_m=centres, slot_y_m=float(slot_y), slot_width_m=float(gaps[k]),
-                       wall_faces_y_m=(shift - wall, total + shift + wall))
+    return ShelfLayout(
+        neighbour_y_m=centres,
+        slot_y_m=float(slot_y),
+        slot_width_m=float(gaps[k]),
+        wall_faces_y_m=(shift - wall, total + shift + wall),
+    )
 
 
 def neighbour_rows(row: dict, layout: ShelfLayout, shelf_cfg) -> np.ndarray:

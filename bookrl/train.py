@@ -8,6 +8,7 @@ Collector -> GAE -> replay buffer (SamplerWithoutReplacement) -> ClipPPOLoss, ob
 normalisation like SB3 VecNormalize, two-stage curriculum (bookrl.training does the work).
 Checkpoints go to <run dir>/checkpoints; the last line printed is the final checkpoint's path.
 """
+
 from __future__ import annotations
 
 import hydra

@@ -5,6 +5,7 @@
 Collector -> GAE -> replay buffer (SamplerWithoutReplacement) -> ClipPPOLoss, observation
 normalisation like SB3 VecNormalize, two-stage curriculum, periodic checkpoints and evaluation.
 """
+
 from __future__ import annotations
 
 import collections
@@ -27,9 +28,16 @@ from bookrl.robot import robot_from_cfg
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
 
-PPO_DIAGNOSTICS = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction",
-                   "explained_variance")   # ClipPPOLoss outputs logged as ppo/<key> (those it returns)
-EVAL_MAX_ENVS = 64   # scenes of the periodic evaluation (fewer when train.eval_n is smaller)
+PPO_DIAGNOSTICS = (
+    "loss_objective",
+    "loss_critic",
+    "loss_entropy",
+    "entropy",
+    "kl_approx",
+    "clip_fraction",
+    "explained_variance",
+)  # ClipPPOLoss outputs logged as ppo/<key> (those it returns)
+EVAL_MAX_ENVS = 64  # scenes of the periodic evaluation (fewer when train.eval_n is smaller)
 
 
 class EpisodeStats:
@@ -38,7 +46,7 @@ class EpisodeStats:
     def __init__(self, window_frames: int, num_locations: int):
         self.window = int(window_frames)
         self.num_locations = num_locations
-        self.episodes = collections.deque()   # (frame, success, mode, slot, length)
+        self.episodes = collections.deque()  # (frame, success, mode, slot, length)
 
     def add(self, frame: int, batch) -> int:
         nxt = batch["next"]
@@ -82,7 +90,7 @@ class StopFlag:
             self._prev[sig] = signal.signal(sig, self._handle)
 
     def _handle(self, signum, frame):
-        if self.stop:   # second signal: give up at once
+        if self.stop:  # second signal: give up at once
             signal.signal(signum, self._prev[signum])
             raise KeyboardInterrupt
         self.stop = True
@@ -99,20 +107,26 @@ def make_logger(cfg, run_dir: Path):
     backend = str(cfg.logger.backend)
     if backend == "csv":
         return CSVLogger(exp_name="logs", log_dir=str(run_dir))
-    if backend == "tensorboard":   # event files under RUN_DIR/tb: tensorboard --logdir outputs/runs
+    if backend == "tensorboard":  # event files under RUN_DIR/tb: tensorboard --logdir outputs/runs
         from torchrl.record.loggers import TensorboardLogger
 
         return TensorboardLogger(exp_name="tb", log_dir=str(run_dir))
     require(backend == "wandb", f"logger '{backend}' unknown; allowed: csv, tensorboard, wandb")
     from torchrl.record.loggers import WandbLogger
 
-    return WandbLogger(exp_name=run_dir.name, save_dir=str(run_dir), project=str(cfg.logger.project),
-                       offline=bool(cfg.logger.offline), config=OmegaConf.to_container(cfg, resolve=True))
+    return WandbLogger(
+        exp_name=run_dir.name,
+        save_dir=str(run_dir),
+        project=str(cfg.logger.project),
+        offline=bool(cfg.logger.offline),
+        config=OmegaConf.to_container(cfg, resolve=True),
+    )
 
 
 @dataclass(frozen=True)
 class Sizes:
     """A run's batch geometry (checked by train_sizes)."""
+
     num_envs: int
     frames_per_batch: int
     total_frames: int
@@ -122,21 +136,22 @@ class Sizes:
 @dataclass
 class Run:
     """What one training run holds: normalised env, networks, PPO pieces, logger, frame count."""
+
     cfg: DictConfig
     run_dir: Path
     sizes: Sizes
-    env: Any            # TransformedEnv(batched env, observation normaliser)
+    env: Any  # TransformedEnv(batched env, observation normaliser)
     actor: Any
     critic: Any
     loss_module: Any
     gae: Any
     optim: Any
-    params: list        # the loss module's parameters (optimised, gradient-clipped)
-    buffer: Any         # one batch, sampled in minibatches without replacement
+    params: list  # the loss module's parameters (optimised, gradient-clipped)
+    buffer: Any  # one batch, sampled in minibatches without replacement
     logger: Any
     stats: EpisodeStats
-    meta: dict          # the checkpoints' meta (ckpt.policy_meta)
-    frames: int         # transitions trained on so far
+    meta: dict  # the checkpoints' meta (ckpt.policy_meta)
+    frames: int  # transitions trained on so far
 
     @property
     def task(self):
@@ -152,18 +167,29 @@ class Run:
         return int(float(self.cfg.train.curriculum.switch_frac) * self.sizes.total_frames)
 
     def save(self, path) -> Path:
-        return ckpt.save(path, ckpt.training_payload(self.actor, self.critic, self.optim, self.env.transform,
-                                                     self.task, self.frames, self.meta,
-                                                     OmegaConf.to_container(self.cfg, resolve=True)))
+        return ckpt.save(
+            path,
+            ckpt.training_payload(
+                self.actor,
+                self.critic,
+                self.optim,
+                self.env.transform,
+                self.task,
+                self.frames,
+                self.meta,
+                OmegaConf.to_container(self.cfg, resolve=True),
+            ),
+        )
 
 
 @dataclass
 class Progress:
     """Between batches: timing, the frame counts of the next checkpoint / evaluation, the progress bar."""
+
     frames_start: int
     next_ckpt: int
     next_eval: int | None
-    evaluated_at: int | None = None   # frame count of the last evaluation (the final one is skipped if it is this)
+    evaluated_at: int | None = None  # frame count of the last evaluation (the final one is skipped if it is this)
     bar: Any = None
     tps: float = 0.0
     t_start: float = 0.0
@@ -171,13 +197,13 @@ class Progress:
     @classmethod
     def starting_at(cls, frames: int, t) -> "Progress":
         every, eval_every = int(t.checkpoint_every_frames), int(t.eval_every_frames)
-        progress = cls(frames, (frames // every + 1) * every,
-                       (frames // eval_every + 1) * eval_every if eval_every > 0 else None)
+        progress = cls(frames, (frames // every + 1) * every, (frames // eval_every + 1) * eval_every if eval_every > 0 else None)
         try:
             from tqdm import tqdm
 
-            progress.bar = tqdm(total=int(t.total_frames), initial=frames, unit="fr", unit_scale=True, file=sys.stderr,
-                                dynamic_ncols=True)
+            progress.bar = tqdm(
+                total=int(t.total_frames), initial=frames, unit="fr", unit_scale=True, file=sys.stderr, dynamic_ncols=True
+            )
         except ImportError:
             pass
         progress.t_start = time.time()
@@ -186,8 +212,7 @@ class Progress:
     def show(self, n: int, scalars: dict) -> None:
         if self.bar is not None:
             self.bar.update(n)
-            self.bar.set_postfix(tps=f"{self.tps:.0f}",
-                                 success=f"{scalars.get('rollout/success_trailing', float('nan')):.3f}")
+            self.bar.set_postfix(tps=f"{self.tps:.0f}", success=f"{scalars.get('rollout/success_trailing', float('nan')):.3f}")
 
     def close(self) -> None:
         if self.bar is not None:
@@ -203,13 +228,14 @@ def train_sizes(cfg) -> tuple[str, Sizes]:
     """(controller mode, batch geometry), checked before anything is built."""
     t = cfg.train
     mode = str(cfg.controller.mode)
-    require(mode in ("residual", "ppo_only"),
-            f"controller '{mode}' is not trained; use +experiment=residual or ppo_only")
+    require(mode in ("residual", "ppo_only"), f"controller '{mode}' is not trained; use +experiment=residual or ppo_only")
     num_envs = positive_int(t.num_envs, "train.num_envs")
     frames_per_batch = positive_int(t.frames_per_batch, "train.frames_per_batch")
     total_frames = positive_int(t.total_frames, "train.total_frames")
-    require(frames_per_batch % num_envs == 0,
-            f"train.frames_per_batch={frames_per_batch} must be a multiple of train.num_envs={num_envs}")
+    require(
+        frames_per_batch % num_envs == 0,
+        f"train.frames_per_batch={frames_per_batch} must be a multiple of train.num_envs={num_envs}",
+    )
     minibatch = min(positive_int(t.minibatch_size, "train.minibatch_size"), frames_per_batch)
     return mode, Sizes(num_envs, frames_per_batch, total_frames, minibatch)
 
@@ -229,9 +255,16 @@ def make_ppo(t, actor, critic):
     from torchrl.objectives import ClipPPOLoss
     from torchrl.objectives.value import GAE
 
-    loss_module = ClipPPOLoss(actor, critic, clip_epsilon=float(t.clip_epsilon), entropy_bonus=True,
-                              entropy_coeff=float(t.entropy_coeff), critic_coeff=float(t.critic_coeff),
-                              loss_critic_type=str(t.loss_critic_type), normalize_advantage=bool(t.normalize_advantage))
+    loss_module = ClipPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=float(t.clip_epsilon),
+        entropy_bonus=True,
+        entropy_coeff=float(t.entropy_coeff),
+        critic_coeff=float(t.critic_coeff),
+        loss_critic_type=str(t.loss_critic_type),
+        normalize_advantage=bool(t.normalize_advantage),
+    )
     gae = GAE(gamma=float(t.gamma), lmbda=float(t.gae_lambda), value_network=critic, average_gae=False)
     params = list(loss_module.parameters())
     optim = torch.optim.Adam(params, lr=float(t.lr), eps=float(t.adam_eps))
@@ -248,10 +281,15 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume) 
 
     t = cfg.train
     env = TransformedEnv(base, obs_normaliser(float(t.obs_clip)))
-    actor = make_actor(env.action_spec, hidden=tuple(t.hidden), init_std=float(t.init_std),
-                       init_std_release=float(t.init_std_release), last_layer_gain=float(t.last_layer_gain))
+    actor = make_actor(
+        env.action_spec,
+        hidden=tuple(t.hidden),
+        init_std=float(t.init_std),
+        init_std_release=float(t.init_std_release),
+        last_layer_gain=float(t.last_layer_gain),
+    )
     critic = make_critic(hidden=tuple(t.hidden))
-    env.reset()   # initialises the normaliser's statistics shapes
+    env.reset()  # initialises the normaliser's statistics shapes
     # make_ppo draws no random numbers and its loss holds the networks' own parameters, so restoring
     # after it (the optimiser needs to exist) leaves the same state as restoring right after env.reset
     loss_module, gae, optim, params = make_ppo(t, actor, critic)
@@ -259,13 +297,27 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume) 
     if state is not None:
         frames = ckpt.restore_training(state, actor, critic, optim, env.transform, base.task)
         print(f"resumed from {resume} at {frames} frames", flush=True)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(sizes.frames_per_batch), sampler=SamplerWithoutReplacement(),
-                          batch_size=sizes.minibatch)
-    run = Run(cfg, run_dir, sizes, env, actor, critic, loss_module, gae, optim, params, buffer,
-              logger=make_logger(cfg, run_dir),
-              stats=EpisodeStats(int(t.trailing_frames), int(cfg.env.shelf.num_locations)),
-              meta=ckpt.policy_meta(mode, t.hidden, float(t.obs_clip), str(cfg.robot.name)), frames=frames)
-    run.task.set_curriculum(stage="broad" if frames >= run.switch_frame else "narrow")
+    buffer = ReplayBuffer(
+        storage=LazyTensorStorage(sizes.frames_per_batch), sampler=SamplerWithoutReplacement(), batch_size=sizes.minibatch
+    )
+    run = Run(
+        cfg,
+        run_dir,
+        sizes,
+        env,
+        actor,
+        critic,
+        loss_module,
+        gae,
+        optim,
+        params,
+        buffer,
+        logger=make_logger(cfg, run_dir),
+        stats=EpisodeStats(int(t.trailing_frames), int(cfg.env.shelf.num_locations)),
+        meta=ckpt.policy_meta(mode, t.hidden, float(t.obs_clip), str(cfg.robot.name)),
+        frames=frames,
+    )
+    run.task.stream.set_curriculum(stage="broad" if frames >= run.switch_frame else "narrow")
     return run
 
 
@@ -281,15 +333,20 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
     # The collector does not pay for contact-fidelity metrics (a contact query per substep, ~7 % of a
     # physics step); the periodic evaluation measures them.
     base = make_env(cfg, num_envs=sizes.num_envs, contact_metrics=False)
-    try:   # anything failing before the training loop's own try/finally must still close the workers
+    try:  # anything failing before the training loop's own try/finally must still close the workers
         run = build_run(cfg, run_dir, base, mode, sizes, state, resume)
         remaining = sizes.total_frames - run.frames
         if remaining <= 0:
             path = run.save(run.last_path)
             run.env.close()
             return path
-        collector = Collector(run.env, run.actor, frames_per_batch=sizes.frames_per_batch, total_frames=remaining,
-                              auto_register_policy_transforms=False)
+        collector = Collector(
+            run.env,
+            run.actor,
+            frames_per_batch=sizes.frames_per_batch,
+            total_frames=remaining,
+            auto_register_policy_transforms=False,
+        )
     except BaseException:
         base.close()
         raise
@@ -304,11 +361,11 @@ def train_loop(run: Run, collector):
     stop = StopFlag()
     progress = Progress.starting_at(run.frames, t)
     torch.set_num_threads(int(t.torch_threads))
-    t_collect = time.time()   # start of the next batch's collection (bench.mode=train reads perf/collect_s)
+    t_collect = time.time()  # start of the next batch's collection (bench.mode=train reads perf/collect_s)
     try:
         for i, batch in enumerate(collector):
             t_update = time.time()
-            perf = {"collect_s": t_update - t_collect, "collected_broad": float(run.task.stage == "broad")}
+            perf = {"collect_s": t_update - t_collect, "collected_broad": float(run.task.stream.stage == "broad")}
             run.frames += batch.numel()
             run.stats.add(run.frames, batch)
             diag = ppo_update(run, batch)
@@ -357,8 +414,8 @@ def ppo_update(run: Run, batch) -> dict:
 
 
 def advance_curriculum(run: Run) -> None:
-    if run.task.stage == "narrow" and run.frames >= run.switch_frame:
-        run.task.set_curriculum(stage="broad")
+    if run.task.stream.stage == "narrow" and run.frames >= run.switch_frame:
+        run.task.stream.set_curriculum(stage="broad")
         print(f"\ncurriculum: broad perturbations from {run.frames} frames", file=sys.stderr)
 
 
@@ -373,7 +430,7 @@ def log_batch(run: Run, scalars: dict, diag: dict, batch, perf: dict, tps: float
     scalars["perf/transitions_per_s"] = tps
     for k in ("update_s", "collect_s", "collected_broad"):
         scalars[f"perf/{k}"] = perf[k]
-    scalars["curriculum/broad"] = float(run.task.stage == "broad")
+    scalars["curriculum/broad"] = float(run.task.stream.stage == "broad")
     for k, v in scalars.items():
         run.logger.log_scalar(k, v, step=run.frames)
 
@@ -395,12 +452,15 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool) -> Path:
     """Final evaluation (unless stopped by a signal or just evaluated), train_summary.json, the dynamics figure."""
     if not stopped and int(run.cfg.train.eval_n) > 0 and progress.evaluated_at != run.frames:
         evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
-    summary = {"frames": run.frames, "wall_s": round(time.time() - progress.t_start, 1),
-               "transitions_per_s": round(progress.tps, 1),
-               **{k: v for k, v in run.stats.scalars().items() if k == "rollout/success_trailing"}}
+    summary = {
+        "frames": run.frames,
+        "wall_s": round(time.time() - progress.t_start, 1),
+        "transitions_per_s": round(progress.tps, 1),
+        **{k: v for k, v in run.stats.scalars().items() if k == "rollout/success_trailing"},
+    }
     (run.run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary), file=sys.stderr)
-    if str(run.cfg.logger.backend) == "csv":   # the paper's four panels from this run's logs
+    if str(run.cfg.logger.backend) == "csv":  # the paper's four panels from this run's logs
         from bookrl.analysis.figures import load_csv_scalars, training_dynamics
 
         png, _ = training_dynamics(load_csv_scalars(run.run_dir / "logs"), run.run_dir)
@@ -411,6 +471,7 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool) -> Path:
 def evaluate_policy(cfg, actor, train_env, logger, frames):
     """Deterministic policy on a small frozen bank, normalised with the current (frozen copy of the) stats."""
     from torchrl.envs import TransformedEnv
+
     from bookrl import banks
     from bookrl.episodes import run_episodes
     from bookrl.policy import deterministic, obs_normaliser

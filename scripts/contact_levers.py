@@ -7,6 +7,7 @@ Each argument is one lever setting (space-separated Hydra overrides, "" = the co
 is); every setting runs the same first-n conditions of the bank with the chosen controller. Prints one
 markdown row per setting and, last, one JSON list.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,7 +33,7 @@ def physics_cost_us(cfg, bank: str, scenes: int = 16, settle_steps: int = 60, ro
     import numpy as np
 
     cfg = cfg.copy()
-    cfg.env.num_workers = 0   # physics alone, no IPC
+    cfg.env.num_workers = 0  # physics alone, no IPC
     task = make_task(cfg, num_envs=scenes, mode="nominal", contact_metrics=False)
     try:
         rows, _ = banks.load(bank, cfg.env, task.robot.dof)
@@ -60,12 +61,20 @@ def main():
     ap.add_argument("--cost-only", action="store_true", help="only the physics cost, no evaluation")
     args = ap.parse_args()
     rows = []
-    print("| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) "
-          "| physics us/step/scene | wall (s) |")
+    print(
+        "| setting | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) "
+        "| physics us/step/scene | wall (s) |"
+    )
     print("|---|---|---|---|---|---|---|")
     for setting in args.settings:
-        overrides = [f"+experiment={args.experiment}", f"eval.bank={args.bank}", f"eval.n={args.n}",
-                     "eval.progress=false", f"env.num_envs={args.num_envs}", f"env.num_workers={args.num_workers}"]
+        overrides = [
+            f"+experiment={args.experiment}",
+            f"eval.bank={args.bank}",
+            f"eval.n={args.n}",
+            "eval.progress=false",
+            f"env.num_envs={args.num_envs}",
+            f"env.num_workers={args.num_workers}",
+        ]
         if args.checkpoint:
             overrides.append(f"checkpoint={args.checkpoint}")
         overrides += setting.split()
@@ -80,12 +89,19 @@ def main():
             s = evaluate(cfg, Path(tmp))
         cost = physics_cost_us(cfg, args.bank) if args.cost else float("nan")
         o, v, f = s["overlap_mm"], s["vertical_overlap_mm"], s["peak_force_n"]
-        print(f"| `{setting or 'as configured'}` | {s['success_rate']:.1%} | {o['median']:.2f} / {o['p90']:.2f} / "
-              f"{o['max']:.2f} | {v['p90']:.2f} / {v['max']:.2f} | {f['median']:.0f} / {f['p90']:.0f} / {f['max']:.0f} "
-              f"| {cost:.0f} | {s['wall_s']:.1f} |", flush=True)
-        rows.append({"setting": setting, "physics_us": round(cost, 1),
-                     **{k: s[k] for k in ("success_rate", "failures", "overlap_mm", "vertical_overlap_mm",
-                                          "peak_force_n", "wall_s")}})
+        print(
+            f"| `{setting or 'as configured'}` | {s['success_rate']:.1%} | {o['median']:.2f} / {o['p90']:.2f} / "
+            f"{o['max']:.2f} | {v['p90']:.2f} / {v['max']:.2f} | {f['median']:.0f} / {f['p90']:.0f} / {f['max']:.0f} "
+            f"| {cost:.0f} | {s['wall_s']:.1f} |",
+            flush=True,
+        )
+        rows.append(
+            {
+                "setting": setting,
+                "physics_us": round(cost, 1),
+                **{k: s[k] for k in ("success_rate", "failures", "overlap_mm", "vertical_overlap_mm", "peak_force_n", "wall_s")},
+            }
+        )
     print(json.dumps(rows))
 
 

@@ -8,6 +8,7 @@ that contact normal, the book's and the hand's angular velocity, and the geometr
 book's deepest corner inside the touching neighbour's main box (a check on the manifold's number).
 Prints the substeps around the deepest overlap and the share of substeps above 0.25 mm.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,6 +36,22 @@ def corner_depth_mm(c, book, size, body) -> float:
     return float(np.max(half[1] - np.abs(local[inside, 1]))) * 1000 if inside.any() else 0.0
 
 
+def substep_record(scene) -> tuple:
+    """After one substep: deepest lateral book contact (mm), the corner check (mm), contact points,
+    total normal force (N), book normal velocity (mm/s), book and hand angular velocity (deg/s)."""
+    c, hand = scene.c, scene.robot_body
+    pts = [pt for pt in c.getContactPoints(bodyA=scene.book) if pt[2] != hand.body and abs(pt[7][1]) > 0.7]
+    v, w = c.getBaseVelocity(scene.book)
+    hand_w = c.getLinkState(hand.body, hand.tcp_idx, computeLinkVelocity=1)[7]
+    if pts:
+        deepest = max(pts, key=lambda pt: -pt[8])
+        depth, normal = -deepest[8] * 1000, np.array(deepest[7])
+        geo = corner_depth_mm(c, scene.book, scene.book_size, deepest[2])
+    else:
+        depth, normal, geo = 0.0, np.zeros(3), 0.0
+    return (depth, geo, len(pts), sum(pt[9] for pt in pts), float(np.dot(v, normal)) * 1000, *np.degrees(w), *np.degrees(hand_w))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bank", default="clearance_1mm")
@@ -45,29 +62,21 @@ def main():
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         # static_maximal=false: identical trajectories (tested), and PyBullet answers getCollisionShapeData
         # (the corner check) only for multibodies
-        cfg = compose(config_name="config", overrides=["env.num_envs=1", "env.num_workers=0",
-                                                       "env.contact.static_maximal=false", *args.overrides])
+        cfg = compose(
+            config_name="config",
+            overrides=["env.num_envs=1", "env.num_workers=0", "env.contact.static_maximal=false", *args.overrides],
+        )
     task = make_task(cfg, mode="nominal")
     rows, _ = banks.load(args.bank, cfg.env, task.robot.dof)
     task.reset(None, take(rows, [args.row]))
     scene = task.pool.local.scenes[0]
-    c, hand = scene.c, scene.robot_body
+    c = scene.c
     log = []
     step = c.stepSimulation
 
     def traced_step():
         step()
-        pts = [pt for pt in c.getContactPoints(bodyA=scene.book) if pt[2] != hand.body and abs(pt[7][1]) > 0.7]
-        v, w = c.getBaseVelocity(scene.book)
-        hand_w = c.getLinkState(hand.body, hand.tcp_idx, computeLinkVelocity=1)[7]
-        if pts:
-            deepest = max(pts, key=lambda pt: -pt[8])
-            depth, normal = -deepest[8] * 1000, np.array(deepest[7])
-            geo = corner_depth_mm(c, scene.book, scene.book_size, deepest[2])
-        else:
-            depth, normal, geo = 0.0, np.zeros(3), 0.0
-        log.append((len(log), depth, geo, len(pts), sum(pt[9] for pt in pts), float(np.dot(v, normal)) * 1000,
-                    *np.degrees(w), *np.degrees(hand_w)))
+        log.append((len(log), *substep_record(scene)))
 
     c.stepSimulation = traced_step
     for _ in range(task.max_steps):
@@ -76,12 +85,16 @@ def main():
             break
     S = np.array(log)
     k = int(np.argmax(S[:, 1]))
-    print(f"row {args.row} of {args.bank}: failure mode {int(info['mode'][0])}, {len(S)} substeps, deepest "
-          f"{S[k, 1]:.3f} mm at substep {k}; substeps above 0.25 mm: {np.mean(S[:, 1] > 0.25):.0%}")
+    print(
+        f"row {args.row} of {args.bank}: failure mode {int(info['failure_mode'][0])}, {len(S)} substeps, deepest "
+        f"{S[k, 1]:.3f} mm at substep {k}; substeps above 0.25 mm: {np.mean(S[:, 1] > 0.25):.0%}"
+    )
     print("substep  depth(mm) corner(mm) points force(N)  book v_n(mm/s)  book w x/y/z (deg/s)     hand w x/y/z (deg/s)")
-    for r in S[max(0, k - args.window): k + args.window // 2]:
-        print(f"{int(r[0]):7d} {r[1]:9.3f} {r[2]:10.3f} {int(r[3]):6d} {r[4]:8.1f} {r[5]:14.1f}  "
-              f"{r[6]:6.1f} {r[7]:6.1f} {r[8]:6.1f}    {r[9]:6.1f} {r[10]:6.1f} {r[11]:6.1f}")
+    for r in S[max(0, k - args.window) : k + args.window // 2]:
+        print(
+            f"{int(r[0]):7d} {r[1]:9.3f} {r[2]:10.3f} {int(r[3]):6d} {r[4]:8.1f} {r[5]:14.1f}  "
+            f"{r[6]:6.1f} {r[7]:6.1f} {r[8]:6.1f}    {r[9]:6.1f} {r[10]:6.1f} {r[11]:6.1f}"
+        )
     task.close()
 
 

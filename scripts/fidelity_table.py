@@ -9,6 +9,7 @@ overlap (p90 / max) and peak shelf force (median / p90 / max). --first N: only t
 successes whose deepest lateral overlap stayed within --valid-mm (default: bookrl.evaluation's 0.5 mm fidelity bound):
 what the success rate would be if a success bought by sinking into a neighbour did not count.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,8 +34,10 @@ def main():
     ap.add_argument("--valid-mm", type=float, default=FIDELITY_MAX_OVERLAP_MM)
     args = ap.parse_args()
     files = sorted((args.run_dir / "results").glob("*.csv")) or [args.run_dir / "results.csv"]
-    print(f"| results | n | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) "
-          f"| success with overlap <= {args.valid_mm} mm |")
+    print(
+        f"| results | n | success | overlap median / p90 / max (mm) | vertical p90 / max (mm) | force median / p90 / max (N) "
+        f"| success with overlap <= {args.valid_mm} mm |"
+    )
     print("|---|---|---|---|---|---|---|")
     for f in files:
         with open(f) as fh:
@@ -43,8 +46,10 @@ def main():
         succ = np.mean([r["success"] == "True" for r in rows])
         valid = np.mean([r["success"] == "True" and float(r["lateral_overlap_mm"]) <= args.valid_mm for r in rows])
         o, v, fo = stats(rows, "lateral_overlap_mm"), stats(rows, "vertical_overlap_mm"), stats(rows, "peak_force_n")
-        print(f"| {f.stem} | {len(rows)} | {succ:.1%} | {o[0]:.2f} / {o[1]:.2f} / {o[2]:.2f} | {v[1]:.2f} / {v[2]:.2f} "
-              f"| {fo[0]:.0f} / {fo[1]:.0f} / {fo[2]:.0f} | {valid:.1%} |")
+        print(
+            f"| {f.stem} | {len(rows)} | {succ:.1%} | {o[0]:.2f} / {o[1]:.2f} / {o[2]:.2f} | {v[1]:.2f} / {v[2]:.2f} "
+            f"| {fo[0]:.0f} / {fo[1]:.0f} / {fo[2]:.0f} | {valid:.1%} |"
+        )
 
 
 if __name__ == "__main__":

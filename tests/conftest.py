@@ -1,4 +1,5 @@
 """Shared fixtures: configs composed exactly as the command-line tools compose them."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,7 +29,7 @@ def run_to_end(task, rows, policy=None, max_steps=None):
     from bookrl.episodes import run_episodes
     from bookrl.task.success import MODE_INDEX
 
-    env = BookInsertionEnv(task)   # not closed here: the caller owns the task
+    env = BookInsertionEnv(task)  # not closed here: the caller owns the task
     saved = task.max_steps
     task.max_steps = int(max_steps or task.max_steps)
     try:
@@ -41,5 +42,7 @@ def run_to_end(task, rows, policy=None, max_steps=None):
         task.max_steps = saved
     modes = np.array([MODE_INDEX[r["failure_mode"]] for r in results])
     steps = np.array([r["steps"] for r in results])
-    errors = {k: np.array([r[k] for r in results]) for k in results[0] if k not in ("id", "slot", "success", "failure_mode", "steps")}
+    errors = {
+        k: np.array([r[k] for r in results]) for k in results[0] if k not in ("id", "slot", "success", "failure_mode", "steps")
+    }
     return modes, steps, errors

@@ -10,6 +10,7 @@ Two runs on the first 64 conditions of the frozen bank `controller_3mm`:
 
 `tests/test_golden.py` recomputes both and compares the results.csv text row by row.
 """
+
 from __future__ import annotations
 
 import sys

@@ -22,6 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 # ------------------------------------------------------------------ stats
 
+
 def test_mcnemar_p_is_the_exact_two_sided_binomial_tail_and_symmetric():
     """The paper's discordant pairs (2 vs 13): p = 2 P(X <= 2), X ~ Bin(15, 1/2); the paper's
     p = 0.0074 for its hardware study is checked through paired_table below."""
@@ -99,6 +100,7 @@ def test_paired_table_reproduces_the_papers_hardware_study():
 
 # ------------------------------------------------------------------ the paper's numbers
 
+
 def _protocol_yaml(name):
     import yaml
 
@@ -130,17 +132,20 @@ def test_paper_paired_numbers_are_consistent():
     t = nums["table"]
     assert t["n"] == sum(t[k] for k in ("both_succeed", "both_fail", "a_only", "b_only"))
     assert set(nums["rates"]) == {"overall", *_protocol_yaml("paired")["levels"]}
-    for c, succeed in ((nums["controller_a"], t["both_succeed"] + t["a_only"]),
-                       (nums["controller_b"], t["both_succeed"] + t["b_only"])):
+    for c, succeed in (
+        (nums["controller_a"], t["both_succeed"] + t["a_only"]),
+        (nums["controller_b"], t["both_succeed"] + t["b_only"]),
+    ):
         overall = paper.percent(paper.paired_rate("overall", c))
         assert overall == pytest.approx(100 * succeed / t["n"], abs=0.05)
         levels = [paper.percent(paper.paired_rate(lv, c)) for lv in nums["rates"] if lv != "overall"]
-        assert overall == pytest.approx(np.mean(levels), abs=0.05)   # equal-sized levels
+        assert overall == pytest.approx(np.mean(levels), abs=0.05)  # equal-sized levels
     assert paper.summary_quote("controller_comparison", "residual", 3.0, 1.0) == "93.28 ± 2.25"
     assert paper.percent("~98") == 98.0 and paper.summary_quote("evaluate", "nominal", 3.0, 1.0) == ""
 
 
 # ------------------------------------------------------------------ names and labels
+
 
 def test_protocol_and_controller_names_match_conf_and_modes():
     from bookrl.analysis.labels import CONTROLLER_LABELS, CONTROLLERS, PROTOCOLS, controller_label
@@ -154,6 +159,7 @@ def test_protocol_and_controller_names_match_conf_and_modes():
 
 # ------------------------------------------------------------------ figures
 
+
 def _assert_written(paths):
     png, pdf = paths
     assert png.suffix == ".png" and pdf.suffix == ".pdf"
@@ -165,7 +171,8 @@ def _assert_written(paths):
 def test_controller_bars_are_written_as_png_and_pdf_and_refuse_percentages(tmp_path):
     paths = figures.controller_bars(
         {"nominal": [0.271], "ppo_only": [0.0, 0.0, 0.0], "residual": [0.91, 0.95, 0.94]},
-        tmp_path, paper=paper.point_percents("controller_comparison", 3.0),
+        tmp_path,
+        paper=paper.point_percents("controller_comparison", 3.0),
     )
     _assert_written(paths)
     assert paths[0] == tmp_path / "controller_comparison.png"
@@ -181,15 +188,19 @@ def test_robustness_curves_are_written_with_paper_points_and_a_point_without_run
     }
     # The paper's values as a list aligned with x, and as an {x: value} dict of the points it gives.
     ref = [paper.point_percents("robustness_clearance", xi).get("residual") for xi in x]
-    paths = figures.robustness_curves(x, series, "Clearance (mm)", tmp_path, "robustness_clearance",
-                                      paper={"residual": ref})
+    paths = figures.robustness_curves(x, series, "Clearance (mm)", tmp_path, "robustness_clearance", paper={"residual": ref})
     _assert_written(paths)
     scales = [0, 0.5, 1.0, 1.5]
     ref = {xi: v for xi in scales if (v := paper.point_percents("robustness_perturbation", xi).get("residual"))}
-    assert 0.5 not in ref   # the paper gives no value there
-    paths = figures.robustness_curves(scales, {"residual": [[0.96], [0.94], [0.91], [0.87]]},
-                                      "Perturbation scale", tmp_path, "robustness_perturbation",
-                                      paper={"residual": ref})
+    assert 0.5 not in ref  # the paper gives no value there
+    paths = figures.robustness_curves(
+        scales,
+        {"residual": [[0.96], [0.94], [0.91], [0.87]]},
+        "Perturbation scale",
+        tmp_path,
+        "robustness_perturbation",
+        paper={"residual": ref},
+    )
     _assert_written(paths)
 
 
@@ -220,8 +231,7 @@ def test_qualitative_sequence_is_written_as_the_matched_sequence_figure(tmp_path
     rng = np.random.default_rng(0)
     frames_a = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(4)]
     frames_b = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(5)]
-    paths = figures.qualitative_sequence(frames_a, frames_b, [f"t={i}" for i in range(4)],
-                                         [f"t={i}" for i in range(5)], tmp_path)
+    paths = figures.qualitative_sequence(frames_a, frames_b, [f"t={i}" for i in range(4)], [f"t={i}" for i in range(5)], tmp_path)
     _assert_written(paths)
     assert paths[0].name == "matched_sequence.png"
 
@@ -229,9 +239,11 @@ def test_qualitative_sequence_is_written_as_the_matched_sequence_figure(tmp_path
 def test_load_csv_scalars_reads_back_torchrl_csv_logs_and_refuses_to_merge_two_runs(tmp_path):
     loggers = pytest.importorskip("torchrl.record.loggers")
     logger = loggers.CSVLogger(exp_name="run0", log_dir=str(tmp_path / "logs"))
-    written = {"rollout/success_trailing": [(8192, 0.25), (16384, 0.5), (24576, 0.875)],
-               "rollout/failure_frac/dropped": [(8192, 0.1), (16384, 0.2)],
-               "train/loss": [(8192, -1.5)]}
+    written = {
+        "rollout/success_trailing": [(8192, 0.25), (16384, 0.5), (24576, 0.875)],
+        "rollout/failure_frac/dropped": [(8192, 0.1), (16384, 0.2)],
+        "train/loss": [(8192, -1.5)],
+    }
     for name, rows in written.items():
         for step, val in rows:
             logger.log_scalar(name, val, step=step)
@@ -250,25 +262,35 @@ def test_load_csv_scalars_reads_back_torchrl_csv_logs_and_refuses_to_merge_two_r
     with pytest.raises(ValueError):
         figures.load_csv_scalars(tmp_path)
     assert len(figures.load_csv_scalar_runs(tmp_path)) == 2
-    _assert_written(figures.training_dynamics(figures.load_csv_scalars(tmp_path / "logs" / "run0"),
-                                              tmp_path, "from_csv"))
+    _assert_written(figures.training_dynamics(figures.load_csv_scalars(tmp_path / "logs" / "run0"), tmp_path, "from_csv"))
 
 
 # ------------------------------------------------------------------ report CLI
 
+
 def _summary(controller, rate, seed=None, n=2000):
-    d = {"protocol": "controller_comparison", "controller": controller, "robot": "panda", "bank": "cmp3",
-         "n": n, "clearance_mm": 3.0, "perturbation_scale": 1.0, "success_rate": rate,
-         "ci_low": max(0.0, rate - 0.02), "ci_high": min(1.0, rate + 0.02),
-         "failures": {"stalled": int(n * (1 - rate))}}
+    d = {
+        "protocol": "controller_comparison",
+        "controller": controller,
+        "robot": "panda",
+        "bank": "cmp3",
+        "n": n,
+        "clearance_mm": 3.0,
+        "perturbation_scale": 1.0,
+        "success_rate": rate,
+        "ci_low": max(0.0, rate - 0.02),
+        "ci_high": min(1.0, rate + 0.02),
+        "failures": {"stalled": int(n * (1 - rate))},
+    }
     if seed is not None:
         d["seed"] = seed
     return d
 
 
 def _run_report(*args):
-    return subprocess.run([sys.executable, "-m", "bookrl.report", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "bookrl.report", *map(str, args)], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
 
 
 def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(tmp_path):
@@ -287,10 +309,9 @@ def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(t
     assert report == tmp_path / "report.md"
     text = report.read_text()
     table = [ln for ln in text.splitlines() if ln.startswith("| controller_comparison")]
-    quotes = paper.point_quotes("controller_comparison", 3.0)   # the paper column, as the paper prints it
+    quotes = paper.point_quotes("controller_comparison", 3.0)  # the paper column, as the paper prints it
     assert any("| nominal |" in ln and "30.00" in ln and f"| {quotes['nominal']} |" in ln for ln in table)
-    assert any("| residual |" in ln and "93.00 ± 2.83 (2 seeds)" in ln and f"| {quotes['residual']} |" in ln
-               for ln in table)
+    assert any("| residual |" in ln and "93.00 ± 2.83 (2 seeds)" in ln and f"| {quotes['residual']} |" in ln for ln in table)
     assert "(figs/controller_comparison.png)" in text
 
     out = tmp_path / "elsewhere" / "r.md"
@@ -300,10 +321,13 @@ def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(t
 
 
 def test_report_tabulates_the_paired_study_overall_and_per_level(tmp_path):
-    paired = {"protocol": "paired", "controller_a": "nominal", "controller_b": "residual",
-              "table": {"both_succeed": 6, "both_fail": 9, "a_only": 2, "b_only": 13,
-                        "p_value": mcnemar_exact(2, 13), "n": 30},
-              "marginal": {"Loose": {"nominal": 0.4, "residual": 0.9}}}
+    paired = {
+        "protocol": "paired",
+        "controller_a": "nominal",
+        "controller_b": "residual",
+        "table": {"both_succeed": 6, "both_fail": 9, "a_only": 2, "b_only": 13, "p_value": mcnemar_exact(2, 13), "n": 30},
+        "marginal": {"Loose": {"nominal": 0.4, "residual": 0.9}},
+    }
     (tmp_path / "paired.json").write_text(json.dumps(paired))
     res = _run_report(tmp_path)
     assert res.returncode == 0, res.stderr

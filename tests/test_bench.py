@@ -1,4 +1,5 @@
 """The benchmarks measure and print; these tests check they run and report what they promise."""
+
 import json
 import subprocess
 import sys
@@ -12,9 +13,16 @@ def _bench(*args, timeout=300):
 
 
 def test_env_bench_reports_both_raw_bounds_their_ratio_and_movable_neighbours(tmp_path):
-    out = _bench("env.num_envs=4", "env.num_workers=1", "bench.warmup_steps=2", "bench.steps=6", "bench.repeats=1",
-                 "bench.dynamic_steps=3", 'bench.reference=["env.contact.static_maximal=false"]',
-                 f"hydra.run.dir={tmp_path}")
+    out = _bench(
+        "env.num_envs=4",
+        "env.num_workers=1",
+        "bench.warmup_steps=2",
+        "bench.steps=6",
+        "bench.repeats=1",
+        "bench.dynamic_steps=3",
+        'bench.reference=["env.contact.static_maximal=false"]',
+        f"hydra.run.dir={tmp_path}",
+    )
     assert out["env_tps"] > 0 and out["raw_bound_tps"] > 0 and out["dynamic_tps"] > 0
     assert out["reference"]["overrides"] == ["env.contact.static_maximal=false"]
     ratio = out["raw_bound_tps"] / out["reference"]["raw_bound_tps"]

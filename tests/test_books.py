@@ -1,6 +1,7 @@
 """Facts about book variation (env.book.randomize / the books_3mm bank): sizes, masses and frictions
 come from the documented ranges, each scene builds the row's book, grasps it at the same rear-face
 offset, seats it by its own depth, and the nominal controller inserts such books."""
+
 import numpy as np
 import pytest
 
@@ -20,7 +21,7 @@ def test_random_books_come_from_the_ranges_and_leave_the_rest_of_the_row_alone()
     for col, key in enumerate(("depth_m", "thickness_m", "height_m")):
         lo, hi = r[key]
         assert lo <= size[:, col].min() and size[:, col].max() <= hi
-        assert np.ptp(size[:, col]) > 0.8 * (hi - lo)          # the range is really used
+        assert np.ptp(size[:, col]) > 0.8 * (hi - lo)  # the range is really used
     density = rows["book_mass"] / np.prod(size, axis=1)
     assert r.density_kg_m3[0] <= density.min() and density.max() <= r.density_kg_m3[1]
     assert r.lateral_friction[0] <= rows["book_friction"].min() and rows["book_friction"].max() <= r.lateral_friction[1]
@@ -37,7 +38,7 @@ def test_random_books_come_from_the_ranges_and_leave_the_rest_of_the_row_alone()
 
 
 def test_books_bank_has_varied_books_and_the_other_banks_the_default_one():
-    cfg = make_cfg("env.book.randomize=true")   # frozen banks ignore the env switch: the recipe decides
+    cfg = make_cfg("env.book.randomize=true")  # frozen banks ignore the env switch: the recipe decides
     books = banks.generate("books_3mm", cfg.env, 7, dict(banks.RECIPES["books_3mm"], n=20))
     assert len(np.unique(books["book_size"][:, 1])) == 20
     easy = banks.generate("easy_5mm", cfg.env, 7)
@@ -71,8 +72,9 @@ def test_each_scene_builds_grasps_and_seats_its_own_book():
         rear_behind_tcp = s.tcp_pos[:, 0] - s.rear_depth
         np.testing.assert_allclose(rear_behind_tcp, cfg.env.grasp.rear_face_behind_tcp_m, atol=1.5e-3)
         # Seated: the rear face where the default book's would be.
-        np.testing.assert_allclose(task.seat_depth - rows["book_size"][:, 0],
-                                   cfg.env.seat_depth_m - cfg.env.book.depth_m, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            task.seat_depth - rows["book_size"][:, 0], cfg.env.seat_depth_m - cfg.env.book.depth_m, rtol=0, atol=1e-12
+        )
         modes, _, err = run_to_end(task, rows)
     finally:
         task.close()
@@ -98,18 +100,18 @@ def test_a_books_episode_does_not_depend_on_the_book_before_it():
     snapshot once carried the previous episode into the next (measured 34 % -> 9 % nominal success)."""
     cfg = make_cfg("+experiment=nominal", "env.num_envs=1", "env.num_workers=0")
     rows = sample_scenarios(cfg.env, 17, 2, 0.003, 1.0, "broad", 7, random_book=True)
-    one = [{k: v[i:i + 1] for k, v in rows.items()} for i in range(2)]
+    one = [{k: v[i : i + 1] for k, v in rows.items()} for i in range(2)]
     task = make_task(cfg)
 
     def play(r, steps=90):
         task.reset(None, r)
         for _ in range(steps):
-            task.step(task.nominal() * 0.0)   # zero residual: the nominal controller
+            task.step(task.nominal() * 0.0)  # zero residual: the nominal controller
         return task.state.copy()
 
     try:
         first = play(one[0])
-        play(one[1])            # another book in between
+        play(one[1])  # another book in between
         again = play(one[0])
     finally:
         task.close()

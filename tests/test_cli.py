@@ -1,6 +1,7 @@
 """Bad input: one line naming the value and what is allowed, non-zero exit, no traceback, from the
 real command in its own process (the unknown-bank case and many more run in-process in
 test_reliability.py)."""
+
 import subprocess
 import sys
 
@@ -17,10 +18,19 @@ CASES = [
 @pytest.mark.parametrize("args,needle", CASES, ids=[c[1] for c in CASES])
 def test_bad_input_is_one_line_naming_the_value_and_a_nonzero_exit(args, needle):
     experiment = [] if any(a.startswith("+experiment=") for a in args) else ["+experiment=nominal"]
-    cmd = [sys.executable, "-m", "bookrl.evaluate", *experiment, "eval.n=1", "env.num_workers=0",
-           "eval.progress=false", "hydra.run.dir=outputs/test_cli", *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.evaluate",
+        *experiment,
+        "eval.n=1",
+        "env.num_workers=0",
+        "eval.progress=false",
+        "hydra.run.dir=outputs/test_cli",
+        *args,
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    lines = [l for l in proc.stderr.strip().splitlines() if l and not l.startswith("pybullet build time")]
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln and not ln.startswith("pybullet build time")]
     assert proc.returncode != 0
     assert len(lines) == 1, proc.stderr
     assert needle in lines[0] and "Traceback" not in proc.stderr

@@ -1,5 +1,6 @@
 """House rules a reader relies on: no class longer than 200 lines, no function longer than 60 (docstrings
 and comments included), in the library, the scripts and the generators."""
+
 from __future__ import annotations
 
 import ast
@@ -14,11 +15,18 @@ def _too_long():
     for folder in ("bookrl", "scripts", "urdf"):
         for path in sorted((REPO / folder).rglob("*.py")):
             for node in ast.walk(ast.parse(path.read_text())):
-                limit = (MAX_CLASS_LINES if isinstance(node, ast.ClassDef)
-                         else MAX_FUNCTION_LINES if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) else None)
+                limit = (
+                    MAX_CLASS_LINES
+                    if isinstance(node, ast.ClassDef)
+                    else MAX_FUNCTION_LINES
+                    if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+                    else None
+                )
                 if limit is not None and node.end_lineno - node.lineno + 1 > limit:
-                    over.append(f"{path.relative_to(REPO)}:{node.lineno} {node.name} "
-                                f"({node.end_lineno - node.lineno + 1} lines > {limit})")
+                    over.append(
+                        f"{path.relative_to(REPO)}:{node.lineno} {node.name} "
+                        f"({node.end_lineno - node.lineno + 1} lines > {limit})"
+                    )
     return over
 
 

@@ -1,5 +1,6 @@
 """Contact fidelity: the probe measures what the geometry says, measuring changes nothing, and the
 physics facts a clearance result rests on (two of them do not hold yet: strict xfail, issue 9)."""
+
 import numpy as np
 import pytest
 
@@ -23,7 +24,7 @@ def _one_neighbour(scene, cfg):
     sh = cfg.env.shelf
     neigh = np.zeros(11, NEIGHBOUR_DTYPE)
     for j in range(11):
-        neigh[j] = (5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0)   # unused: far away
+        neigh[j] = (5.0, 5.0 + j, 1.0, 0.03, 0.25, -5.0)  # unused: far away
     neigh[0] = (sh.mouth_x_m, 0.0, 1.0, 0.03, 0.25, sh.board_top_z_m)
     scene.restore(scene.book_size)
     scene.shelf.place_neighbours(neigh)
@@ -53,7 +54,7 @@ def test_probe_ignores_the_robot_and_keeps_the_episode_maximum():
         _one_neighbour(scene, cfg)
         t, h = scene.book_size[1], scene.book_size[2]
         sh = cfg.env.shelf
-        for lateral_mm in (0.8, 0.2):   # deeper first: the maximum stays
+        for lateral_mm in (0.8, 0.2):  # deeper first: the maximum stays
             pos = [sh.mouth_x_m + 0.1, -t / 2 + lateral_mm / 1000, sh.board_top_z_m + h / 2 + 0.01]
             scene.c.resetBasePositionAndOrientation(scene.book, pos, [0, 0, 0, 1])
             scene.c.performCollisionDetection()
@@ -90,7 +91,7 @@ def _states(*overrides, steps=150):
 def test_measuring_contacts_changes_nothing_and_static_maximal_bodies_are_bit_identical():
     on, err_on = _states()
     off, err_off = _states("env.contact.metrics=false", "env.contact.static_maximal=false")
-    L = slice(0, on.shape[2] - 3)   # everything but the contact maxima
+    L = slice(0, on.shape[2] - 3)  # everything but the contact maxima
     np.testing.assert_array_equal(on[:, :, L], off[:, :, L])
     assert np.all(np.isfinite(err_on["lateral_overlap_mm"])) and np.all(np.isnan(err_off["lateral_overlap_mm"]))
     # at 1 mm clearance the nominal touches the neighbours within 150 steps: the maxima are measured
@@ -102,8 +103,11 @@ def _zero_perturbation_rows(cfg, k=1):
     return take(rows, slice(0, k))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9: the position servo pushes the book 0.27 mm into a fixed "
-                                       "neighbour (measured); fails loudly once a contact model keeps it out")
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 9: the position servo pushes the book 0.27 mm into a fixed "
+    "neighbour (measured); fails loudly once a contact model keeps it out",
+)
 def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
     """The largest lateral push the controller can command (residual a_y = +1 on the nominal, the
     commanded pose leading by up to max_lead_m) with the book 40 mm deep in a 3 mm slot."""
@@ -114,17 +118,20 @@ def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
         for _ in range(240):
             a = np.zeros((1, 6))
             if task.true_state.lead_depth[0] > 0.04:
-                a[0, 0], a[0, 1] = -1.0, 1.0   # hold the depth, push sideways with everything the action allows
+                a[0, 0], a[0, 1] = -1.0, 1.0  # hold the depth, push sideways with everything the action allows
             task.step(a)
         overlap_mm = task.metrics()["lateral_overlap_mm"][0]
-        assert overlap_mm > 0.05   # it did press on the neighbour
+        assert overlap_mm > 0.05  # it did press on the neighbour
         assert overlap_mm <= 0.2
     finally:
         task.close()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9: a book 1 mm thicker than its gap is pushed 146 mm deep and "
-                                       "counted a success (1.9 mm overlap, 333 N); fails loudly once contacts hold")
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 9: a book 1 mm thicker than its gap is pushed 146 mm deep and "
+    "counted a success (1.9 mm overlap, 333 N); fails loudly once contacts hold",
+)
 def test_book_thicker_than_the_gap_does_not_enter():
     """Interference of 1 mm (gap = thickness - 1 mm), perfectly aligned: rigid neighbours must stop it at
     the mouth (the 4 mm rounded spines let the leading edge just start in)."""
@@ -146,8 +153,18 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-m", "bookrl.evaluate", "+experiment=nominal", "eval.bank=clearance_1mm", "eval.n=3",
-           "env.num_envs=3", "env.num_workers=0", "eval.progress=false", f"hydra.run.dir={tmp_path}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.evaluate",
+        "+experiment=nominal",
+        "eval.bank=clearance_1mm",
+        "eval.n=3",
+        "env.num_envs=3",
+        "env.num_workers=0",
+        "eval.progress=false",
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -1,4 +1,5 @@
 """Facts about the task and the TorchRL env: nominal equivalence, determinism, oracle, faults."""
+
 import numpy as np
 import pytest
 import torch
@@ -61,8 +62,8 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
     assert ref_modes[0] >= 0 and 0 < ref_steps[0] <= 250 and ref_err, (ref_modes, ref_steps)
     b = make_task(cfg, mode="nominal")
     try:
-        run_to_end(b, take(rows, [1, 2, 3, 4]), max_steps=60)            # some history first
-        order = take(rows, [1, 2, 3, 0])                                   # target row now in scene 3 (worker 2)
+        run_to_end(b, take(rows, [1, 2, 3, 4]), max_steps=60)  # some history first
+        order = take(rows, [1, 2, 3, 0])  # target row now in scene 3 (worker 2)
         modes, steps, err = run_to_end(b, order, max_steps=250)
     finally:
         b.close()
@@ -73,7 +74,7 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
 
 def test_nominal_inserts_easy_books_and_random_ppo_only_inserts_none():
     cfg = make_cfg("env.num_envs=4", "env.num_workers=0")
-    easy = sample_scenarios(cfg.env, 11, 4, 0.005, 0.0, "broad", 7)   # centred, unperturbed, 5 mm
+    easy = sample_scenarios(cfg.env, 11, 4, 0.005, 0.0, "broad", 7)  # centred, unperturbed, 5 mm
     task = make_task(cfg, mode="nominal")
     try:
         modes, _, err = run_to_end(task, easy)
@@ -96,7 +97,7 @@ def test_physics_fault_is_classified_and_env_keeps_running():
     try:
         task.reset(None, rows_for(cfg, 2))
         scene = task.pool.local.scenes[1]
-        scene.c.resetBaseVelocity(scene.book, [50.0, 0, 0], [0, 0, 0])   # a penetration explosion
+        scene.c.resetBaseVelocity(scene.book, [50.0, 0, 0], [0, 0, 0])  # a penetration explosion
         _, reward, _, term, _, info = task.step(np.zeros((2, 6)))
         assert FAILURE_MODES[info["failure_mode"][1]] == "physics_fault" and term[1] and not term[0]
         assert np.all(np.isfinite(reward))
@@ -119,7 +120,7 @@ def test_reward_is_the_sum_of_its_named_terms_and_progress_grows_while_inserting
             for k, v in terms.items():
                 total[k] = total.get(k, 0.0) + v[0]
         assert set(total) == {"progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2"}
-        assert total["progress"] > 10.0   # tens of mm inserted at 1 per mm
+        assert total["progress"] > 10.0  # tens of mm inserted at 1 per mm
     finally:
         task.close()
 

@@ -1,5 +1,6 @@
 """Facts about the deployment path: the exported TorchScript policy and the runtime compute exactly
 what the simulated task computes (policy action, fused command, release script, nominal)."""
+
 import json
 import subprocess
 import sys
@@ -35,9 +36,16 @@ def robot_states(task):
     L = task.L
     book_rot = quat_to_rot(task.state[:, L.book_quat])
     opening = task.opening()
-    return [RobotState.from_world(_pose(task.state[i, L.book_pos], book_rot[i]), _pose(task.tcp_pos[i], task.tcp_rot[i]),
-                                  _pose(task.est_origin[i], task.est_rot[i]), opening[i], task.book_size[i])
-            for i in range(task.n)]
+    return [
+        RobotState.from_world(
+            _pose(task.state[i, L.book_pos], book_rot[i]),
+            _pose(task.tcp_pos[i], task.tcp_rot[i]),
+            _pose(task.est_origin[i], task.est_rot[i]),
+            opening[i],
+            task.book_size[i],
+        )
+        for i in range(task.n)
+    ]
 
 
 class SimRecorder:
@@ -48,8 +56,9 @@ class SimRecorder:
         orig_inc, orig_step = insertion_mod.apply_increment, task.pool.step
 
         def inc(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch, frame_rot):
-            self.log.append({"delta": np.concatenate([delta_m, d_yaw[:, None], d_pitch[:, None]], 1).copy(),
-                             "phase": task.phase.copy()})
+            self.log.append(
+                {"delta": np.concatenate([delta_m, d_yaw[:, None], d_pitch[:, None]], 1).copy(), "phase": task.phase.copy()}
+            )
             return orig_inc(tgt_pos, tgt_rot, delta_m, d_yaw, d_pitch, frame_rot)
 
         def pool_step(q_cmd, grip, n_sub, *args, **kwargs):
@@ -126,10 +135,14 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
                 td = actor(td)
                 exp = scripted(raw)
             torch.testing.assert_close(exp, td["action"], rtol=0, atol=1e-5)
-            for i, s in enumerate(states):   # the runtime's observation is the env's (before normalisation)
-                np.testing.assert_allclose(runtimes[i].observe(task_state_of(s), s.opening, runtimes[i].seat_depth(s))[0], raw[i].double(),
-                                           rtol=0, atol=1e-6)
-            for i, rt in enumerate(nominal_rt):   # same phase as the sim scene: compare the nominal law itself
+            for i, s in enumerate(states):  # the runtime's observation is the env's (before normalisation)
+                np.testing.assert_allclose(
+                    runtimes[i].observe(task_state_of(s), s.opening, runtimes[i].seat_depth(s))[0],
+                    raw[i].double(),
+                    rtol=0,
+                    atol=1e-6,
+                )
+            for i, rt in enumerate(nominal_rt):  # same phase as the sim scene: compare the nominal law itself
                 rt.phase, rt.phase_timer = float(task.phase[i]), int(task.ctrl.timer[i])
             cmds = [rt.step(s) for rt, s in zip(runtimes, states)]
             nom = [rt.step(s) for rt, s in zip(nominal_rt, states)]
@@ -143,7 +156,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
                 np.testing.assert_allclose(nom[i].action, sim_nominal[i], rtol=0, atol=1e-12)
                 phases.add(c.phase)
             compared += 1
-            td = step_mdp(td)   # no reset: a finished scene keeps being commanded, by the sim and the runtime alike
+            td = step_mdp(td)  # no reset: a finished scene keeps being commanded, by the sim and the runtime alike
     finally:
         tenv.close()
     assert compared == 70
@@ -184,8 +197,10 @@ def test_nominal_runtime_reproduces_a_whole_nominal_episode(tmp_path, monkeypatc
 
 
 def test_runtime_imports_no_simulator_or_hydra():
-    code = ("import sys, bookrl.runtime; bad = [m for m in ('pybullet', 'hydra', 'omegaconf') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, bookrl.runtime; bad = [m for m in ('pybullet', 'hydra', 'omegaconf') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
 
@@ -193,9 +208,18 @@ def test_runtime_imports_no_simulator_or_hydra():
 def test_export_refuses_a_bad_checkpoint_in_one_line(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"nope")
-    res = subprocess.run([sys.executable, "-m", "bookrl.export", f"checkpoint={bad}", f"export.out={tmp_path}",
-                          f"hydra.run.dir={tmp_path / 'run'}"],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bookrl.export",
+            f"checkpoint={bad}",
+            f"export.out={tmp_path}",
+            f"hydra.run.dir={tmp_path / 'run'}",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 2 and res.stderr.strip().count("\n") == 0 and "corrupt" in res.stderr
     assert not (tmp_path / "policy.pt").exists()
 

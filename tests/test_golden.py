@@ -5,6 +5,7 @@ later change that is meant to leave behaviour alone must keep these rows identic
 4 decimals of results.csv (0.1 um, 1e-4 deg): any change of physics, control, IK, scenario
 streaming, the PPO path or the evaluation loop shows up here.
 """
+
 from __future__ import annotations
 
 import csv

@@ -1,4 +1,5 @@
 """Facts about the robot models and the batched IK (bookrl.kinematics), for both robots."""
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -9,9 +10,9 @@ from bookrl.cli import CONF_DIR
 from bookrl.kinematics import Kinematics, rotation_error
 from bookrl.robot import robot_from_cfg, tool_rotation
 
-
 _CONTROL = OmegaConf.load(CONF_DIR / "env" / "default.yaml").control
-IK_DAMPING, START_IK_DAMPING = float(_CONTROL.ik_damping), float(_CONTROL.start_ik_damping)   # as configured
+IK_DAMPING, START_IK_DAMPING = float(_CONTROL.ik_damping), float(_CONTROL.start_ik_damping)  # as configured
+
 
 @pytest.fixture(scope="module", params=["panda", "xarm7"])
 def robot(request):
@@ -34,9 +35,13 @@ def test_fk_matches_pybullet(robot):
     c = p.connect(p.DIRECT)
     try:
         body = p.loadURDF(robot.urdf_path, robot.base_position, useFixedBase=True, physicsClientId=c)
-        names = {p.getJointInfo(body, j, physicsClientId=c)[1].decode(): j for j in range(p.getNumJoints(body, physicsClientId=c))}
+        names = {
+            p.getJointInfo(body, j, physicsClientId=c)[1].decode(): j for j in range(p.getNumJoints(body, physicsClientId=c))
+        }
         # link index == index of the joint whose child it is
-        links = {p.getJointInfo(body, j, physicsClientId=c)[12].decode(): j for j in range(p.getNumJoints(body, physicsClientId=c))}
+        links = {
+            p.getJointInfo(body, j, physicsClientId=c)[12].decode(): j for j in range(p.getNumJoints(body, physicsClientId=c))
+        }
         rng = np.random.default_rng(0)
         q = rng.uniform(robot.joint_lower, robot.joint_upper, (20, robot.dof))
         pos, rot = kin.fk(q)
@@ -55,7 +60,9 @@ def test_ik_reaches_insertion_poses_within_limits(robot):
     kin = Kinematics(robot, IK_DAMPING)
     target = insertion_targets()
     rot = np.tile(tool_rotation(robot), (len(target), 1, 1))
-    q, pos_err, rot_err = kin.solve(np.tile(robot.ready_q, (len(target), 1)), target, rot, iterations=100, damping=START_IK_DAMPING)
+    q, pos_err, rot_err = kin.solve(
+        np.tile(robot.ready_q, (len(target), 1)), target, rot, iterations=100, damping=START_IK_DAMPING
+    )
     assert np.all(pos_err < 1e-4) and np.all(rot_err < 1e-3)
     assert within_limits(robot, q)
     # the reported errors are those of the returned joints
@@ -66,7 +73,7 @@ def test_ik_reaches_insertion_poses_within_limits(robot):
 
 def test_ik_toward_an_unreachable_target_stays_within_joint_limits(robot):
     kin = Kinematics(robot, IK_DAMPING)
-    target = np.array([[2.0, 0.0, 0.72]])   # beyond reach
+    target = np.array([[2.0, 0.0, 0.72]])  # beyond reach
     q, pos_err, _ = kin.solve(robot.ready_q[None], target, tool_rotation(robot)[None], iterations=50, damping=START_IK_DAMPING)
     assert pos_err[0] > 0.5
     assert within_limits(robot, q)

@@ -5,6 +5,7 @@ command does lives in a library module (bookrl.training, bookrl.evaluation, book
 that they all import instead. Test files (tests/test_*.py) test the commands themselves and may
 import the command they exercise (or run it as a subprocess, which imports nothing).
 """
+
 from __future__ import annotations
 
 import ast
@@ -32,7 +33,7 @@ def imported(node, this: str | None) -> list[str]:
         return [a.name for a in node.names]
     base = node.module or ""
     if node.level:
-        package = (this or "").split(".")[:-node.level]
+        package = (this or "").split(".")[: -node.level]
         base = ".".join(package + ([base] if base else []))
     return [base] + [f"{base}.{a.name}" for a in node.names]
 
@@ -78,10 +79,14 @@ def test_the_command_list_is_every_hydra_main_of_the_package():
 
 
 def test_the_layering_check_sees_every_form_of_import():
-    source = ("import bookrl.train\nfrom bookrl import evaluate, episodes\nfrom bookrl.protocol import main\n"
-              "from . import rollout\nfrom .bench import bench\nimport bookrl.training\n"
-              "from bookrl.evaluation import evaluate\nfrom bookrl.analysis import report\n")
+    source = (
+        "import bookrl.train\nfrom bookrl import evaluate, episodes\nfrom bookrl.protocol import main\n"
+        "from . import rollout\nfrom .bench import bench\nimport bookrl.training\n"
+        "from bookrl.evaluation import evaluate\nfrom bookrl.analysis import report\n"
+    )
     found = command_imports(REPO / "bookrl" / "export.py", source)
-    assert found == [f"bookrl/export.py:{line} imports bookrl.{cmd}"
-                     for line, cmd in [(1, "train"), (2, "evaluate"), (3, "protocol"), (4, "rollout"), (5, "bench")]]
-    assert command_imports(REPO / "bookrl" / "export.py", "from bookrl.export import main\n") == []   # its own
+    assert found == [
+        f"bookrl/export.py:{line} imports bookrl.{cmd}"
+        for line, cmd in [(1, "train"), (2, "evaluate"), (3, "protocol"), (4, "rollout"), (5, "bench")]
+    ]
+    assert command_imports(REPO / "bookrl" / "export.py", "from bookrl.export import main\n") == []  # its own

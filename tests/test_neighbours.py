@@ -1,5 +1,6 @@
 """Facts about the neighbouring books: static (the paper) never move; dynamic (env.neighbours=dynamic) are
 movable bodies of the configured mass that stand still until the book pushes them."""
+
 import numpy as np
 import pytest
 
@@ -60,7 +61,7 @@ def test_static_neighbours_never_move():
         task.reset(None, rows)
         scene = task.pool.local.scenes[0]
         pool = [b for side in scene.shelf.static.values() for b in side]
-        assert all(scene.c.getDynamicsInfo(b, -1)[0] == 0.0 for b in pool)   # mass 0 = fixed
+        assert all(scene.c.getDynamicsInfo(b, -1)[0] == 0.0 for b in pool)  # mass 0 = fixed
         before = [scene.c.getBasePositionAndOrientation(b) for b in pool]
         modes, steps, err = run_to_end(task, rows)
         assert np.all(err["neighbour_disp_mm"] == 0.0)
@@ -80,14 +81,14 @@ def test_dynamic_scene_rebuilt_after_many_resets_gives_the_same_episode(monkeypa
     try:
         rows = pushing_rows(cfg)
         clients, finals = [], []
-        for _ in range(3):   # the third reset rebuilds both clients
+        for _ in range(3):  # the third reset rebuilds both clients
             task.reset(None, rows)
             clients.append(task.pool.local.scenes[0].c)
             for _ in range(60):
                 task.step(np.zeros((2, 6)))
             finals.append(task.state.copy())
         assert clients[0] is clients[1] and clients[2] is not clients[1]
-        assert task.state[:, task.L.neigh_disp].max() > 1e-4   # the neighbours were really pushed
+        assert task.state[:, task.L.neigh_disp].max() > 1e-4  # the neighbours were really pushed
         np.testing.assert_array_equal(finals[0], finals[1])
         np.testing.assert_array_equal(finals[1], finals[2])
     finally:

@@ -5,6 +5,7 @@ runs from its one command on 1-2 conditions with 1 s episodes, in-process where 
 nothing (Hydra composition of the same config) and as a subprocess where it does (the last-line
 JSON, a Hydra multirun with its sweep collector, the rollout command's own config composition).
 """
+
 from __future__ import annotations
 
 import json
@@ -22,8 +23,7 @@ FAST = ["env.num_workers=0", "env.num_envs=2", "env.episode_s=1.0", "eval.progre
 
 
 def run_cmd(args, timeout=180):
-    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=REPO_ROOT)
+    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout, cwd=REPO_ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 
@@ -35,8 +35,18 @@ def last_json(proc):
 @pytest.fixture(scope="module")
 def ckpt(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("ckpt")
-    proc = run_cmd(["bookrl.train", "+experiment=residual", "train=tiny", "env.num_workers=0",
-                    "train.total_frames=128", "train.eval_n=1", "env.episode_s=1.0", f"hydra.run.dir={run_dir}"])
+    proc = run_cmd(
+        [
+            "bookrl.train",
+            "+experiment=residual",
+            "train=tiny",
+            "env.num_workers=0",
+            "train.total_frames=128",
+            "train.eval_n=1",
+            "env.episode_s=1.0",
+            f"hydra.run.dir={run_dir}",
+        ]
+    )
     path = Path(proc.stdout.strip().splitlines()[-1])
     assert path.is_file()
     return str(path)
@@ -44,16 +54,39 @@ def ckpt(tmp_path_factory):
 
 # ------------------------------------------------------------------ bank protocols
 
+
 def test_controller_comparison_writes_one_summary_per_controller_and_seed_that_the_report_reads(ckpt, tmp_path):
-    proc = run_cmd(["bookrl.protocol", "+protocol=controller_comparison", "protocol.n=2", *FAST,
-                    f"protocol.residual=[{ckpt},{ckpt}]", f"hydra.run.dir={tmp_path}"])
+    proc = run_cmd(
+        [
+            "bookrl.protocol",
+            "+protocol=controller_comparison",
+            "protocol.n=2",
+            *FAST,
+            f"protocol.residual=[{ckpt},{ckpt}]",
+            f"hydra.run.dir={tmp_path}",
+        ]
+    )
     out = last_json(proc)
-    assert "ppo_only" in proc.stderr and "skipped" in proc.stderr   # no ppo_only checkpoints given
+    assert "ppo_only" in proc.stderr and "skipped" in proc.stderr  # no ppo_only checkpoints given
     summaries = json.loads((tmp_path / "protocol_summary.json").read_text())
     assert [s["controller"] for s in summaries] == ["nominal", "residual", "residual"]
     for s in summaries:
-        for key in ("protocol", "controller", "robot", "bank", "n", "clearance_mm", "perturbation_scale",
-                    "success_rate", "ci_low", "ci_high", "seed", "checkpoint", "failures", "wall_s"):
+        for key in (
+            "protocol",
+            "controller",
+            "robot",
+            "bank",
+            "n",
+            "clearance_mm",
+            "perturbation_scale",
+            "success_rate",
+            "ci_low",
+            "ci_high",
+            "seed",
+            "checkpoint",
+            "failures",
+            "wall_s",
+        ):
             assert key in s, key
         assert s["protocol"] == "controller_comparison" and s["n"] == 2 and s["bank"] == "controller_3mm"
         assert 0.0 <= s["ci_low"] <= s["success_rate"] <= s["ci_high"] <= 1.0
@@ -85,9 +118,19 @@ def test_robustness_perturbation_one_command_loops_all_points(ckpt, tmp_path):
 
 
 def test_robustness_clearance_multirun_runs_one_job_per_point_and_collects_them(ckpt, tmp_path):
-    proc = run_cmd(["bookrl.protocol", "-m", "+protocol=robustness_clearance", "protocol.point=1,5", "protocol.n=1",
-                    *FAST, f"protocol.residual=[{ckpt}]", f"hydra.sweep.dir={tmp_path}"])
-    out = last_json(proc)   # the sweep collector's summary after all jobs
+    proc = run_cmd(
+        [
+            "bookrl.protocol",
+            "-m",
+            "+protocol=robustness_clearance",
+            "protocol.point=1,5",
+            "protocol.n=1",
+            *FAST,
+            f"protocol.residual=[{ckpt}]",
+            f"hydra.sweep.dir={tmp_path}",
+        ]
+    )
+    out = last_json(proc)  # the sweep collector's summary after all jobs
     assert out["out_dir"] == str(tmp_path) and out["runs"] == 4
     assert {a["point"] for a in out["aggregate"]} == {1.0, 5.0}
     assert (tmp_path / "robustness_clearance.png").is_file()
@@ -96,8 +139,15 @@ def test_robustness_clearance_multirun_runs_one_job_per_point_and_collects_them(
 
 
 def test_bad_sweep_point_is_one_line_error(tmp_path):
-    cmd = [sys.executable, "-m", "bookrl.protocol", "+protocol=robustness_clearance", "protocol.point=7", *FAST,
-           f"hydra.run.dir={tmp_path}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.protocol",
+        "+protocol=robustness_clearance",
+        "protocol.point=7",
+        *FAST,
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=REPO_ROOT)
     assert proc.returncode == 2 and "protocol.point=7" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -110,6 +160,7 @@ def test_deployment_matched_runs_nominal_and_residual_on_the_3p84mm_bank(ckpt, t
 
 
 # ------------------------------------------------------------------ paired protocol
+
 
 def test_paired_conditions_cross_levels_locations_and_signed_perturbations_on_one_shelf():
     from bookrl.protocol import paired_conditions
@@ -126,11 +177,15 @@ def test_paired_conditions_cross_levels_locations_and_signed_perturbations_on_on
         assert m.sum() == 10
         assert np.allclose(rows["clearance_m"][m], clearance / 1000)
         slots = rows["slot_index"][m]
-        assert set(slots.tolist()) == set(p.locations)   # every constraint-location pair appears
+        assert set(slots.tolist()) == set(p.locations)  # every constraint-location pair appears
         gaps = rows["gaps"][np.flatnonzero(m), slots]
         assert np.allclose(gaps, thick[m] + clearance / 1000)
-        signs = sorted(zip(np.sign(np.round(rows["p_lateral"][m], 9)).astype(int).tolist(),
-                           np.sign(np.round(rows["p_yaw"][m], 9)).astype(int).tolist()))
+        signs = sorted(
+            zip(
+                np.sign(np.round(rows["p_lateral"][m], 9)).astype(int).tolist(),
+                np.sign(np.round(rows["p_yaw"][m], 9)).astype(int).tolist(),
+            )
+        )
         assert signs == sorted([(0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)])
     nz_lat = rows["p_lateral"][rows["p_lateral"] != 0]
     nz_yaw = rows["p_yaw"][rows["p_yaw"] != 0]
@@ -166,18 +221,32 @@ def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp
 
 # ------------------------------------------------------------------ rollout
 
+
 def test_rollout_writes_a_side_by_side_video_and_keyframes_from_a_checkpoint(ckpt, tmp_path):
     import imageio.v3 as iio
 
-    proc = run_cmd(["bookrl.rollout", "+experiment=residual", f"checkpoint={ckpt}", "rollout.ids=[1]",
-                    "rollout.side_by_side=true", "rollout.keyframes=true", "rollout.every=10", "rollout.width=160",
-                    "rollout.height=120", "rollout.hold_s=0.5", "env.episode_s=1.0", f"hydra.run.dir={tmp_path}"])
+    proc = run_cmd(
+        [
+            "bookrl.rollout",
+            "+experiment=residual",
+            f"checkpoint={ckpt}",
+            "rollout.ids=[1]",
+            "rollout.side_by_side=true",
+            "rollout.keyframes=true",
+            "rollout.every=10",
+            "rollout.width=160",
+            "rollout.height=120",
+            "rollout.hold_s=0.5",
+            "env.episode_s=1.0",
+            f"hydra.run.dir={tmp_path}",
+        ]
+    )
     out = last_json(proc)
     assert len(out["videos"]) == 1 and len(out["keyframes"]) == 1
     video = Path(out["videos"][0])
     assert video.suffix == ".mp4" and video.stat().st_size > 0
     frames = iio.imread(video)
-    assert frames.ndim == 4 and frames.shape[1:] == (120, 320, 3)   # nominal | residual, side by side
+    assert frames.ndim == 4 and frames.shape[1:] == (120, 320, 3)  # nominal | residual, side by side
     assert frames.shape[0] >= 2 and frames.std() > 0
     assert Path(out["keyframes"][0]).is_file()
     assert set(out["results"]) == {"nominal", "residual"}
@@ -188,8 +257,16 @@ def test_rollout_writes_a_gif_of_the_nominal_controller(tmp_path):
 
     from bookrl.rollout import rollout
 
-    cfg = make_cfg("+experiment=nominal", "+rollout=default", "rollout.format=gif", "rollout.every=15",
-                   "rollout.width=96", "rollout.height=64", "rollout.hold_s=0", "env.episode_s=1.0")
+    cfg = make_cfg(
+        "+experiment=nominal",
+        "+rollout=default",
+        "rollout.format=gif",
+        "rollout.every=15",
+        "rollout.width=96",
+        "rollout.height=64",
+        "rollout.hold_s=0",
+        "env.episode_s=1.0",
+    )
     out = rollout(cfg, tmp_path)
     frames = iio.imread(out["videos"][0])
     assert frames.shape[1:3] == (64, 96) and frames.shape[0] >= 2

@@ -1,5 +1,6 @@
 """Reliability (issue 11): every bad value is one line before work starts, nothing hangs, no worker
 outlives its parent, a bad bank cache heals itself, the env API checks its inputs."""
+
 from __future__ import annotations
 
 import json
@@ -64,8 +65,11 @@ EVAL_CASES = [
     (["env.book.ranges.depth_m=[0.2,0.1]"], "env.book.ranges.depth_m=[0.2, 0.1] not allowed"),
     (["env.narrow_factor=1.5"], "env.narrow_factor=1.5 not allowed; must be a fraction in [0, 1]"),
     # a frozen bank fixes its conditions
-    (["env.clearance_mm=5"], "env.clearance_mm=5 conflicts with frozen bank 'controller_3mm' (eval.bank), which "
-                             "fixes clearance_mm=3; use eval.bank=clearance_5mm"),
+    (
+        ["env.clearance_mm=5"],
+        "env.clearance_mm=5 conflicts with frozen bank 'controller_3mm' (eval.bank), which "
+        "fixes clearance_mm=3; use eval.bank=clearance_5mm",
+    ),
     (["env.perturbation_scale=1.5"], "fixes perturbation_scale=1; use eval.bank=perturbation_1p5"),
     (["env.book.randomize=true"], "fixes book_random=false; use eval.bank=books_3mm"),
     (["env.clearance_mm=3", "eval.bank=deploy_3p84mm"], "fixes clearance_mm=3.84"),
@@ -81,7 +85,7 @@ def test_evaluate_rejects_bad_values_in_one_line(args, needle, monkeypatch, caps
     code, lines = run_cli(module, [*EVAL, *args], monkeypatch, capsys, tmp_path)
     assert code == 2 and len(lines) == 1, lines
     assert lines[0].startswith("error: ") and needle in lines[0], lines[0]
-    assert not list(tmp_path.glob("*.csv")) and not (tmp_path / "summary.json").exists()   # nothing ran
+    assert not list(tmp_path.glob("*.csv")) and not (tmp_path / "summary.json").exists()  # nothing ran
 
 
 TRAIN = ["+experiment=residual", "train=tiny", "env.num_workers=0"]
@@ -90,8 +94,10 @@ TRAIN_CASES = [
     (["logger.backend=foo"], "logger.backend='foo' not allowed; allowed: csv, tensorboard, wandb"),
     (["train.checkpoint_every_frames=0"], "train.checkpoint_every_frames=0 not allowed"),
     (["train.curriculum.switch_frac=nan"], "train.curriculum.switch_frac=nan not allowed; must be a fraction in [0, 1]"),
-    (["train.total_frames=100"],
-     "train.total_frames=100 not allowed; must be at least one batch (train.frames_per_batch = 8 x 16 = 128)"),
+    (
+        ["train.total_frames=100"],
+        "train.total_frames=100 not allowed; must be at least one batch (train.frames_per_batch = 8 x 16 = 128)",
+    ),
     (["train.epochs=0"], "train.epochs=0 not allowed"),
     (["train.log_every_batches=0"], "train.log_every_batches=0 not allowed"),
     (["train.eval_bank=nope"], "train.eval_bank='nope': bank 'nope' not found"),
@@ -113,26 +119,30 @@ def test_train_rejects_bad_values_before_building_the_env(args, needle, monkeypa
 
 
 def test_bench_rejects_negative_steps(monkeypatch, capsys, tmp_path):
-    code, lines = run_cli("bookrl.bench", ["bench.steps=-5", "env.num_envs=1", "env.num_workers=0"],
-                          monkeypatch, capsys, tmp_path)
+    code, lines = run_cli(
+        "bookrl.bench", ["bench.steps=-5", "env.num_envs=1", "env.num_workers=0"], monkeypatch, capsys, tmp_path
+    )
     assert code == 2 and lines == ["error: bench.steps=-5 not allowed; must be an integer >= 1"]
 
 
-@pytest.mark.parametrize("args", [
-    [],
-    ["eval.bank=deploy_3p84mm"],                                # the bank's own clearance, env default untouched
-    ["env.clearance_mm=5", "eval.bank=clearance_5mm"],          # the override agrees with the bank
-    ["env.clearance_mm=5", "env.perturbation_scale=0", "eval.bank=easy_5mm"],   # both agree with the bank
-    ["env.clearance_mm=5", "env.book.randomize=true", "eval.bank=sampled"],
-    ["env.book.randomize=true", "eval.bank=books_3mm"],
-    ["+protocol=paired"],
-    ["+protocol=robustness_perturbation", "protocol.point=0.5"],
-    ["+rollout=default", "rollout.ids=[0,1]"],
-    ["++export.out=somewhere"],
-    ["logger=wandb"],
-    ["robot=xarm7"],
-    ["-m", "seed=0,1"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        [],
+        ["eval.bank=deploy_3p84mm"],  # the bank's own clearance, env default untouched
+        ["env.clearance_mm=5", "eval.bank=clearance_5mm"],  # the override agrees with the bank
+        ["env.clearance_mm=5", "env.perturbation_scale=0", "eval.bank=easy_5mm"],  # both agree with the bank
+        ["env.clearance_mm=5", "env.book.randomize=true", "eval.bank=sampled"],
+        ["env.book.randomize=true", "eval.bank=books_3mm"],
+        ["+protocol=paired"],
+        ["+protocol=robustness_perturbation", "protocol.point=0.5"],
+        ["+rollout=default", "rollout.ids=[0,1]"],
+        ["++export.out=somewhere"],
+        ["logger=wandb"],
+        ["robot=xarm7"],
+        ["-m", "seed=0,1"],
+    ],
+)
 def test_valid_configs_pass_the_checks(args):
     from bookrl.cli import precheck
 
@@ -152,9 +162,16 @@ def test_contact_and_drive_keys_are_typed_and_range_checked():
     """env.contact / env.control.drive are typed and range-checked; a contact spring needs both halves."""
     from bookrl.cli import precheck
 
-    cfg = precheck(["env.contact.erp=0.2", "env.contact.book_stiffness=3000", "env.contact.book_damping=100",
-                    "env.control.drive.wrench_limit=[1,1,1,1,1,1]",
-                    "env.control.drive.gravity_compensation=true", "++env.contact.engine.numSubSteps=2"])
+    cfg = precheck(
+        [
+            "env.contact.erp=0.2",
+            "env.contact.book_stiffness=3000",
+            "env.contact.book_damping=100",
+            "env.control.drive.wrench_limit=[1,1,1,1,1,1]",
+            "env.control.drive.gravity_compensation=true",
+            "++env.contact.engine.numSubSteps=2",
+        ]
+    )
     assert cfg.env.contact.erp == 0.2 and cfg.env.control.drive.gravity_compensation is True
     assert cfg.env.contact.engine.numSubSteps == 2
     with pytest.raises(BookRLError, match="env.contact.metrics='maybe' not allowed; must be true or false"):
@@ -169,6 +186,7 @@ def test_contact_and_drive_keys_are_typed_and_range_checked():
 
 # ------------------------------------------------------------------ checkpoints
 
+
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
     from bookrl.training import train
@@ -178,13 +196,21 @@ def tiny_checkpoint(tmp_path_factory):
 
 
 def test_resume_with_other_hidden_sizes_is_one_line_before_the_env(tiny_checkpoint, tmp_path):
-    cmd = [sys.executable, "-m", "bookrl.train", *TRAIN[:2], "env.num_workers=2", f"resume={tiny_checkpoint}",
-           "train.hidden=[64,64]", f"hydra.run.dir={tmp_path}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.train",
+        *TRAIN[:2],
+        "env.num_workers=2",
+        f"resume={tiny_checkpoint}",
+        "train.hidden=[64,64]",
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     lines = error_lines(proc.stderr)
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr[-2000:]
     assert "train.hidden=[64, 64] does not match checkpoint" in lines[0] and "hidden [256, 256]" in lines[0]
-    assert "run dir:" not in proc.stdout   # refused before the env (and its workers) were built
+    assert "run dir:" not in proc.stdout  # refused before the env (and its workers) were built
 
 
 def test_a_directory_as_checkpoint_has_its_own_message(tiny_checkpoint):
@@ -206,6 +232,7 @@ def test_a_checkpoint_without_meta_is_one_line(tiny_checkpoint, tmp_path):
 
 
 # ------------------------------------------------------------------ env API
+
 
 @pytest.fixture(scope="module")
 def env2():
@@ -230,9 +257,17 @@ def test_step_before_reset_is_a_clear_error():
         env.close()
 
 
-@pytest.mark.parametrize("action", [torch.zeros(2, 5), torch.zeros(2, 7), torch.zeros(2, 1),
-                                    torch.zeros(2, 6, dtype=torch.complex64), torch.zeros(2, 6, dtype=torch.bool)],
-                         ids=["width5", "width7", "Nx1", "complex", "bool"])
+@pytest.mark.parametrize(
+    "action",
+    [
+        torch.zeros(2, 5),
+        torch.zeros(2, 7),
+        torch.zeros(2, 1),
+        torch.zeros(2, 6, dtype=torch.complex64),
+        torch.zeros(2, 6, dtype=torch.bool),
+    ],
+    ids=["width5", "width7", "Nx1", "complex", "bool"],
+)
 def test_wrong_action_shape_or_dtype_names_the_expected_shape(env2, action):
     td = env2.reset()
     td.set("action", action)
@@ -240,8 +275,11 @@ def test_wrong_action_shape_or_dtype_names_the_expected_shape(env2, action):
         env2.step(td)
 
 
-@pytest.mark.parametrize("action", [np.zeros((2, 5)), np.zeros((2, 1)), np.zeros(6), np.zeros((2, 6), complex),
-                                    np.array([["a"] * 6] * 2)], ids=["width5", "Nx1", "flat", "complex", "str"])
+@pytest.mark.parametrize(
+    "action",
+    [np.zeros((2, 5)), np.zeros((2, 1)), np.zeros(6), np.zeros((2, 6), complex), np.array([["a"] * 6] * 2)],
+    ids=["width5", "Nx1", "flat", "complex", "str"],
+)
 def test_task_step_rejects_a_wrong_action_shape_or_dtype(env2, action):
     env2.reset()
     with pytest.raises(BookRLError, match=r"expected shape \(2, 6\)"):
@@ -249,6 +287,7 @@ def test_task_step_rejects_a_wrong_action_shape_or_dtype(env2, action):
 
 
 # ------------------------------------------------------------------ bank cache and manifest
+
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
@@ -264,26 +303,32 @@ def test_truncated_or_overwritten_cache_is_regenerated(cache):
     rows, _ = banks.load("easy_5mm", _easy(), 7)
     path = cache / "easy_5mm.npz"
     good = path.read_bytes()
-    path.write_bytes(good[: len(good) // 2])                     # truncated
+    path.write_bytes(good[: len(good) // 2])  # truncated
     again, _ = banks.load("easy_5mm", _easy(), 7)
     assert banks.content_hash(again) == banks.content_hash(rows) and path.read_bytes() == good
-    np.savez(path, index=np.arange(3))                           # overwritten with other content
+    np.savez(path, index=np.arange(3))  # overwritten with other content
     again, _ = banks.load("easy_5mm", _easy(), 7)
     assert banks.content_hash(again) == banks.content_hash(rows)
-    path.write_bytes(b"garbage")                                 # not a zip at all
+    path.write_bytes(b"garbage")  # not a zip at all
     banks.load("easy_5mm", _easy(), 7)
     assert path.read_bytes() == good
-    assert sorted(p.name for p in cache.iterdir()) == ["easy_5mm.npz"]   # no temporaries left
+    assert sorted(p.name for p in cache.iterdir()) == ["easy_5mm.npz"]  # no temporaries left
 
 
 def test_three_processes_first_use_of_a_bank_all_succeed(cache):
-    code = ("import sys, time; from pathlib import Path; from bookrl import banks; from tests.conftest import make_cfg;"
-            "banks.CACHE_DIR = Path(sys.argv[1]); env = make_cfg().env;"
-            "t = float(sys.argv[2]);\nwhile time.time() < t: pass\n"
-            "rows, _ = banks.load('perturbation_0p5', env, 7); print(banks.content_hash(rows))")
-    start = time.time() + 6.0   # after the imports of all three
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(cache), str(start)], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    code = (
+        "import sys, time; from pathlib import Path; from bookrl import banks; from tests.conftest import make_cfg;"
+        "banks.CACHE_DIR = Path(sys.argv[1]); env = make_cfg().env;"
+        "t = float(sys.argv[2]);\nwhile time.time() < t: pass\n"
+        "rows, _ = banks.load('perturbation_0p5', env, 7); print(banks.content_hash(rows))"
+    )
+    start = time.time() + 6.0  # after the imports of all three
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(cache), str(start)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for _ in range(3)
+    ]
     outs = [p.communicate(timeout=120) for p in procs]
     assert [p.returncode for p in procs] == [0, 0, 0], [o[1][-500:] for o in outs]
     assert {o[0].strip() for o in outs} == {banks.read_manifest()["perturbation_0p5"]["sha256"]}
@@ -325,6 +370,7 @@ def test_hash_mismatch_names_both_full_hashes(manifest):
 
 # ------------------------------------------------------------------ workers never outlive or block their parent
 
+
 def _children(pid: int) -> list[int]:
     out = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
@@ -342,7 +388,7 @@ def _alive(pid: int) -> bool:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
     except OSError:
         return False
-    return state not in ("Z", "X")   # a zombie has exited (only its parent has not collected it)
+    return state not in ("Z", "X")  # a zombie has exited (only its parent has not collected it)
 
 
 def _wait_for_workers(proc, count, timeout=90.0) -> list[int]:
@@ -359,16 +405,25 @@ def _wait_for_workers(proc, count, timeout=90.0) -> list[int]:
 @linux_only
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_workers_exit_when_the_evaluation_is_killed(sig, tmp_path):
-    cmd = [sys.executable, "-m", "bookrl.evaluate", "+experiment=nominal", "eval.n=64", "env.num_envs=4",
-           "env.num_workers=2", "eval.progress=false", f"hydra.run.dir={tmp_path}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.evaluate",
+        "+experiment=nominal",
+        "eval.n=64",
+        "env.num_envs=4",
+        "env.num_workers=2",
+        "eval.progress=false",
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers = _wait_for_workers(proc, 2)
-    time.sleep(1.0)   # stepping
+    time.sleep(1.0)  # stepping
     proc.send_signal(sig)
     proc.wait(timeout=30)
     time.sleep(5.0)
     alive = [w for w in workers if _alive(w)]
-    for w in alive:   # do not leave them behind when the test fails
+    for w in alive:  # do not leave them behind when the test fails
         os.kill(w, signal.SIGKILL)
     assert not alive
 
@@ -378,13 +433,21 @@ def test_workers_exit_when_the_evaluation_is_killed(sig, tmp_path):
 def test_an_error_inside_training_with_workers_exits_within_30s_with_one_line(tmp_path):
     """A worker dies in the middle of training: the parent reports it in one line, writes its
     checkpoint, closes the other worker and exits with code 2 (it used to wait forever)."""
-    cmd = [sys.executable, "-m", "bookrl.train", *TRAIN[:2], "env.num_workers=2", "train.total_frames=1000000",
-           "train.checkpoint_every_frames=100000000", f"hydra.run.dir={tmp_path}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.train",
+        *TRAIN[:2],
+        "env.num_workers=2",
+        "train.total_frames=1000000",
+        "train.checkpoint_every_frames=100000000",
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     workers = _wait_for_workers(proc, 2)
     log = tmp_path / "logs" / "scalars" / "rollout" / "success_trailing.csv"
     deadline = time.time() + 120
-    while not log.exists() and time.time() < deadline:   # training is under way
+    while not log.exists() and time.time() < deadline:  # training is under way
         time.sleep(0.2)
     os.kill(workers[0], signal.SIGKILL)
     t0 = time.time()
@@ -414,9 +477,11 @@ def test_an_error_after_the_env_is_built_closes_the_workers(tmp_path):
 
 
 def test_a_script_that_never_closes_its_env_exits_promptly():
-    code = ("from tests.conftest import make_cfg; from bookrl.cli import make_env;"
-            "env = make_env(make_cfg('+experiment=nominal', 'env.num_envs=2', 'env.num_workers=2')); env.reset();"
-            "raise SystemExit(3)")
+    code = (
+        "from tests.conftest import make_cfg; from bookrl.cli import make_env;"
+        "env = make_env(make_cfg('+experiment=nominal', 'env.num_envs=2', 'env.num_workers=2')); env.reset();"
+        "raise SystemExit(3)"
+    )
     t0 = time.time()
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=90)
     assert proc.returncode == 3 and time.time() - t0 < 90

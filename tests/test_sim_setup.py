@@ -1,4 +1,5 @@
 """The typed scene setup and shelf records: one field list everywhere, and the pool carries them unchanged."""
+
 from dataclasses import fields
 
 import numpy as np
@@ -23,7 +24,7 @@ def test_neighbour_records_sit_on_both_sides_of_the_slot():
     k = int(row["slot_index"])
     # the two books beside the gap face it: their slot-side faces are the gap's edges
     assert abs(rec["y_face_m"][k + 1] - rec["y_face_m"][k] - lay.slot_width_m) < 1e-12
-    assert np.all(rec["side"][: k + 1] == -1.0) and np.all(rec["side"][k + 1:] == 1.0)
+    assert np.all(rec["side"][: k + 1] == -1.0) and np.all(rec["side"][k + 1 :] == 1.0)
     assert lay.wall_faces_y_m[0] < rec["y_face_m"].min() and rec["y_face_m"].max() < lay.wall_faces_y_m[1]
 
 
@@ -33,7 +34,7 @@ def test_shared_arrays_carry_the_setup_exactly():
     arrays = {name: np.zeros((5,) + shape, dtype) for name, (shape, dtype) in spec.items()}
     batch = {name: np.zeros((2,) + shape, dtype) for name, (shape, dtype) in spec.items()}
     for name, a in batch.items():
-        for field in (a.dtype.names or [None]):
+        for field in a.dtype.names or [None]:
             view = a if field is None else a[field]
             view[...] = rng.standard_normal(view.shape)
     write_setups(arrays, np.array([1, 3]), SceneSetups(**batch))

@@ -1,4 +1,5 @@
 """Success verdict at the boundary of each of the seven criteria (SPEC)."""
+
 import numpy as np
 import pytest
 
@@ -17,11 +18,20 @@ def seated(**change):
     half_y = BOOK_THICK / 2
     lead = v["lead_depth"]
     s = TaskState(
-        lead_depth=np.array([lead]), rear_depth=np.array([v.get("rear_depth", lead - BOOK_DEPTH)]),
-        lateral=np.array([v["lateral"]]), vertical=np.array([v["vertical"]]), yaw=np.array([v["yaw"]]),
-        pitch=np.zeros(1), upright=np.array([v["upright"]]),
-        y_min=np.array([v["lateral"] - half_y]), y_max=np.array([v["lateral"] + half_y]),
-        book_pos=np.zeros((1, 3)), book_rot=np.eye(3)[None], tcp_pos=np.zeros((1, 3)), tcp_rot=np.eye(3)[None])
+        lead_depth=np.array([lead]),
+        rear_depth=np.array([v.get("rear_depth", lead - BOOK_DEPTH)]),
+        lateral=np.array([v["lateral"]]),
+        vertical=np.array([v["vertical"]]),
+        yaw=np.array([v["yaw"]]),
+        pitch=np.zeros(1),
+        upright=np.array([v["upright"]]),
+        y_min=np.array([v["lateral"] - half_y]),
+        y_max=np.array([v["lateral"] + half_y]),
+        book_pos=np.zeros((1, 3)),
+        book_rot=np.eye(3)[None],
+        tcp_pos=np.zeros((1, 3)),
+        tcp_rot=np.eye(3)[None],
+    )
     return s
 
 
@@ -47,8 +57,11 @@ half_free = (SLOT_WIDTH - BOOK_THICK) / 2 + TH.lateral_tolerance_m
 BOUNDARIES = [
     # criterion, value just inside, value just outside
     ("rear_inside", dict(rear_depth=-TH.rear_outside_max_m + EPS), dict(rear_depth=-TH.rear_outside_max_m - EPS)),
-    ("lead_deep", dict(lead_depth=SLOT_DEPTH - TH.lead_from_back_max_m + EPS, rear_depth=0.0),
-     dict(lead_depth=SLOT_DEPTH - TH.lead_from_back_max_m - EPS, rear_depth=0.0)),
+    (
+        "lead_deep",
+        dict(lead_depth=SLOT_DEPTH - TH.lead_from_back_max_m + EPS, rear_depth=0.0),
+        dict(lead_depth=SLOT_DEPTH - TH.lead_from_back_max_m - EPS, rear_depth=0.0),
+    ),
     ("lateral_inside", dict(lateral=half_free - EPS), dict(lateral=half_free + EPS)),
     ("vertical_ok", dict(vertical=TH.vertical_max_m - EPS), dict(vertical=TH.vertical_max_m + EPS)),
     ("yaw_ok", dict(yaw=np.radians(TH.yaw_max_deg) - EPS), dict(yaw=-np.radians(TH.yaw_max_deg) - EPS)),
@@ -69,9 +82,13 @@ def test_failure_mode_is_the_first_that_applies_in_priority_order():
     f = flags(seated(lead_depth=0.10))
     one = np.array([True])
     zero = np.array([False])
-    mode = lambda **kw: FAILURE_MODES[classify(kw.get("s", zero), kw.get("fault", zero), kw.get("drop", zero),  # noqa: E731
-                                               kw.get("lost", zero), kw.get("rel", one), kw.get("rd", np.array([0.12])), f,
-                                               TH.insufficient_depth_release_m)[0]]
+
+    def mode(**kw):
+        args = [kw.get(k, zero) for k in ("s", "fault", "drop", "lost")]
+        return FAILURE_MODES[
+            classify(*args, kw.get("rel", one), kw.get("rd", np.array([0.12])), f, TH.insufficient_depth_release_m)[0]
+        ]
+
     assert mode(fault=one, drop=one) == "physics_fault"
     assert mode(drop=one) == "dropped"
     assert mode(lost=one) == "grasp_lost"
@@ -86,6 +103,6 @@ def test_success_reports_the_number_behind_each_criterion():
     v = check(seated(lateral=0.002, yaw=np.radians(3.0), vertical=0.005)).values
     np.testing.assert_allclose(v["yaw_deg"], [3.0])
     np.testing.assert_allclose(v["vertical_m"], [0.005])
-    np.testing.assert_allclose(v["lateral_margin_m"], [half_free - 0.002])   # distance left to the containment limit
+    np.testing.assert_allclose(v["lateral_margin_m"], [half_free - 0.002])  # distance left to the containment limit
     np.testing.assert_allclose(v["lead_from_back_m"], [SLOT_DEPTH - 0.165])
     assert set(v) == {"rear_depth_m", "lead_from_back_m", "lateral_margin_m", "vertical_m", "yaw_deg", "upright_dot"}

@@ -1,4 +1,5 @@
 """Facts about training: the loop trains, checkpoints, resumes; normalisation and the untrained residual."""
+
 import numpy as np
 import pytest
 import torch
@@ -30,9 +31,9 @@ def test_tiny_run_writes_checkpoints_logs_and_figure_and_moves_the_residual_head
     assert data["frames"] == 1024 and data["meta"]["mode"] == "residual"
     assert (run / "checkpoints" / "frames_000000512.pt").exists()
     assert (run / "logs" / "scalars" / "ppo" / "loss_objective.csv").exists()
-    assert (run / "training_dynamics.png").stat().st_size > 0   # drawn from the run's own logs
+    assert (run / "training_dynamics.png").stat().st_size > 0  # drawn from the run's own logs
     # the residual head's weights (zero at initialisation, train.last_layer_gain=0) moved, and every parameter is finite
-    head = "module.0.module.0.4.weight"   # the mean MLP's last Linear (12-256-256-6)
+    head = "module.0.module.0.4.weight"  # the mean MLP's last Linear (12-256-256-6)
     assert head in data["actor"], sorted(data["actor"])
     assert data["actor"][head].shape == (6, 256) and torch.any(data["actor"][head] != 0)
     assert all(torch.isfinite(v).all() for v in data["actor"].values())
@@ -70,7 +71,7 @@ def test_restored_normalisation_gives_the_same_actions(trained):
     try:
         actions = []
         for norm_source in ("checkpoint", "checkpoint", "fresh"):
-            env.set_scenarios(rows)   # every reset below starts the same four conditions
+            env.set_scenarios(rows)  # every reset below starts the same four conditions
             actor, norm = ckpt.restore_policy(ckpt.load(path), env.action_spec)
             if norm_source == "fresh":
                 norm = obs_normaliser()
@@ -107,12 +108,20 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     import sys
     import time
 
-    cmd = [sys.executable, "-m", "bookrl.train", "+experiment=residual", *TINY, "train.total_frames=1000000",
-           "train.checkpoint_every_frames=100000000", f"hydra.run.dir={tmp_path}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bookrl.train",
+        "+experiment=residual",
+        *TINY,
+        "train.total_frames=1000000",
+        "train.checkpoint_every_frames=100000000",
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     deadline = time.time() + 120
     log = tmp_path / "logs" / "scalars" / "rollout" / "success_trailing.csv"
-    while not log.exists() and time.time() < deadline:   # at least one batch trained
+    while not log.exists() and time.time() < deadline:  # at least one batch trained
         time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=120)
@@ -122,8 +131,9 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     assert 0 < data["frames"] < 1000000 and last.endswith("last.pt")
 
 
-@pytest.mark.parametrize("backend, pattern", [("csv", "logs/scalars/train/success.csv"),
-                                              ("tensorboard", "tb/events.out.tfevents.*")])
+@pytest.mark.parametrize(
+    "backend, pattern", [("csv", "logs/scalars/train/success.csv"), ("tensorboard", "tb/events.out.tfevents.*")]
+)
 def test_each_logger_writes_the_scalars_into_the_run_dir(backend, pattern, tmp_path):
     from bookrl.training import make_logger
 
@@ -139,7 +149,7 @@ def test_training_dynamics_command_draws_from_run_dirs_and_rejects_a_dir_without
     from bookrl.analysis.figures import main
 
     _, run, _ = trained
-    assert main([str(run), str(run), "--out", str(tmp_path)]) == 0   # two "seeds": mean +- SD
+    assert main([str(run), str(run), "--out", str(tmp_path)]) == 0  # two "seeds": mean +- SD
     assert (tmp_path / "training_dynamics.png").stat().st_size > 0
     assert main([str(tmp_path / "nothing")]) == 2
     assert capsys.readouterr().err.startswith("error: ")

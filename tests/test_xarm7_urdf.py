@@ -1,6 +1,7 @@
 """Tests for our own xArm7 + parallel-gripper URDF (urdf/ufactory_xarm7/xarm7.urdf)
 and its robot config (conf/robot/xarm7.yaml). FK against PyBullet and the IK, for both robots,
 are in test_kinematics.py."""
+
 import ctypes
 import importlib.util
 import math
@@ -21,10 +22,14 @@ CFG = yaml.safe_load((ROOT / "conf/robot/xarm7.yaml").read_text())
 URDF = ROOT / CFG["urdf"]
 DT = 1.0 / 120.0
 # TCP pose in the ready configuration: columns = TCP x, y, z axes in the world.
-READY_POS = np.array([0.454, 0.0, 0.72])   # insertion pose at the shelf height (board top 0.60 m)
-READY_ROT = np.array([[0.0, 0.0, 1.0],      # TCP axes in the world: approach +x, TCP x up (tcp_up_axis "+x")
-                      [0.0, -1.0, 0.0],
-                      [1.0, 0.0, 0.0]])
+READY_POS = np.array([0.454, 0.0, 0.72])  # insertion pose at the shelf height (board top 0.60 m)
+READY_ROT = np.array(
+    [
+        [0.0, 0.0, 1.0],  # TCP axes in the world: approach +x, TCP x up (tcp_up_axis "+x")
+        [0.0, -1.0, 0.0],
+        [1.0, 0.0, 0.0],
+    ]
+)
 
 _libc = ctypes.CDLL(None)
 
@@ -48,11 +53,13 @@ def sim():
 
 def _load(cid):
     body = p.loadURDF(str(URDF), CFG["base_position"], useFixedBase=True, physicsClientId=cid)
-    names = {p.getJointInfo(body, i, physicsClientId=cid)[1].decode(): i
-             for i in range(p.getNumJoints(body, physicsClientId=cid))}
+    names = {
+        p.getJointInfo(body, i, physicsClientId=cid)[1].decode(): i for i in range(p.getNumJoints(body, physicsClientId=cid))
+    }
     # link index == index of the joint whose child it is
-    links = {p.getJointInfo(body, i, physicsClientId=cid)[12].decode(): i
-             for i in range(p.getNumJoints(body, physicsClientId=cid))}
+    links = {
+        p.getJointInfo(body, i, physicsClientId=cid)[12].decode(): i for i in range(p.getNumJoints(body, physicsClientId=cid))
+    }
     return body, names, links
 
 
@@ -64,8 +71,9 @@ def _hold_arm(body, names, cid):
     arm = [names[j] for j in CFG["arm_joints"]]
     for j, q in zip(arm, CFG["ready_q"]):
         p.resetJointState(body, j, q, physicsClientId=cid)
-    p.setJointMotorControlArray(body, arm, p.POSITION_CONTROL, targetPositions=CFG["ready_q"],
-                                forces=CFG["joint_max_force"], physicsClientId=cid)
+    p.setJointMotorControlArray(
+        body, arm, p.POSITION_CONTROL, targetPositions=CFG["ready_q"], forces=CFG["joint_max_force"], physicsClientId=cid
+    )
     return arm
 
 
@@ -85,7 +93,7 @@ def test_regenerating_reproduces_committed_files(tmp_path):
     assert gen.main(["--out", str(out)]) == 0
     assert out.read_bytes() == URDF.read_bytes()
     assert (tmp_path / "finger_pad.obj").read_bytes() == (URDF.parent / "finger_pad.obj").read_bytes()
-    assert gen.main(["--check"]) == 0          # the script's own check agrees with the committed files
+    assert gen.main(["--check"]) == 0  # the script's own check agrees with the committed files
 
 
 def test_generator_check_flags_a_changed_file(tmp_path):
@@ -133,8 +141,7 @@ def test_urdf_loads_without_warnings_and_holds_the_ready_pose(sim, capfd):
     tcp = links[CFG["tcp_link"]]
     for _ in range(120):
         p.stepSimulation(physicsClientId=sim)
-    qs = [s[0] for s in p.getJointStates(body, list(range(p.getNumJoints(body, physicsClientId=sim))),
-                                         physicsClientId=sim)]
+    qs = [s[0] for s in p.getJointStates(body, list(range(p.getNumJoints(body, physicsClientId=sim))), physicsClientId=sim)]
     pos = p.getLinkState(body, tcp, computeForwardKinematics=True, physicsClientId=sim)[4]
     assert np.all(np.isfinite(qs)) and np.all(np.isfinite(pos))
     assert np.allclose([qs[j] for j in arm], CFG["ready_q"], atol=1e-2)
@@ -157,8 +164,17 @@ def test_gear_closes_both_fingers_together_and_the_torque_hold_keeps_a_box(sim):
     for j in (left, right):
         p.resetJointState(body, j, 0.03, physicsClientId=sim)
     # Gear coupling: with both finger axes opening for +q, gearRatio=-1 makes q_right follow q_left.
-    c = p.createConstraint(body, left, body, right, jointType=p.JOINT_GEAR, jointAxis=[1, 0, 0],
-                           parentFramePosition=[0, 0, 0], childFramePosition=[0, 0, 0], physicsClientId=sim)
+    c = p.createConstraint(
+        body,
+        left,
+        body,
+        right,
+        jointType=p.JOINT_GEAR,
+        jointAxis=[1, 0, 0],
+        parentFramePosition=[0, 0, 0],
+        childFramePosition=[0, 0, 0],
+        physicsClientId=sim,
+    )
     p.changeConstraint(c, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=sim)
 
     # 34 mm cube between the pads, 15 mm behind the TCP; gravity off while closing.
@@ -171,8 +187,7 @@ def test_gear_closes_both_fingers_together_and_the_torque_hold_keeps_a_box(sim):
 
     # Close by position control on the left finger only: the gear must drive the right one.
     p.setJointMotorControl2(body, right, p.VELOCITY_CONTROL, force=0, physicsClientId=sim)
-    p.setJointMotorControl2(body, left, p.POSITION_CONTROL, targetPosition=0.0,
-                            force=CFG["finger_force_n"], physicsClientId=sim)
+    p.setJointMotorControl2(body, left, p.POSITION_CONTROL, targetPosition=0.0, force=CFG["finger_force_n"], physicsClientId=sim)
     for _ in range(30):
         p.stepSimulation(physicsClientId=sim)
     ql, qr = (p.getJointState(body, j, physicsClientId=sim)[0] for j in (left, right))

@@ -42,7 +42,7 @@ PNG_DPI = 200
 # Bar labels (percentage points): a label this close to the paper marker moves above it, by the gap.
 BAR_LABEL_CLEAR_PCT = 6.0
 BAR_LABEL_GAP_PCT = 2.0
-BAR_YMAX_PCT = 112   # room above 100 % for the labels
+BAR_YMAX_PCT = 112  # room above 100 % for the labels
 _FALLBACK_COLORS = ["#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 
 Scalars = Mapping[str, tuple[np.ndarray, np.ndarray]]
@@ -104,15 +104,16 @@ def controller_bars(
     means = np.array([s[0] for s in stats])
     sds = np.array([s[1] for s in stats])
     colors = [_color(n, i) for i, n in enumerate(names)]
-    ax.bar(x, np.nan_to_num(means), yerr=sds, capsize=4, color=colors, edgecolor="black", linewidth=0.6,
-           error_kw={"elinewidth": 1.0})
+    ax.bar(
+        x, np.nan_to_num(means), yerr=sds, capsize=4, color=colors, edgecolor="black", linewidth=0.6, error_kw={"elinewidth": 1.0}
+    )
     for xi, name, (m, s, k) in zip(x, names, stats):
         if math.isnan(m):
             continue
         txt = f"{m:.1f}" if k < 2 else f"{m:.1f}±{s:.1f}"
-        top = m + (s if k > 1 else 0.0)   # one value: no spread, label on the bar
+        top = m + (s if k > 1 else 0.0)  # one value: no spread, label on the bar
         ref = (paper or {}).get(name)
-        if ref is not None and abs(ref - top) < BAR_LABEL_CLEAR_PCT:   # keep clear of the paper marker
+        if ref is not None and abs(ref - top) < BAR_LABEL_CLEAR_PCT:  # keep clear of the paper marker
             top = max(top, ref + BAR_LABEL_GAP_PCT)
         ax.text(xi, min(top, 100.0) + BAR_LABEL_GAP_PCT, txt, ha="center", va="bottom", fontsize=8)
     if paper:
@@ -144,6 +145,18 @@ def _paper_points(ref, x: Sequence[float]) -> tuple[list[float], list[float]]:
     return [p[0] for p in pts], [p[1] for p in pts]
 
 
+def _percent_mean_sd(per_x, what: str):
+    """Per x: mean and sample SD (%) of the per-seed fractions; whether any point has several seeds."""
+    ms, ss, multi = [], [], False
+    for vals in per_x:
+        arr = _check_fractions(list(vals), what) * 100.0
+        m, s = _mean_sd(arr)
+        ms.append(m)
+        ss.append(s)
+        multi |= arr.size > 1
+    return np.array(ms), np.array(ss), multi
+
+
 def robustness_curves(
     x: Sequence[float],
     series: Mapping[str, Sequence[Sequence[float]]],
@@ -172,23 +185,23 @@ def robustness_curves(
         per_x = list(per_x)
         if len(per_x) != xs.size:
             raise ValueError(f"robustness_curves[{name}]: {len(per_x)} points for {xs.size} x values")
-        ms, ss, multi = [], [], False
-        for vals in per_x:
-            arr = _check_fractions(list(vals), f"robustness_curves[{name}]") * 100.0
-            m, s = _mean_sd(arr)
-            ms.append(m)
-            ss.append(s)
-            multi |= arr.size > 1
-        ms, ss = np.array(ms), np.array(ss)
+        ms, ss, multi = _percent_mean_sd(per_x, f"robustness_curves[{name}]")
         c = _color(name, i)
-        ax.errorbar(xs, ms, yerr=ss if multi else None, marker="o", ms=4, capsize=3, color=c,
-                    label=controller_label(name) + (" (mean ± SD)" if multi else ""))
+        ax.errorbar(
+            xs,
+            ms,
+            yerr=ss if multi else None,
+            marker="o",
+            ms=4,
+            capsize=3,
+            color=c,
+            label=controller_label(name) + (" (mean ± SD)" if multi else ""),
+        )
         if multi:
             ax.fill_between(xs, ms - ss, ms + ss, color=c, alpha=0.18, linewidth=0)
         if paper and paper.get(name) is not None:
             px, py = _paper_points(paper[name], list(xs))
-            ax.plot(px, py, linestyle="none", marker="D", ms=5, mfc="white", mec=c,
-                    label=f"{controller_label(name)} (paper)")
+            ax.plot(px, py, linestyle="none", marker="D", ms=5, mfc="white", mec=c, label=f"{controller_label(name)} (paper)")
     ax.set_xlabel(xlabel)
     ax.set_ylabel("Success rate (%)")
     ax.set_ylim(-2, 102)
@@ -201,6 +214,7 @@ def robustness_curves(
 
 
 # ---------------------------------------------------------------- training logs
+
 
 def _read_scalar_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     steps, vals = [], []
@@ -331,7 +345,7 @@ def _draw_curve(ax, runs: list, key: str, label=None, color=None, scale: float =
     if res is None:
         return False
     x, m, s = res
-    line, = ax.plot(x, m * scale, label=label, color=color, lw=1.4)
+    (line,) = ax.plot(x, m * scale, label=label, color=color, lw=1.4)
     if s is not None:
         ax.fill_between(x, (m - s) * scale, (m + s) * scale, color=line.get_color(), alpha=0.18, linewidth=0)
     return True
@@ -350,19 +364,35 @@ def _finish_panel(ax, drawn: bool, title: str, ylabel: str, legend: dict | None 
 def _panels(axes, runs: list, keys: list[str]) -> None:
     """The four panels (a)-(d) of training_dynamics."""
     (ax_a, ax_b), (ax_c, ax_d) = axes
-    _finish_panel(ax_a, _draw_curve(ax_a, runs, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0),
-                  "(a) Rollout success (trailing window)", "Success (%)")
+    _finish_panel(
+        ax_a,
+        _draw_curve(ax_a, runs, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0),
+        "(a) Rollout success (trailing window)",
+        "Success (%)",
+    )
     fail_keys = [k for k in keys if k.startswith("rollout/failure_frac/")]
-    drawn = [_draw_curve(ax_b, runs, k, label=k[len("rollout/failure_frac/"):], scale=100.0) for k in fail_keys]
-    _finish_panel(ax_b, any(drawn), "(b) Failure composition (among failures)", "Share of failed episodes (%)",
-                  {"fontsize": 7, "frameon": False, "ncol": 2})
+    drawn = [_draw_curve(ax_b, runs, k, label=k[len("rollout/failure_frac/") :], scale=100.0) for k in fail_keys]
+    _finish_panel(
+        ax_b,
+        any(drawn),
+        "(b) Failure composition (among failures)",
+        "Share of failed episodes (%)",
+        {"fontsize": 7, "frameon": False, "ncol": 2},
+    )
     loc_keys = sorted((k for k in keys if k.startswith("rollout/success_loc/")), key=_loc_index)
-    drawn = [_draw_curve(ax_c, runs, k, label=k.rsplit("/", 1)[-1], color=f"C{i % 10}", scale=100.0)
-             for i, k in enumerate(loc_keys)]
-    _finish_panel(ax_c, any(drawn), "(c) Success per shelf location", "Success (%)",
-                  {"title": "location", "fontsize": 6, "title_fontsize": 7, "frameon": False, "ncol": 5})
-    _finish_panel(ax_d, _draw_curve(ax_d, runs, "rollout/success_length", color="#2ca02c"),
-                  "(d) Mean successful-episode length", "Steps")
+    drawn = [
+        _draw_curve(ax_c, runs, k, label=k.rsplit("/", 1)[-1], color=f"C{i % 10}", scale=100.0) for i, k in enumerate(loc_keys)
+    ]
+    _finish_panel(
+        ax_c,
+        any(drawn),
+        "(c) Success per shelf location",
+        "Success (%)",
+        {"title": "location", "fontsize": 6, "title_fontsize": 7, "frameon": False, "ncol": 5},
+    )
+    _finish_panel(
+        ax_d, _draw_curve(ax_d, runs, "rollout/success_length", color="#2ca02c"), "(d) Mean successful-episode length", "Steps"
+    )
 
 
 def training_dynamics(
@@ -396,6 +426,7 @@ def training_dynamics(
 
 
 # ---------------------------------------------------------------- qualitative
+
 
 def _as_image(frame, where: str) -> np.ndarray:
     img = np.asarray(frame)

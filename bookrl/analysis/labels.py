@@ -3,11 +3,11 @@
 Imported by the protocol command, the report, the figures, the rollout videos and
 scripts/run_protocols.sh; tests check them against conf/protocol/ and the controller modes.
 """
+
 from __future__ import annotations
 
 # The paper's evaluation protocols in its order (SPEC "Evaluation protocols"), one conf/protocol/NAME.yaml each.
-PROTOCOLS = ("controller_comparison", "robustness_clearance", "robustness_perturbation", "deployment_matched",
-             "paired")
+PROTOCOLS = ("controller_comparison", "robustness_clearance", "robustness_perturbation", "deployment_matched", "paired")
 
 # The controller modes (bookrl.control.fusion.MODES) in display order: baseline, ablation, ours.
 CONTROLLERS = ("nominal", "ppo_only", "residual")

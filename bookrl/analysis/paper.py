@@ -12,6 +12,7 @@ of that point in conf/protocol/<protocol>.yaml. The paired protocol: `controller
 (the table's A and B), `table` (both_succeed, both_fail, a_only, b_only, n, p_value) and `rates`
 ({level or "overall": {controller: quote}}).
 """
+
 from __future__ import annotations
 
 import functools
@@ -23,7 +24,7 @@ from bookrl.analysis.labels import PROTOCOLS
 from bookrl.robot import REPO_ROOT
 
 PAPER_DIR = REPO_ROOT / "conf" / "protocol" / "paper"
-PAPER_DIR_REL = PAPER_DIR.relative_to(REPO_ROOT).as_posix()   # as the report names it
+PAPER_DIR_REL = PAPER_DIR.relative_to(REPO_ROOT).as_posix()  # as the report names it
 # Sweep values (mm, or x the training perturbation range) this close are the same point.
 MATCH_ABS_TOL = 1e-6
 
@@ -81,5 +82,7 @@ def paired_outcomes() -> str:
     """The paper's paired table in words, e.g. "both 6, neither 9, nominal-only 2, residual-only 13; ..."."""
     p = numbers("paired")
     t = p["table"]
-    return (f"both {t['both_succeed']}, neither {t['both_fail']}, {p['controller_a']}-only {t['a_only']}, "
-            f"{p['controller_b']}-only {t['b_only']}; McNemar p = {t['p_value']} (n = {t['n']})")
+    return (
+        f"both {t['both_succeed']}, neither {t['both_fail']}, {p['controller_a']}-only {t['a_only']}, "
+        f"{p['controller_b']}-only {t['b_only']}; McNemar p = {t['p_value']} (n = {t['n']})"
+    )

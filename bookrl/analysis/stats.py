@@ -100,4 +100,3 @@ def seed_aggregate(rates: Sequence[float]) -> dict:
         raise ValueError(f"rates must be finite, got {arr.tolist()}")
     sd = float(np.std(arr, ddof=1)) if arr.size > 1 else 0.0
     return {"mean": float(arr.mean()), "sd": sd, "n_seeds": int(arr.size)}
-

@@ -3,6 +3,7 @@
 env.control.drive.wrench_limit (N, N m) and torque_floor_nm; gravity is compensated in the scene
 (bookrl.sim.robot_body), so a cap limits only the task force.
 """
+
 from __future__ import annotations
 
 import numpy as np

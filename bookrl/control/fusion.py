@@ -2,16 +2,17 @@
 
 Actions are in units of the per-step limits, so the same clip applies in training and deployment.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 MODES = ("nominal", "residual", "ppo_only")
-ACTION_DIM = 6              # x, y, z, yaw, pitch (motion, in per-step limits) and the release signal a_g
+ACTION_DIM = 6  # x, y, z, yaw, pitch (motion, in per-step limits) and the release signal a_g
 ACTION_NAMES = ("x", "y", "z", "yaw", "pitch", "release")
-MOTION_DIM = 5              # columns 0..4: motion; column RELEASE_COLUMN: the release signal
+MOTION_DIM = 5  # columns 0..4: motion; column RELEASE_COLUMN: the release signal
 RELEASE_COLUMN = 5
-RELEASE_THRESHOLD = 0.5     # release is requested while grasped where a_g exceeds this (SPEC)
+RELEASE_THRESHOLD = 0.5  # release is requested while grasped where a_g exceeds this (SPEC)
 FUSION_RULES = {"nominal": "nominal", "residual": "clip(nominal + policy, -1, 1)", "ppo_only": "clip(policy, -1, 1)"}
 
 

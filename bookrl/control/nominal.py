@@ -6,6 +6,7 @@ release requested once the leading face is deep enough while aligned.
 Phase 1 (after release): push forward with the closed gripper toward the seated depth, keeping the
 tool centred on the book and square to the slot.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,16 +21,17 @@ from bookrl.task.slot_frame import TaskState, tool_yaw_pitch
 @dataclass(frozen=True)
 class NominalGains:
     """conf/nominal/geometric.yaml (units in the names; steps in action units), and the hover height."""
-    gain: float               # fraction of the error corrected per step
-    gate_lateral_m: float     # forward motion only when |lateral| below this ...
+
+    gain: float  # fraction of the error corrected per step
+    gate_lateral_m: float  # forward motion only when |lateral| below this ...
     gate_vertical_m: float
     gate_yaw_deg: float
     gate_pitch_deg: float
-    forward_max: float        # forward step (units) outside the slot
-    forward_min: float        # forward step at the release depth
-    release_depth_m: float    # leading face depth at which the nominal requests release
-    push_forward: float       # post-release push step (units)
-    hover_m: float            # book bottom above the board while grasped (env.grasp.hover_m)
+    forward_max: float  # forward step (units) outside the slot
+    forward_min: float  # forward step at the release depth
+    release_depth_m: float  # leading face depth at which the nominal requests release
+    push_forward: float  # post-release push step (units)
+    hover_m: float  # book bottom above the board while grasped (env.grasp.hover_m)
 
     @classmethod
     def from_cfg(cls, cfg, hover_m: float | None = None) -> "NominalGains":
@@ -48,8 +50,12 @@ def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit
     n = phase.shape[0]
     a = np.zeros((n, ACTION_DIM))
     e_y, e_z = s.lateral, s.vertical - g.hover_m
-    aligned = ((np.abs(e_y) < g.gate_lateral_m) & (np.abs(e_z) < g.gate_vertical_m)
-               & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg)) & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg)))
+    aligned = (
+        (np.abs(e_y) < g.gate_lateral_m)
+        & (np.abs(e_z) < g.gate_vertical_m)
+        & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg))
+        & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg))
+    )
     frac = np.clip(s.lead_depth / g.release_depth_m, 0.0, 1.0)
     forward = np.where(aligned, g.forward_max + (g.forward_min - g.forward_max) * frac, 0.0)
     grasped = phase == PHASE_GRASPED

@@ -12,6 +12,7 @@ metadata (bookrl.export) all use this module, so the three cannot drift apart:
 `ControllerSpec` is what the controller needs from the configuration (or from a policy's meta);
 `Controller` holds the per-robot phase and release timer.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,21 +21,30 @@ from typing import NamedTuple
 
 import numpy as np
 
-from bookrl.control.fusion import (ACTION_DIM, ACTION_NAMES, FUSION_RULES, MODES, MOTION_DIM, RELEASE_COLUMN,
-                                   RELEASE_THRESHOLD, fuse)
+from bookrl.control.fusion import (
+    ACTION_DIM,
+    ACTION_NAMES,
+    FUSION_RULES,
+    MODES,
+    MOTION_DIM,
+    RELEASE_COLUMN,
+    RELEASE_THRESHOLD,
+    fuse,
+)
 from bookrl.control.nominal import NominalGains, nominal_action
 from bookrl.control.release import ReleaseScript
 from bookrl.errors import require
 from bookrl.task.phase import PHASE_GRASPED, PHASE_RELEASE
 from bookrl.task.slot_frame import TaskState
 
+
 @dataclass(frozen=True)
 class ControllerSpec:
-    mode: str                 # nominal | residual | ppo_only
-    unit_m: tuple             # per-step limits of x, y, z (m) = one action unit
-    unit_deg: tuple           # per-step limits of yaw, pitch (deg)
+    mode: str  # nominal | residual | ppo_only
+    unit_m: tuple  # per-step limits of x, y, z (m) = one action unit
+    unit_deg: tuple  # per-step limits of yaw, pitch (deg)
     gains: NominalGains
-    release_s: dict           # scripted release: open_s, retreat_s, close_s (s), retreat_m (m)
+    release_s: dict  # scripted release: open_s, retreat_s, close_s (s), retreat_m (m)
     control_hz: float
     release_threshold: float = RELEASE_THRESHOLD
 
@@ -56,17 +66,29 @@ class ControllerSpec:
         """From the resolved config: env (control, grasp.hover_m, control_hz) and the nominal gains."""
         c = env_cfg["control"]
         gains = NominalGains.from_cfg(nominal_cfg, hover_m=float(env_cfg["grasp"]["hover_m"]))
-        return cls(str(mode), tuple(float(v) for v in c["unit_m"]), tuple(float(v) for v in c["unit_deg"]), gains,
-                   _release_s(c["release"]), float(env_cfg["control_hz"]))
+        return cls(
+            str(mode),
+            tuple(float(v) for v in c["unit_m"]),
+            tuple(float(v) for v in c["unit_deg"]),
+            gains,
+            _release_s(c["release"]),
+            float(env_cfg["control_hz"]),
+        )
 
     @classmethod
     def from_meta(cls, meta: dict, mode: str | None = None, control_hz: float | None = None) -> "ControllerSpec":
         """From a policy_meta.json dict (written with `to_meta`); control_hz recomputes the release step counts."""
         hz = float(control_hz if control_hz is not None else meta["rates"]["control_hz"])
         a = meta["action"]
-        return cls(str(mode or meta["controller_mode"]), tuple(a["unit_m"]), tuple(a["unit_deg"]),
-                   NominalGains.from_cfg(meta["nominal"]), _release_s(meta["release"]), hz,
-                   float(a.get("release_threshold", RELEASE_THRESHOLD)))
+        return cls(
+            str(mode or meta["controller_mode"]),
+            tuple(a["unit_m"]),
+            tuple(a["unit_deg"]),
+            NominalGains.from_cfg(meta["nominal"]),
+            _release_s(meta["release"]),
+            hz,
+            float(a.get("release_threshold", RELEASE_THRESHOLD)),
+        )
 
     def to_meta(self) -> dict:
         """The controller's part of policy_meta.json (what `from_meta` reads back)."""
@@ -74,14 +96,22 @@ class ControllerSpec:
         return {
             "controller_mode": self.mode,
             "action": {
-                "dim": ACTION_DIM, "names": list(ACTION_NAMES), "range": [-1.0, 1.0],
+                "dim": ACTION_DIM,
+                "names": list(ACTION_NAMES),
+                "range": [-1.0, 1.0],
                 # one unit of action = one per-step limit of the fused command (x, y, z in m; yaw, pitch in rad)
-                "unit": u, "unit_m": list(self.unit_m), "unit_deg": list(self.unit_deg),
+                "unit": u,
+                "unit_m": list(self.unit_m),
+                "unit_deg": list(self.unit_deg),
                 "release_threshold": float(self.release_threshold),
                 "fusion": FUSION_RULES[self.mode],
             },
-            "release": {**self.release_s, "open_steps": r.open_steps, "retreat_steps": r.retreat_steps,
-                        "close_steps": r.close_steps},
+            "release": {
+                **self.release_s,
+                "open_steps": r.open_steps,
+                "retreat_steps": r.retreat_steps,
+                "close_steps": r.close_steps,
+            },
             "nominal": self.gains.as_dict(),
             "per_step_limits": {"x_m": u[0], "y_m": u[1], "z_m": u[2], "yaw_rad": u[3], "pitch_rad": u[4]},
         }
@@ -92,11 +122,11 @@ def _release_s(rel) -> dict:
 
 
 class Command(NamedTuple):
-    delta: np.ndarray         # (N, 5) task-space increment in the slot frame: dx, dy, dz (m), dyaw, dpitch (rad)
-    released: np.ndarray      # (N,) bool: release requested on this step (phase 0 -> 0.5)
-    in_release: np.ndarray    # (N,) bool: the scripted release is running (the policy has no say)
-    grip: np.ndarray          # (N,) gripper code (bookrl.control.release: GRIP_HOLD / GRIP_OPEN / GRIP_CLOSE)
-    action: np.ndarray        # (N, 6) fused action in action units (a_g in column 5)
+    delta: np.ndarray  # (N, 5) task-space increment in the slot frame: dx, dy, dz (m), dyaw, dpitch (rad)
+    released: np.ndarray  # (N,) bool: release requested on this step (phase 0 -> 0.5)
+    in_release: np.ndarray  # (N,) bool: the scripted release is running (the policy has no say)
+    grip: np.ndarray  # (N,) gripper code (bookrl.control.release: GRIP_HOLD / GRIP_OPEN / GRIP_CLOSE)
+    action: np.ndarray  # (N, 6) fused action in action units (a_g in column 5)
 
 
 class Controller:

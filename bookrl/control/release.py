@@ -3,6 +3,7 @@
 Shared by the simulation (bookrl.insertion) and the deployment runtime (bookrl.runtime), so both
 run exactly the same sequence.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,8 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from bookrl.task.phase import PHASE_GRASPED, PHASE_POST, PHASE_RELEASE  # noqa: F401  (re-exported)
-GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2        # gripper command per scene and control step
-GRIPPER_COMMANDS = ("hold", "open", "close")      # names, indexed by the codes above
+
+GRIP_HOLD, GRIP_OPEN, GRIP_CLOSE = 0, 1, 2  # gripper command per scene and control step
+GRIPPER_COMMANDS = ("hold", "open", "close")  # names, indexed by the codes above
 
 
 @dataclass(frozen=True)

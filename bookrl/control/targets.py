@@ -1,4 +1,5 @@
 """Commanded TCP pose: accumulates task-space increments, never leads the measured pose too far."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,9 +1,10 @@
 """Rigid primitive bodies shared by the shelf and the book."""
+
 from __future__ import annotations
 
 import pybullet as p
 
-FAR_AWAY = (5.0, 5.0, -5.0)   # where bodies not in use wait (apart from everything, no contacts)
+FAR_AWAY = (5.0, 5.0, -5.0)  # where bodies not in use wait (apart from everything, no contacts)
 
 
 def rigid_body(c, mass, col, vis, pos, static_maximal: bool) -> int:

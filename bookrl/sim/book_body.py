@@ -1,5 +1,6 @@
 """The target book: a box (exact box-box contacts) or a convex hull with a margin, and where the
 fingers just touch it."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,17 +26,17 @@ def make_book(c, size, env_cfg: dict) -> int:
         # makes none until the boxes penetrate).
         m = float(contact["book_margin_m"])
         inner = np.asarray(half) - m
-        verts = [list(inner * (np.array(corner) * 2 - 1)) for corner in np.ndindex(2, 2, 2)]   # the 8 corners
+        verts = [list(inner * (np.array(corner) * 2 - 1)) for corner in np.ndindex(2, 2, 2)]  # the 8 corners
         col = c.createCollisionShape(p.GEOM_MESH, vertices=verts)
         vis = c.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(BOOK_RGBA))
         body = rigid_body(c, book["mass_kg"], col, vis, FAR_AWAY, static_maximal)
         c.changeDynamics(body, -1, lateralFriction=book["lateral_friction"], collisionMargin=m)
     else:
-        body = box_body(c, half, FAR_AWAY, book["lateral_friction"], static_maximal, mass=book["mass_kg"],
-                        rgba=BOOK_RGBA)
-    if contact["book_stiffness"] is not None:   # per-body contact spring: erp = dt k / (dt k + d), cfm = 1 / (dt k + d)
-        c.changeDynamics(body, -1, contactStiffness=float(contact["book_stiffness"]),
-                         contactDamping=float(contact["book_damping"]))
+        body = box_body(c, half, FAR_AWAY, book["lateral_friction"], static_maximal, mass=book["mass_kg"], rgba=BOOK_RGBA)
+    if contact["book_stiffness"] is not None:  # per-body contact spring: erp = dt k / (dt k + d), cfm = 1 / (dt k + d)
+        c.changeDynamics(
+            body, -1, contactStiffness=float(contact["book_stiffness"]), contactDamping=float(contact["book_damping"])
+        )
     return body
 
 

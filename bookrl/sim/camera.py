@@ -1,4 +1,5 @@
 """Shelf-side camera of one scene (PyBullet's software renderer; visuals need env.visuals=true)."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -10,12 +10,13 @@ Bullet runs collision detection at the start of each stepSimulation, so the mani
 substep k describes the world after substep k-1: reading after every substep covers every physics
 state of the episode (the last one is read at the next control step or not at all).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-LATERAL_NORMAL_MIN = 0.7    # |n_y| of a lateral contact (neighbour books, side walls)
-VERTICAL_NORMAL_MIN = 0.7   # |n_z| of a vertical contact (base board)
+LATERAL_NORMAL_MIN = 0.7  # |n_y| of a lateral contact (neighbour books, side walls)
+VERTICAL_NORMAL_MIN = 0.7  # |n_z| of a vertical contact (base board)
 
 # getContactPoints tuple fields (pybullet docs)
 _BODY_B, _NORMAL_ON_B, _DISTANCE, _NORMAL_FORCE = 2, 7, 8, 9
@@ -29,9 +30,9 @@ class BookContactProbe:
         self.reset()
 
     def reset(self):
-        self.lateral_m = 0.0     # deepest lateral overlap (m)
-        self.vertical_m = 0.0    # deepest vertical overlap (m)
-        self.force_n = 0.0       # peak total normal force of the shelf on the book (N)
+        self.lateral_m = 0.0  # deepest lateral overlap (m)
+        self.vertical_m = 0.0  # deepest vertical overlap (m)
+        self.force_n = 0.0  # peak total normal force of the shelf on the book (N)
 
     def sample(self):
         lateral, vertical, force = self.lateral_m, self.vertical_m, 0.0

@@ -6,6 +6,7 @@ this process between the policy and the physics. Workers here hold PyBullet clie
 go over a pipe, arrays through shared memory (no pickling on the hot path).
 W = 0 runs every scene in this process (tests, debugging).
 """
+
 from __future__ import annotations
 
 import multiprocessing as mp
@@ -22,15 +23,16 @@ from bookrl.sim.scene import BookScene
 from bookrl.sim.setup import SceneSetups, read_setup, setup_fields, write_setups
 from bookrl.sim.state import StateLayout
 
+
 # Shared arrays: name -> (per-row shape, dtype)
 def _fields(dof):
     return {
         "q_cmd": ((dof,), np.float64),
-        "tau_max": ((dof,), np.float64),   # per-step arm servo torque caps (N m), read when env.control.drive.wrench_limit is set
+        "tau_max": ((dof,), np.float64),  # per-step arm servo torque caps (N m), read when env.control.drive.wrench_limit is set
         "grip_cmd": ((), np.int64),
         "state": ((StateLayout(dof).size,), np.float64),
         "reset_mask": ((), np.bool_),
-        **setup_fields(dof),   # what the masked scenes are reset to (bookrl.sim.setup.SceneSetup)
+        **setup_fields(dof),  # what the masked scenes are reset to (bookrl.sim.setup.SceneSetup)
         "finger_q": ((), np.float64),
     }
 
@@ -46,8 +48,10 @@ def _alloc(ctx, n, fields):
 
 
 def _view(raws, n, fields):
-    return {name: np.frombuffer(raws[name], dtype=dtype, count=int(n * np.prod(shape, dtype=np.int64))).reshape((n,) + shape)
-            for name, (shape, dtype) in fields.items()}
+    return {
+        name: np.frombuffer(raws[name], dtype=dtype, count=int(n * np.prod(shape, dtype=np.int64))).reshape((n,) + shape)
+        for name, (shape, dtype) in fields.items()
+    }
 
 
 class _SceneGroup:
@@ -88,7 +92,7 @@ class _SceneGroup:
 # Parent ends of every live pool's pipes in this process. A forked worker inherits copies of all of them;
 # it closes them at once, so that the death of the parent is seen (EOF) by every worker of every pool.
 _PARENT_ENDS: "weakref.WeakSet" = weakref.WeakSet()
-PARENT_POLL_S = 1.0   # a worker checks this often whether its parent still exists
+PARENT_POLL_S = 1.0  # a worker checks this often whether its parent still exists
 CLOSE_TIMEOUT_S = 5.0
 
 
@@ -232,10 +236,11 @@ class ScenePool:
             # fork: the child closes its copies of the parent ends (its own and other pools'); spawn
             # inherits no descriptors.
             inherited = (list(_PARENT_ENDS) + self.conns + [parent]) if start == "fork" else []
-            proc = ctx.Process(target=_worker, args=(child, robot, env_cfg, self.n, lo, hi, raws, fields, os.getpid(),
-                                                     inherited), daemon=True)
+            proc = ctx.Process(
+                target=_worker, args=(child, robot, env_cfg, self.n, lo, hi, raws, fields, os.getpid(), inherited), daemon=True
+            )
             proc.start()
-            child.close()   # only the worker holds it now: a worker that dies gives EOF here, not a hang
+            child.close()  # only the worker holds it now: a worker that dies gives EOF here, not a hang
             self.conns.append(parent)
             self.procs.append(proc)
             _PARENT_ENDS.add(parent)
@@ -267,7 +272,7 @@ class ScenePool:
             try:
                 c.send((cmd, arg))
             except (BrokenPipeError, OSError):
-                self._recv(k)   # raises: the worker is gone
+                self._recv(k)  # raises: the worker is gone
         busy = [self._recv(k) for k in range(len(self.conns))]
         # Worker compute time (max = the slowest worker, the one the batch waits for).
         self.busy[cmd + "_max"] += max(busy)
@@ -316,7 +321,7 @@ class ScenePool:
             self.local = None
         finalizer = getattr(self, "_finalizer", None)
         if finalizer is not None and finalizer.alive:
-            finalizer()   # _shutdown(conns, procs), once
+            finalizer()  # _shutdown(conns, procs), once
         else:
             _shutdown(self.conns, self.procs)
         self.conns, self.procs = [], []

@@ -4,6 +4,7 @@ The arm is a position servo (POSITION_CONTROL at the vendor torque limits, or pe
 optional gravity compensation torques. The grasp is a constant closing force on both fingers
 (GRIP_HOLD), re-sent before every physics substep; opening and closing are position moves.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -40,21 +41,25 @@ class RobotBody:
         movable = [j for j in range(c.getNumJoints(self.body)) if c.getJointInfo(self.body, j)[2] != p.JOINT_FIXED]
         # Inverse dynamics takes every movable joint in index order: for both robots that is exactly the arm
         # joints then the fingers, the order read() reads them in, so its joint positions serve as they are.
-        require(not self.gravity_comp or movable == self.all_joint_idx,
-                f"env.control.drive.gravity_compensation with robot '{robot.name}': movable joints {movable} are not "
-                f"the arm joints then the fingers {self.all_joint_idx}")
-        self._q_dof = None   # joint positions of the last read (gravity compensation), None = read them
+        require(
+            not self.gravity_comp or movable == self.all_joint_idx,
+            f"env.control.drive.gravity_compensation with robot '{robot.name}': movable joints {movable} are not "
+            f"the arm joints then the fingers {self.all_joint_idx}",
+        )
+        self._q_dof = None  # joint positions of the last read (gravity compensation), None = read them
         self._arm_gains = [float(env_cfg["control"]["position_gain"])] * self.dof
         self._squeeze = [-robot.finger_force_n, -robot.finger_force_n]
 
     def _finger_pads(self):
         grasp = self.grasp_cfg
         for j in self.finger_idx:
-            self.c.changeDynamics(self.body, j, lateralFriction=grasp["finger_lateral_friction"],
-                                  spinningFriction=grasp["finger_spinning_friction"])
-            if grasp["pad_stiffness"] is not None:   # the pybullet_data Panda URDF: 30000 N/m, 1000 N s/m
-                self.c.changeDynamics(self.body, j, contactStiffness=float(grasp["pad_stiffness"]),
-                                      contactDamping=float(grasp["pad_damping"]))
+            self.c.changeDynamics(
+                self.body, j, lateralFriction=grasp["finger_lateral_friction"], spinningFriction=grasp["finger_spinning_friction"]
+            )
+            if grasp["pad_stiffness"] is not None:  # the pybullet_data Panda URDF: 30000 N/m, 1000 N s/m
+                self.c.changeDynamics(
+                    self.body, j, contactStiffness=float(grasp["pad_stiffness"]), contactDamping=float(grasp["pad_damping"])
+                )
 
     def _couple_fingers(self):
         """Gear coupling, ratio -1 between the two prismatic finger joints.
@@ -64,11 +69,19 @@ class RobotBody:
         load walk the book 30 mm along the finger axis).
         """
         c, grasp = self.c, self.grasp_cfg
-        gear = c.createConstraint(self.body, self.finger_idx[0], self.body, self.finger_idx[1],
-                                  jointType=p.JOINT_GEAR, jointAxis=[1, 0, 0],
-                                  parentFramePosition=[0, 0, 0], childFramePosition=[0, 0, 0])
-        c.changeConstraint(gear, gearRatio=-1, erp=float(grasp["finger_coupling_erp"]),
-                           maxForce=float(grasp["finger_coupling_max_force_n"]))
+        gear = c.createConstraint(
+            self.body,
+            self.finger_idx[0],
+            self.body,
+            self.finger_idx[1],
+            jointType=p.JOINT_GEAR,
+            jointAxis=[1, 0, 0],
+            parentFramePosition=[0, 0, 0],
+            childFramePosition=[0, 0, 0],
+        )
+        c.changeConstraint(
+            gear, gearRatio=-1, erp=float(grasp["finger_coupling_erp"]), maxForce=float(grasp["finger_coupling_max_force_n"])
+        )
 
     # ---------------------------------------------------------------- joints
     def reset_joints(self, q, finger_q):
@@ -87,7 +100,7 @@ class RobotBody:
         out_q[:] = [s[0] for s in js[: self.dof]]
         if self.gravity_comp:
             self._q_dof = [s[0] for s in js]
-        out_fingers[:] = [s[0] for s in js[self.dof:]]
+        out_fingers[:] = [s[0] for s in js[self.dof :]]
 
     # ---------------------------------------------------------------- gripper
     def hold(self):
@@ -110,9 +123,14 @@ class RobotBody:
         r = self.robot
         target = r.finger_max_m if mode == GRIP_OPEN else 0.0
         gain = float(self.grasp_cfg["finger_position_gain"])
-        self.c.setJointMotorControlArray(self.body, self.finger_idx, p.POSITION_CONTROL,
-                                         targetPositions=[target, target],
-                                         forces=[r.finger_force_n] * 2, positionGains=[gain, gain])
+        self.c.setJointMotorControlArray(
+            self.body,
+            self.finger_idx,
+            p.POSITION_CONTROL,
+            targetPositions=[target, target],
+            forces=[r.finger_force_n] * 2,
+            positionGains=[gain, gain],
+        )
         self.grip_mode = mode
 
     # ---------------------------------------------------------------- control step
@@ -121,8 +139,9 @@ class RobotBody:
         before every substep (the squeeze while holding, gravity torques when compensated), or None."""
         c = self.c
         forces = self._arm_forces if tau_max is None else list(np.minimum(tau_max, self._arm_forces))
-        c.setJointMotorControlArray(self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target,
-                                    forces=forces, positionGains=self._arm_gains)
+        c.setJointMotorControlArray(
+            self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target, forces=forces, positionGains=self._arm_gains
+        )
         self.set_gripper(grip_mode)
         hold = self.grip_mode == GRIP_HOLD
         if not self.gravity_comp:

@@ -6,6 +6,7 @@ resetting joints: about 1 ms instead of ~80 ms for a rebuild. The bodies are bui
 robot_body (robot, gripper, servo), shelf_bodies (boards, walls, neighbours) and book_body (the
 target book); this class orders their work and owns the snapshot.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -49,15 +50,18 @@ def _quiet_fds():
 
 def _connect(env_cfg: dict):
     """A DIRECT client with the physics engine settings of env (rates, solver, contact)."""
-    with _quiet_fds():   # PyBullet prints "argv[0]=" on every DIRECT connect
+    with _quiet_fds():  # PyBullet prints "argv[0]=" on every DIRECT connect
         c = bullet_client.BulletClient(connection_mode=p.DIRECT)
     contact = env_cfg["contact"]
-    c.setPhysicsEngineParameter(fixedTimeStep=1.0 / env_cfg["physics_hz"],
-                                numSolverIterations=int(env_cfg["solver_iterations"]),
-                                erp=float(contact["erp"]), contactERP=float(contact["contact_erp"]),
-                                solverResidualThreshold=float(contact["solver_residual_threshold"]),
-                                deterministicOverlappingPairs=1)
-    if contact["engine"]:   # any other setPhysicsEngineParameter keyword (contactSlop, splitImpulse..., see conf)
+    c.setPhysicsEngineParameter(
+        fixedTimeStep=1.0 / env_cfg["physics_hz"],
+        numSolverIterations=int(env_cfg["solver_iterations"]),
+        erp=float(contact["erp"]),
+        contactERP=float(contact["contact_erp"]),
+        solverResidualThreshold=float(contact["solver_residual_threshold"]),
+        deterministicOverlappingPairs=1,
+    )
+    if contact["engine"]:  # any other setPhysicsEngineParameter keyword (contactSlop, splitImpulse..., see conf)
         c.setPhysicsEngineParameter(**{str(k): v for k, v in dict(contact["engine"]).items()})
     c.setGravity(0, 0, -GRAVITY_MPS2)
     return c
@@ -112,7 +116,7 @@ class BookScene:
             self.close()
             self._build()
         self.resets_since_build += 1
-        self.restore(setup.book_size_m)   # robot and book only: the search touches nothing else
+        self.restore(setup.book_size_m)  # robot and book only: the search touches nothing else
         self.robot_body.reset_joints(setup.q0, 0.5 * self.robot.finger_max_m)
         touch = grasp_finger_q(self.c, self.robot_body, self.book, setup.book_pos_m, setup.book_quat)
         self._place(setup, finger_q=touch)

@@ -3,6 +3,7 @@
 The task computes all of it (bookrl.insertion); the scene only places bodies. The batched form
 travels to the workers through shared memory, one array per field (setup_fields gives the layout).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
@@ -17,14 +18,14 @@ from bookrl.shelf import NEIGHBOUR_DTYPE
 class SceneSetup:
     """One scene's episode: robot start, book pose and properties, the shelf row around the slot."""
 
-    q0: np.ndarray                 # (dof,) arm joint positions, rad
-    book_pos_m: np.ndarray         # (3,) book centre, world frame
-    book_quat: np.ndarray          # (4,) book orientation, xyzw
-    book_size_m: np.ndarray        # (3,) depth (insertion axis), thickness (grasp axis), height
+    q0: np.ndarray  # (dof,) arm joint positions, rad
+    book_pos_m: np.ndarray  # (3,) book centre, world frame
+    book_quat: np.ndarray  # (4,) book orientation, xyzw
+    book_size_m: np.ndarray  # (3,) depth (insertion axis), thickness (grasp axis), height
     book_mass_kg: float
-    book_friction: float           # PyBullet lateralFriction of the book
-    neighbours: np.ndarray         # (NUM_NEIGHBOURS,) bookrl.shelf.NEIGHBOUR_DTYPE records
-    wall_faces_y_m: np.ndarray     # (2,) inner faces of the side walls, world y
+    book_friction: float  # PyBullet lateralFriction of the book
+    neighbours: np.ndarray  # (NUM_NEIGHBOURS,) bookrl.shelf.NEIGHBOUR_DTYPE records
+    wall_faces_y_m: np.ndarray  # (2,) inner faces of the side walls, world y
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ def setup_fields(dof: int) -> dict:
     }
 
 
-SETUP_NAMES = tuple(f.name for f in fields(SceneSetup))   # the same in SceneSetups and setup_fields (tested)
+SETUP_NAMES = tuple(f.name for f in fields(SceneSetup))  # the same in SceneSetups and setup_fields (tested)
 
 
 def write_setups(arrays: dict, idx: np.ndarray, setups: SceneSetups) -> None:

@@ -4,6 +4,7 @@ Static neighbours (the paper) are two pools of fixed boxes built once and moved 
 episode; dynamic neighbours (env.neighbours=dynamic) are movable bodies made anew every episode.
 Where they go comes from bookrl.shelf (NEIGHBOUR_DTYPE records, wall faces).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,9 +15,9 @@ from bookrl.sim.bodies import FAR_AWAY, box_body, rigid_body
 # Largest neighbour box; smaller static books are represented by moving it (see _place_static).
 NEIGH_BOX_THICKNESS_M = 0.040
 NEIGH_BOX_HEIGHT_M = 0.300
-DYNAMIC_REAR_GAP_M = 0.001   # dynamic neighbours: rear face this far off the back board (no initial contact)
+DYNAMIC_REAR_GAP_M = 0.001  # dynamic neighbours: rear face this far off the back board (no initial contact)
 WOOD_RGBA = (0.55, 0.38, 0.22, 1.0)
-SIDES = (-1.0, 1.0)   # -1: the slot lies at +y of the book; +1: at -y
+SIDES = (-1.0, 1.0)  # -1: the slot lies at +y of the book; +1: at -y
 
 
 def _neighbour_rgba(j: int):
@@ -35,8 +36,10 @@ class ShelfBodies:
             sh = self.sh
             half = (sh["slot_depth_m"] / 2, NEIGH_BOX_THICKNESS_M / 2, NEIGH_BOX_HEIGHT_M / 2)
             # One pool per side of the slot (the rounded spine edge faces the slot); unused ones stay far away.
-            self.static = {side: [self._neighbour(half, side, FAR_AWAY, rgba=_neighbour_rgba(j))
-                                  for j in range(num_neighbours)] for side in SIDES}
+            self.static = {
+                side: [self._neighbour(half, side, FAR_AWAY, rgba=_neighbour_rgba(j)) for j in range(num_neighbours)]
+                for side in SIDES
+            }
         self.dynamic: list[int] = []
         self.dynamic_start: list[tuple] = []
 
@@ -48,11 +51,11 @@ class ShelfBodies:
         mouth, top, depth = sh["mouth_x_m"], sh["board_top_z_m"], sh["slot_depth_m"]
         half_w, base_t = sh["board_width_m"] / 2, sh["base_board_thickness_m"] / 2
         back_t, back_h = sh["back_board_thickness_m"] / 2, sh["back_board_height_m"] / 2
-        self.base_board = self._board((depth / 2 + sh["base_board_overhang_m"], half_w, base_t),
-                                      (mouth + depth / 2, 0, top - base_t))
+        self.base_board = self._board(
+            (depth / 2 + sh["base_board_overhang_m"], half_w, base_t), (mouth + depth / 2, 0, top - base_t)
+        )
         self.back_board = self._board((back_t, half_w, back_h), (mouth + depth + back_t, 0, top + back_h))
-        self.walls = [self._board((depth / 2, sh["wall_thickness_m"] / 2, sh["wall_height_m"] / 2), FAR_AWAY)
-                      for _ in range(2)]
+        self.walls = [self._board((depth / 2, sh["wall_thickness_m"] / 2, sh["wall_height_m"] / 2), FAR_AWAY) for _ in range(2)]
 
     def _neighbour(self, half, side, pos, mass=0.0, rgba=(0.25, 0.35, 0.5, 1.0), visual=True):
         """A neighbour book: a box whose slot-side front edge (its spine edge) is rounded with radius r.
@@ -65,21 +68,30 @@ class ShelfBodies:
         c = self.c
         hx, hy, hz = half
         r = float(self.sh["spine_radius_m"])
-        if r == 0.0:   # square spine (env.shelf.spine_radius_m=0): one exact box
+        if r == 0.0:  # square spine (env.shelf.spine_radius_m=0): one exact box
             col = c.createCollisionShape(p.GEOM_BOX, halfExtents=list(half))
             vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba)) if visual else -1
         else:
             shapes = dict(
                 shapeTypes=[p.GEOM_BOX, p.GEOM_BOX, p.GEOM_CYLINDER],
                 halfExtents=[[hx - r / 2, hy, hz], [r / 2, hy - r / 2, hz], [0, 0, 0]],
-                radii=[0, 0, r], lengths=[0, 0, 2 * hz],
+                radii=[0, 0, r],
+                lengths=[0, 0, 2 * hz],
                 collisionFramePositions=[[r / 2, 0, 0], [-hx + r / 2, side * r / 2, 0], [-hx + r, -side * (hy - r), 0]],
             )
             col = c.createCollisionShapeArray(**shapes)
-            vis = -1 if not visual else c.createVisualShapeArray(
-                shapeTypes=shapes["shapeTypes"], halfExtents=shapes["halfExtents"], radii=shapes["radii"],
-                lengths=shapes["lengths"], visualFramePositions=shapes["collisionFramePositions"],
-                rgbaColors=[list(rgba)] * 3)
+            vis = (
+                -1
+                if not visual
+                else c.createVisualShapeArray(
+                    shapeTypes=shapes["shapeTypes"],
+                    halfExtents=shapes["halfExtents"],
+                    radii=shapes["radii"],
+                    lengths=shapes["lengths"],
+                    visualFramePositions=shapes["collisionFramePositions"],
+                    rgbaColors=[list(rgba)] * 3,
+                )
+            )
         b = rigid_body(c, mass, col, vis, pos, self.static_maximal)
         c.changeDynamics(b, -1, lateralFriction=self.sh["lateral_friction"])
         return b
@@ -119,8 +131,11 @@ class ShelfBodies:
             side = rec["side"]
             b = self.static[side][used[side]]
             used[side] += 1
-            pos = (rec["x_front_m"] + depth / 2, rec["y_face_m"] + side * NEIGH_BOX_THICKNESS_M / 2,
-                   rec["z_bottom_m"] + rec["height_m"] - NEIGH_BOX_HEIGHT_M / 2)
+            pos = (
+                rec["x_front_m"] + depth / 2,
+                rec["y_face_m"] + side * NEIGH_BOX_THICKNESS_M / 2,
+                rec["z_bottom_m"] + rec["height_m"] - NEIGH_BOX_HEIGHT_M / 2,
+            )
             self.c.resetBasePositionAndOrientation(b, pos, (0, 0, 0, 1))
 
     def place_walls(self, wall_faces_y_m):
@@ -132,8 +147,7 @@ class ShelfBodies:
         half_t = sh["wall_thickness_m"] / 2
         walls_y = (float(wall_faces_y_m[0]) - half_t, float(wall_faces_y_m[1]) + half_t)
         for w, y in zip(self.walls, walls_y):
-            self.c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + sh["wall_height_m"] / 2),
-                                                   (0, 0, 0, 1))
+            self.c.resetBasePositionAndOrientation(w, (x, float(y), sh["board_top_z_m"] + sh["wall_height_m"] / 2), (0, 0, 0, 1))
 
     def mark_start(self):
         """Remember where the dynamic neighbours start (displacement reference)."""

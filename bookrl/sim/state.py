@@ -1,4 +1,5 @@
 """The per-scene state vector the workers write after every reset and control step."""
+
 from __future__ import annotations
 
 
@@ -14,6 +15,6 @@ class StateLayout:
         self.fingers = slice(dof, dof + 2)
         self.book_pos = slice(dof + 2, dof + 5)
         self.book_quat = slice(dof + 5, dof + 9)
-        self.neigh_disp = dof + 9   # largest neighbour displacement since reset (dynamic mode), m
-        self.contact = slice(dof + 10, dof + 13)   # BookContactProbe maxima since reset (zeros if not measured)
+        self.neigh_disp = dof + 9  # largest neighbour displacement since reset (dynamic mode), m
+        self.contact = slice(dof + 10, dof + 13)  # BookContactProbe maxima since reset (zeros if not measured)
         self.size = state_size(dof)

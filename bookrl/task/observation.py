@@ -2,6 +2,7 @@
 
 Running normalisation (VecNormalize-like) is applied afterwards by the TorchRL transform stack.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,12 +16,36 @@ VERTICAL_SCALE_M = 0.05
 YAW_SCALE_RAD = np.radians(30.0)
 TOOL_BOOK_SCALE_M = 0.25
 # Column names, the scale each is divided by and its unit (policy_meta.json carries these).
-OBS_NAMES = ("phase", "insertion_depth", "remaining_depth", "lateral_error", "vertical_error", "yaw_error",
-             "tool_to_book_x", "tool_to_book_y", "tool_to_book_z", "gripper_opening", "spine_x", "spine_y")
-OBS_SCALES = (1.0, DEPTH_SCALE_M, DEPTH_SCALE_M, LATERAL_SCALE_M, VERTICAL_SCALE_M, float(YAW_SCALE_RAD),
-              TOOL_BOOK_SCALE_M, TOOL_BOOK_SCALE_M, TOOL_BOOK_SCALE_M, 1.0, 1.0, 1.0)
+OBS_NAMES = (
+    "phase",
+    "insertion_depth",
+    "remaining_depth",
+    "lateral_error",
+    "vertical_error",
+    "yaw_error",
+    "tool_to_book_x",
+    "tool_to_book_y",
+    "tool_to_book_z",
+    "gripper_opening",
+    "spine_x",
+    "spine_y",
+)
+OBS_SCALES = (
+    1.0,
+    DEPTH_SCALE_M,
+    DEPTH_SCALE_M,
+    LATERAL_SCALE_M,
+    VERTICAL_SCALE_M,
+    float(YAW_SCALE_RAD),
+    TOOL_BOOK_SCALE_M,
+    TOOL_BOOK_SCALE_M,
+    TOOL_BOOK_SCALE_M,
+    1.0,
+    1.0,
+    1.0,
+)
 OBS_SCALE_UNITS = ("-", "m", "m", "m", "m", "rad", "m", "m", "m", "-", "-", "-")
-OBS_CLIP = 1.0   # every column is clipped to [-OBS_CLIP, OBS_CLIP] after scaling
+OBS_CLIP = 1.0  # every column is clipped to [-OBS_CLIP, OBS_CLIP] after scaling
 
 
 def observation(s: TaskState, phase: np.ndarray, opening: np.ndarray, seat_depth_m: np.ndarray) -> np.ndarray:

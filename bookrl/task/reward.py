@@ -2,6 +2,7 @@
 
 `reward_terms` returns every weighted term by name so each can be logged; the reward is their sum.
 """
+
 from __future__ import annotations
 
 import numpy as np

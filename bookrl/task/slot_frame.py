@@ -5,6 +5,7 @@ x from the mouth toward the back board, y along the row, z up. The true shelf is
 the world; the robot's *perceived* slot frame (what the controller and the observation use) may be
 offset and yawed from it, so every function takes the frame as an origin and a rotation.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,19 +16,19 @@ from scipy.spatial.transform import Rotation
 
 @dataclass
 class TaskState:
-    lead_depth: np.ndarray    # leading face centre behind the mouth (m); negative before entering
-    rear_depth: np.ndarray    # rear face centre behind the mouth (m)
-    lateral: np.ndarray       # book centre y (m)
-    vertical: np.ndarray      # book centre z minus its seated height (m): 0 = resting on the board
-    yaw: np.ndarray           # book depth axis heading about z (rad)
-    pitch: np.ndarray         # book rotation about y (rad), positive = leading end down
-    upright: np.ndarray       # book height axis . world z
-    y_min: np.ndarray         # lowest corner y (m)
-    y_max: np.ndarray         # highest corner y (m)
-    book_pos: np.ndarray      # (N,3) book centre in the slot frame
-    book_rot: np.ndarray      # (N,3,3)
-    tcp_pos: np.ndarray       # (N,3) TCP in the slot frame
-    tcp_rot: np.ndarray       # (N,3,3)
+    lead_depth: np.ndarray  # leading face centre behind the mouth (m); negative before entering
+    rear_depth: np.ndarray  # rear face centre behind the mouth (m)
+    lateral: np.ndarray  # book centre y (m)
+    vertical: np.ndarray  # book centre z minus its seated height (m): 0 = resting on the board
+    yaw: np.ndarray  # book depth axis heading about z (rad)
+    pitch: np.ndarray  # book rotation about y (rad), positive = leading end down
+    upright: np.ndarray  # book height axis . world z
+    y_min: np.ndarray  # lowest corner y (m)
+    y_max: np.ndarray  # highest corner y (m)
+    book_pos: np.ndarray  # (N,3) book centre in the slot frame
+    book_rot: np.ndarray  # (N,3,3)
+    tcp_pos: np.ndarray  # (N,3) TCP in the slot frame
+    tcp_rot: np.ndarray  # (N,3,3)
 
     @property
     def tool_to_book(self) -> np.ndarray:

@@ -7,6 +7,7 @@ row's start perturbations; the tool follows from the grasp (the book's rear face
 angles come from a few DLS iterations seeded from a table of solutions across the row, then the
 row's joint noise; the book is finally placed from the tool pose those joints actually reach.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -22,16 +23,16 @@ from bookrl.robot import RobotSpec, tool_rotation
 SEED_TABLE_HALF_SPAN_M = 0.30
 SEED_TABLE_POINTS = 61
 SEED_TABLE_IK_ITERATIONS = 200
-START_IK_ITERATIONS = 4            # from the interpolated seed to the condition's start pose
-REACH_MAX_POS_ERR_M = 1e-3         # the seed table must reach every nominal start pose this well ...
-REACH_MAX_ROT_ERR_RAD = 1e-2       # ... and this well in rotation
+START_IK_ITERATIONS = 4  # from the interpolated seed to the condition's start pose
+REACH_MAX_POS_ERR_M = 1e-3  # the seed table must reach every nominal start pose this well ...
+REACH_MAX_ROT_ERR_RAD = 1e-2  # ... and this well in rotation
 
 
 class StartPose(NamedTuple):
-    q: np.ndarray             # (k, dof) joint angles
-    book_pos: np.ndarray      # (k, 3) world
-    book_rot: np.ndarray      # (k, 3, 3) world
-    book_in_tcp: np.ndarray   # (k, 3) book centre in the TCP frame (grasp-loss detection)
+    q: np.ndarray  # (k, dof) joint angles
+    book_pos: np.ndarray  # (k, 3) world
+    book_rot: np.ndarray  # (k, 3, 3) world
+    book_in_tcp: np.ndarray  # (k, 3) book centre in the TCP frame (grasp-loss detection)
 
 
 class StartPosePlanner:
@@ -50,19 +51,23 @@ class StartPosePlanner:
         bx = -float(self.cfg.start.standoff_m) - float(book.depth_m) / 2
         bz = float(book.height_m) / 2 + float(self.cfg.grasp.hover_m)
         book_pos = np.stack([np.full(m, sh.mouth_x_m + bx), self.table_y, np.full(m, sh.board_top_z_m + bz)], 1)
-        tcp_pos, tcp_rot = self.tcp_from_book(book_pos, np.tile(np.eye(3), (m, 1, 1)), np.zeros((m, 3)),
-                                              np.full(m, float(book.depth_m)))
-        q, pos_err, rot_err = self.kin.solve(np.tile(self.robot.ready_q, (m, 1)), tcp_pos, tcp_rot,
-                                             SEED_TABLE_IK_ITERATIONS, self.damping)
-        require(float(pos_err.max()) < REACH_MAX_POS_ERR_M and float(rot_err.max()) < REACH_MAX_ROT_ERR_RAD,
-                f"robot '{self.robot.name}' cannot reach the pre-insertion pose (IK error {pos_err.max() * 1000:.1f} mm)")
+        tcp_pos, tcp_rot = self.tcp_from_book(
+            book_pos, np.tile(np.eye(3), (m, 1, 1)), np.zeros((m, 3)), np.full(m, float(book.depth_m))
+        )
+        q, pos_err, rot_err = self.kin.solve(
+            np.tile(self.robot.ready_q, (m, 1)), tcp_pos, tcp_rot, SEED_TABLE_IK_ITERATIONS, self.damping
+        )
+        require(
+            float(pos_err.max()) < REACH_MAX_POS_ERR_M and float(rot_err.max()) < REACH_MAX_ROT_ERR_RAD,
+            f"robot '{self.robot.name}' cannot reach the pre-insertion pose (IK error {pos_err.max() * 1000:.1f} mm)",
+        )
         self.table_q = q
 
     def book_in_tcp(self, grasp, depth):
         """grasp (k,3) = [depth offset, vertical offset, in-hand pitch], depth (k,) book depths (m)
         -> book position/rotation in the TCP frame (the rear face a fixed distance behind the TCP)."""
         a = np.asarray(depth) / 2 - float(self.cfg.grasp.rear_face_behind_tcp_m) + grasp[:, 0]
-        up = self.book_axes_in_tcp[:, 2]   # world up in the TCP frame (+-x)
+        up = self.book_axes_in_tcp[:, 2]  # world up in the TCP frame (+-x)
         pos = np.stack([up[0] * grasp[:, 1], np.zeros(len(grasp)), a], 1)
         # In-hand pitch: rotation about the finger axis, same sense as a pitch of the book in the slot frame.
         pitch = Rotation.from_euler("y", grasp[:, 2:3]).as_matrix()

@@ -3,6 +3,7 @@
 `evaluate_success` returns the per-criterion flags with the numbers behind them, so a failed episode
 can say which condition failed and by how much.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,14 +17,15 @@ from bookrl.task.slot_frame import TaskState
 @dataclass(frozen=True)
 class SuccessThresholds:
     """env.success (conf/env/default.yaml; SPEC / paper)."""
-    rear_outside_max_m: float        # rear face at most this far outside the mouth
-    lead_from_back_max_m: float      # leading face within this of the slot back
-    lateral_tolerance_m: float       # full lateral containment, with this numerical tolerance
-    vertical_max_m: float            # vertical error below this
-    yaw_max_deg: float               # yaw error below this
-    upright_min_dot: float           # upright-axis dot product at least this
-    hold_updates: int                # consecutive control updates all conditions must hold
-    insufficient_depth_release_m: float   # failure label: released with the leading face less deep than this
+
+    rear_outside_max_m: float  # rear face at most this far outside the mouth
+    lead_from_back_max_m: float  # leading face within this of the slot back
+    lateral_tolerance_m: float  # full lateral containment, with this numerical tolerance
+    vertical_max_m: float  # vertical error below this
+    yaw_max_deg: float  # yaw error below this
+    upright_min_dot: float  # upright-axis dot product at least this
+    hold_updates: int  # consecutive control updates all conditions must hold
+    insufficient_depth_release_m: float  # failure label: released with the leading face less deep than this
 
     @classmethod
     def from_cfg(cls, cfg) -> "SuccessThresholds":
@@ -34,20 +36,21 @@ CRITERIA = ("released", "rear_inside", "lead_deep", "lateral_inside", "vertical_
 
 
 class SuccessCheck(NamedTuple):
-    flags: dict               # criterion -> (N,) bool, and "all"
-    values: dict              # the number behind each criterion (m, deg, dot), what its threshold is compared with
+    flags: dict  # criterion -> (N,) bool, and "all"
+    values: dict  # the number behind each criterion (m, deg, dot), what its threshold is compared with
 
 
-def evaluate_success(s: TaskState, released: np.ndarray, slot_width: np.ndarray, slot_depth: np.ndarray,
-                     th: SuccessThresholds) -> SuccessCheck:
+def evaluate_success(
+    s: TaskState, released: np.ndarray, slot_width: np.ndarray, slot_depth: np.ndarray, th: SuccessThresholds
+) -> SuccessCheck:
     half_w = 0.5 * slot_width + th.lateral_tolerance_m
     values = {
-        "rear_depth_m": s.rear_depth,                                  # >= -rear_outside_max_m
-        "lead_from_back_m": slot_depth - s.lead_depth,                 # <= lead_from_back_max_m
-        "lateral_margin_m": np.minimum(s.y_min + half_w, half_w - s.y_max),   # >= 0: inside the gap (+ tolerance)
-        "vertical_m": s.vertical,                                      # |.| < vertical_max_m
-        "yaw_deg": np.degrees(s.yaw),                                  # |.| < yaw_max_deg
-        "upright_dot": s.upright,                                      # >= upright_min_dot
+        "rear_depth_m": s.rear_depth,  # >= -rear_outside_max_m
+        "lead_from_back_m": slot_depth - s.lead_depth,  # <= lead_from_back_max_m
+        "lateral_margin_m": np.minimum(s.y_min + half_w, half_w - s.y_max),  # >= 0: inside the gap (+ tolerance)
+        "vertical_m": s.vertical,  # |.| < vertical_max_m
+        "yaw_deg": np.degrees(s.yaw),  # |.| < yaw_max_deg
+        "upright_dot": s.upright,  # >= upright_min_dot
     }
     flags = {
         "released": released.astype(bool),
@@ -63,13 +66,22 @@ def evaluate_success(s: TaskState, released: np.ndarray, slot_width: np.ndarray,
 
 
 # Failure modes, decided at the end of an episode that did not succeed.
-FAILURE_MODES = ("success", "physics_fault", "dropped", "grasp_lost", "stalled", "insufficient_depth",
-                 "incomplete_seating", "misaligned")
+FAILURE_MODES = (
+    "success",
+    "physics_fault",
+    "dropped",
+    "grasp_lost",
+    "stalled",
+    "insufficient_depth",
+    "incomplete_seating",
+    "misaligned",
+)
 MODE_INDEX = {m: i for i, m in enumerate(FAILURE_MODES)}
 
 
-def classify(success, fault, dropped, grasp_lost, released, release_depth, flags,
-             insufficient_depth_release_m: float) -> np.ndarray:
+def classify(
+    success, fault, dropped, grasp_lost, released, release_depth, flags, insufficient_depth_release_m: float
+) -> np.ndarray:
     """Index into FAILURE_MODES for finished episodes (vectorised, first matching rule wins).
 
     dropped: the book fell (off the shelf or over); grasp_lost: it slid or turned out of the fingers

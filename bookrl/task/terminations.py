@@ -8,6 +8,7 @@ grasp lost: while grasped, the book centre moved more than `drop_slip_m` from wh
     hand at the start (it slid or turned out of the fingers).
 All thresholds are `env.fault` (conf/env/default.yaml).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,22 +33,29 @@ class FaultThresholds:
 
 
 class Terminations(NamedTuple):
-    fault: np.ndarray         # (N,) bool
-    dropped: np.ndarray       # (N,) bool, never with a fault
-    grasp_lost: np.ndarray    # (N,) bool, never with a fault or a drop
-    speed_mps: np.ndarray     # (N,) book speed over the last control step
+    fault: np.ndarray  # (N,) bool
+    dropped: np.ndarray  # (N,) bool, never with a fault
+    grasp_lost: np.ndarray  # (N,) bool, never with a fault or a drop
+    speed_mps: np.ndarray  # (N,) book speed over the last control step
 
 
-def terminations(s: TaskState, state_finite: np.ndarray, prev_book_pos: np.ndarray, control_hz: float,
-                 tcp_rot: np.ndarray, grasp_offset: np.ndarray, grasped: np.ndarray,
-                 th: FaultThresholds) -> Terminations:
+def terminations(
+    s: TaskState,
+    state_finite: np.ndarray,
+    prev_book_pos: np.ndarray,
+    control_hz: float,
+    tcp_rot: np.ndarray,
+    grasp_offset: np.ndarray,
+    grasped: np.ndarray,
+    th: FaultThresholds,
+) -> Terminations:
     """s: true-frame task state after the step; prev_book_pos: book centre before it (the speed comes
     from the displacement over the control step: no velocity query in the workers); grasp_offset:
     the book centre in the TCP frame at the start of the episode."""
     speed = np.linalg.norm(s.book_pos - prev_book_pos, axis=1) * control_hz
     dist = np.linalg.norm(s.book_pos, axis=1)
     fault = ~state_finite | (speed > th.max_book_speed_mps) | (dist > th.max_book_distance_m)
-    in_hand = np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)   # book centre in the TCP frame
+    in_hand = np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)  # book centre in the TCP frame
     slipped = grasped & (np.linalg.norm(in_hand - grasp_offset, axis=1) > th.drop_slip_m)
     fell = (s.vertical < -th.drop_below_m) | (s.upright < th.topple_upright_max_dot)
     return Terminations(fault, fell & ~fault, slipped & ~fell & ~fault, speed)

@@ -8,6 +8,7 @@
 Published numbers are written as they stand in the parameter file; geometry derived from them (shape
 centres and sizes, bone lengths and angles) to 6 significant digits; inertia tensors as %.4e.
 """
+
 import argparse
 import itertools
 import math
@@ -31,10 +32,12 @@ OBJ_HEADER = (
     "# bookrl xArm7 gripper finger pad (collision only), in the finger link frame (m):\n"
     "# the box {sx:.3f} (x) x {sy:.3f} (y) x {sz:.3f} (z) with its inner face on y = {y0:g},"
     " spanning z = {z0:.3f} .. {z1:+.3f}.\n"
-    "# Loaded by PyBullet as a convex hull (GJK contacts from the touching distance on); see README.md.\n")
+    "# Loaded by PyBullet as a convex hull (GJK contacts from the touching distance on); see README.md.\n"
+)
 
 
 # ---- number formats -------------------------------------------------------------------------------------
+
 
 def num(x):
     """A published number, written as it stands in the parameter file (integral values without '.0')."""
@@ -57,6 +60,7 @@ def origin(xyz, rpy, fmt=num):
 
 # ---- inertia estimates ----------------------------------------------------------------------------------
 
+
 def cylinder_inertia(m, r, L, axis):
     """Solid cylinder about its centre, axis u in the link frame: I = I_perp E + (I_axis - I_perp) u u^T,
     which equals R diag(I_perp, I_perp, I_axis) R^T for any rotation R whose third column is u."""
@@ -74,7 +78,7 @@ def box_inertia(m, size):
 
 
 def inertia_values(mass, model):
-    (kind, p), = model.items()
+    ((kind, p),) = model.items()
     if kind == "cylinder":
         return cylinder_inertia(mass, p["r"], p["L"], p["axis"])
     if kind == "box":
@@ -96,6 +100,7 @@ def inertia_tag(values):
 
 # ---- shapes ---------------------------------------------------------------------------------------------
 
+
 def shape_geometry(shape, bone_end):
     """(origin xyz, origin rpy, <geometry> content) of one primitive shape; see the parameter file."""
     if "cylinder" in shape:
@@ -109,7 +114,7 @@ def shape_geometry(shape, bone_end):
         if z != 0:
             raise ValueError("a bone must lie in its link's xy plane")
         length = math.sqrt(x * x + y * y)
-        rpy = (0, math.pi / 2, math.atan2(y, x))   # turn the cylinder's z axis onto (x, y, 0)
+        rpy = (0, math.pi / 2, math.atan2(y, x))  # turn the cylinder's z axis onto (x, y, 0)
         return (x / 2, y / 2, 0), rpy, f'<cylinder radius="{num(shape["bone"]["r"])}" length="{geo(length)}"/>'
     if "box" in shape:
         ext = [shape["box"][k] for k in "xyz"]
@@ -120,28 +125,40 @@ def shape_geometry(shape, bone_end):
 
 def visual_lines(shape, bone_end, material):
     xyz, rpy, geom = shape_geometry(shape, bone_end)
-    return ["    <visual>", f"      {origin(xyz, rpy, geo)}", f"      <geometry>{geom}</geometry>",
-            f'      <material name="{material}"/>', "    </visual>"]
+    return [
+        "    <visual>",
+        f"      {origin(xyz, rpy, geo)}",
+        f"      <geometry>{geom}</geometry>",
+        f'      <material name="{material}"/>',
+        "    </visual>",
+    ]
 
 
 def collision_lines(shape, bone_end):
     if "collision_mesh" in shape:
-        return ["    <collision>", f"      <!-- {shape['collision_comment']} -->",
-                f"      {origin((0, 0, 0), (0, 0, 0))}",
-                f'      <geometry><mesh filename="{shape["collision_mesh"]}"/></geometry>', "    </collision>"]
+        return [
+            "    <collision>",
+            f"      <!-- {shape['collision_comment']} -->",
+            f"      {origin((0, 0, 0), (0, 0, 0))}",
+            f'      <geometry><mesh filename="{shape["collision_mesh"]}"/></geometry>',
+            "    </collision>",
+        ]
     xyz, rpy, geom = shape_geometry(shape, bone_end)
-    return ["    <collision>", f"      {origin(xyz, rpy, geo)}", f"      <geometry>{geom}</geometry>",
-            "    </collision>"]
+    return ["    <collision>", f"      {origin(xyz, rpy, geo)}", f"      <geometry>{geom}</geometry>", "    </collision>"]
 
 
 # ---- links and joints -----------------------------------------------------------------------------------
 
+
 def link_lines(link, bone_end):
-    lines = [f'  <link name="{link["link"]}">', "    <inertial>",
-             f"      {origin(link['com'], (0, 0, 0))}",
-             f'      <mass value="{num(link["mass"])}"/>',
-             f"      {inertia_tag(inertia_values(link['mass'], link['inertia']))}",
-             "    </inertial>"]
+    lines = [
+        f'  <link name="{link["link"]}">',
+        "    <inertial>",
+        f"      {origin(link['com'], (0, 0, 0))}",
+        f'      <mass value="{num(link["mass"])}"/>',
+        f"      {inertia_tag(inertia_values(link['mass'], link['inertia']))}",
+        "    </inertial>",
+    ]
     shapes = link.get("shapes", [])
     for shape in shapes:
         lines += visual_lines(shape, bone_end, link["material"])
@@ -151,16 +168,20 @@ def link_lines(link, bone_end):
 
 
 def joint_lines(joint):
-    lines = [f'  <joint name="{joint["joint"]}" type="{joint["type"]}">',
-             f'    <parent link="{joint["parent"]}"/>',
-             f'    <child link="{joint["child"]}"/>',
-             f"    {origin(joint['xyz'], joint['rpy'])}"]
+    lines = [
+        f'  <joint name="{joint["joint"]}" type="{joint["type"]}">',
+        f'    <parent link="{joint["parent"]}"/>',
+        f'    <child link="{joint["child"]}"/>',
+        f"    {origin(joint['xyz'], joint['rpy'])}",
+    ]
     if "axis" in joint:
         lines.append(f'    <axis xyz="{vec(joint["axis"])}"/>')
     if "limit" in joint:
         lim = joint["limit"]
-        lines.append(f'    <limit lower="{num(lim["lower"])}" upper="{num(lim["upper"])}" '
-                     f'effort="{num(lim["effort"])}" velocity="{num(lim["velocity"])}"/>')
+        lines.append(
+            f'    <limit lower="{num(lim["lower"])}" upper="{num(lim["upper"])}" '
+            f'effort="{num(lim["effort"])}" velocity="{num(lim["velocity"])}"/>'
+        )
     if "dynamics" in joint:
         dyn = joint["dynamics"]
         lines.append(f'    <dynamics damping="{num(dyn["damping"])}" friction="{num(dyn["friction"])}"/>')
@@ -174,8 +195,7 @@ def urdf_text(params):
     for e in elements:
         if "joint" in e:
             carried.setdefault(e["parent"], []).append(e["xyz"])
-    blocks = [[f'  <material name="{name}"><color rgba="{vec(rgba)}"/></material>'
-               for name, rgba in params["materials"].items()]]
+    blocks = [[f'  <material name="{name}"><color rgba="{vec(rgba)}"/></material>' for name, rgba in params["materials"].items()]]
     for e in elements:
         if "link" in e:
             ends = carried.get(e["link"], [])
@@ -210,12 +230,15 @@ def render(params=None):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=HERE / URDF_NAME,
-                    help="URDF path (default: xarm7.urdf beside this script); meshes go beside it")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=HERE / URDF_NAME,
+        help="URDF path (default: xarm7.urdf beside this script); meshes go beside it",
+    )
     ap.add_argument("--check", action="store_true", help="compare with the files there instead of writing")
     args = ap.parse_args(argv)
-    targets = {(args.out if name == URDF_NAME else args.out.parent / name): text
-               for name, text in render().items()}
+    targets = {(args.out if name == URDF_NAME else args.out.parent / name): text for name, text in render().items()}
     stale = []
     for path, text in targets.items():
         data = text.encode("utf-8")
