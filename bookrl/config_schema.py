@@ -174,6 +174,7 @@ class ContactConfig:
     static_maximal: bool = MISSING
     book_shape: str = MISSING
     book_margin_m: float = MISSING
+    box_contacts: str = MISSING
     book_stiffness: Optional[float] = None
     book_damping: Optional[float] = None
 
@@ -683,6 +684,7 @@ def _check_env_contact(c: _Checker, e: str) -> None:
         if c.get(f"{e}contact.{name}") is not None:
             c.nonneg(f"{e}contact.{name}")
     c.choice(e + "contact.book_shape", ("box", "hull"))
+    c.choice(e + "contact.box_contacts", ("box", "sat_hull"))
     c.positive(e + "contact.book_margin_m")
     for key in ("contact.book", "grasp.pad"):
         stiff, damp = c.get(f"{e}{key}_stiffness"), c.get(f"{e}{key}_damping")

@@ -30,9 +30,11 @@ def _one_neighbour(scene, cfg):
     scene.shelf.place_neighbours(neigh)
 
 
+@pytest.mark.parametrize("box_contacts", ["box", "sat_hull"])
 @pytest.mark.parametrize("lateral_mm,vertical_mm", [(0.5, 0.0), (0.0, 0.3), (1.2, 0.4)])
-def test_probe_reports_the_geometric_overlap(lateral_mm, vertical_mm):
-    scene, cfg = _scene()
+def test_probe_reports_the_geometric_overlap(lateral_mm, vertical_mm, box_contacts):
+    """Also with the book and neighbour boxes as polyhedral hulls: the same geometry, the same overlap."""
+    scene, cfg = _scene(f"env.contact.box_contacts={box_contacts}")
     try:
         _one_neighbour(scene, cfg)
         t, h = scene.book_size[1], scene.book_size[2]
@@ -43,7 +45,30 @@ def test_probe_reports_the_geometric_overlap(lateral_mm, vertical_mm):
         scene.probe.reset()
         scene.probe.sample()
         assert scene.probe.lateral_m * 1000 == pytest.approx(lateral_mm, abs=1e-4)
-        assert scene.probe.vertical_m * 1000 == pytest.approx(vertical_mm, abs=1e-4)
+        # a hull book on the box board (GJK, not face clipping) reads 0.023 mm shallow (measured; lateral is exact)
+        tol_mm = 1e-4 if box_contacts == "box" else 0.03
+        assert scene.probe.vertical_m * 1000 == pytest.approx(vertical_mm, abs=tol_mm)
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("box_contacts,far_end_rows", [("box", False), ("sat_hull", True)])
+def test_only_hull_boxes_have_a_contact_row_at_the_far_end_before_it_touches(box_contacts, far_end_rows):
+    """A book turned so that its near end is 0.2 mm into a neighbour and its far end 0.5 mm short of it:
+    the box-box detector makes rows for the penetrating end only (the far end can cross the gap within a
+    step with nothing to stop it); face clipping of the hulls adds rows at the far end, at +0.5 mm."""
+    scene, cfg = _scene(f"env.contact.box_contacts={box_contacts}")
+    try:
+        _one_neighbour(scene, cfg)
+        d, t, h = scene.book_size
+        sh = cfg.env.shelf
+        pos = [sh.mouth_x_m + 0.1, -t / 2 - 0.00015, sh.board_top_z_m + h / 2 + 0.002]
+        yaw = 0.0007 / d  # the far end 0.7 mm farther from the face than the near end
+        scene.c.resetBasePositionAndOrientation(scene.book, pos, scene.c.getQuaternionFromEuler([0, 0, yaw]))
+        scene.c.performCollisionDetection()
+        depths_mm = [pt[8] * 1000 for pt in scene.c.getContactPoints(bodyA=scene.book) if abs(pt[7][1]) > 0.7]
+        assert min(depths_mm) == pytest.approx(-0.2, abs=1e-3)
+        assert any(dist == pytest.approx(0.5, abs=1e-3) for dist in depths_mm) == far_end_rows, depths_mm
     finally:
         scene.close()
 

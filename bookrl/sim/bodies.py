@@ -2,9 +2,32 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pybullet as p
 
 FAR_AWAY = (5.0, 5.0, -5.0)  # where bodies not in use wait (apart from everything, no contacts)
+UNIT_CUBE_OBJ = Path(__file__).with_name("unit_cube.obj")
+BOX_CONTACTS = ("box", "sat_hull")
+
+
+def box_shape_kwargs(half, box_contacts: str) -> dict:
+    """createCollisionShape(Array) keywords of a box of half extents `half` (env.contact.box_contacts).
+
+    box: Bullet's box primitive; box-box pairs go to its box-box detector, which makes contact points
+    only once the boxes penetrate. sat_hull: the same box as a convex hull with polyhedral (SAT)
+    features (a scaled unit-cube mesh, zero margin); hull-hull pairs are clipped face against face,
+    which yields a manifold of several points that includes the separated ones within the contact
+    breaking threshold, so a turning face has a contact row at its far end before it gets there.
+    """
+    if box_contacts == "box":
+        return {"shapeType": p.GEOM_BOX, "halfExtents": list(half)}
+    return {
+        "shapeType": p.GEOM_MESH,
+        "fileName": str(UNIT_CUBE_OBJ),
+        "meshScale": [2 * h for h in half],
+        "flags": p.URDF_INITIALIZE_SAT_FEATURES,
+    }
 
 
 def rigid_body(c, mass, col, vis, pos, static_maximal: bool) -> int:
@@ -15,10 +38,14 @@ def rigid_body(c, mass, col, vis, pos, static_maximal: bool) -> int:
     return c.createMultiBody(mass, col, vis, basePosition=list(pos), useMaximalCoordinates=maximal)
 
 
-def box_body(c, half, pos, friction, static_maximal: bool, mass=0.0, rgba=(0.6, 0.45, 0.3, 1.0)) -> int:
-    """A box of half extents `half` at `pos` with this lateral friction."""
-    col = c.createCollisionShape(p.GEOM_BOX, halfExtents=list(half))
+def box_body(
+    c, half, pos, friction, static_maximal: bool, mass=0.0, rgba=(0.6, 0.45, 0.3, 1.0), box_contacts: str = "box"
+) -> int:
+    """A box of half extents `half` at `pos` with this lateral friction (box_contacts: box_shape_kwargs)."""
+    col = c.createCollisionShape(**box_shape_kwargs(half, box_contacts))
     vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba))
     b = rigid_body(c, mass, col, vis, pos, static_maximal)
     c.changeDynamics(b, -1, lateralFriction=friction)
+    if box_contacts == "sat_hull":
+        c.changeDynamics(b, -1, collisionMargin=0.0)  # the hull is the box itself; no rounding margin
     return b

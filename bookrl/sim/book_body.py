@@ -32,7 +32,16 @@ def make_book(c, size, env_cfg: dict) -> int:
         body = rigid_body(c, book["mass_kg"], col, vis, FAR_AWAY, static_maximal)
         c.changeDynamics(body, -1, lateralFriction=book["lateral_friction"], collisionMargin=m)
     else:
-        body = box_body(c, half, FAR_AWAY, book["lateral_friction"], static_maximal, mass=book["mass_kg"], rgba=BOOK_RGBA)
+        body = box_body(
+            c,
+            half,
+            FAR_AWAY,
+            book["lateral_friction"],
+            static_maximal,
+            mass=book["mass_kg"],
+            rgba=BOOK_RGBA,
+            box_contacts=contact["box_contacts"],
+        )
     if contact["book_stiffness"] is not None:  # per-body contact spring: erp = dt k / (dt k + d), cfm = 1 / (dt k + d)
         c.changeDynamics(
             body, -1, contactStiffness=float(contact["book_stiffness"]), contactDamping=float(contact["book_damping"])

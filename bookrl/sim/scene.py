@@ -61,6 +61,8 @@ def _connect(env_cfg: dict):
         solverResidualThreshold=float(contact["solver_residual_threshold"]),
         deterministicOverlappingPairs=1,
     )
+    if contact["box_contacts"] == "sat_hull":  # hull-hull pairs: separating-axis test, then face clipping
+        c.setPhysicsEngineParameter(enableSAT=1)
     if contact["engine"]:  # any other setPhysicsEngineParameter keyword (contactSlop, splitImpulse..., see conf)
         c.setPhysicsEngineParameter(**{str(k): v for k, v in dict(contact["engine"]).items()})
     c.setGravity(0, 0, -GRAVITY_MPS2)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from bookrl.sim.bodies import FAR_AWAY, box_body, rigid_body
+from bookrl.sim.bodies import FAR_AWAY, box_body, box_shape_kwargs, rigid_body
 
 # Largest neighbour box; smaller static books are represented by moving it (see _place_static).
 NEIGH_BOX_THICKNESS_M = 0.040
@@ -18,6 +18,27 @@ NEIGH_BOX_HEIGHT_M = 0.300
 DYNAMIC_REAR_GAP_M = 0.001  # dynamic neighbours: rear face this far off the back board (no initial contact)
 WOOD_RGBA = (0.55, 0.38, 0.22, 1.0)
 SIDES = (-1.0, 1.0)  # -1: the slot lies at +y of the book; +1: at -y
+
+
+def _shape_array(shapes: dict, box_contacts: str) -> dict:
+    """createCollisionShapeArray keywords with every box child as box_shape_kwargs makes it."""
+    if box_contacts == "box":
+        return shapes
+    n = len(shapes["shapeTypes"])
+    out = {
+        **shapes,
+        "fileNames": [""] * n,
+        "meshScales": [[1, 1, 1]] * n,
+        "flags": [0] * n,
+        "shapeTypes": list(shapes["shapeTypes"]),
+        "halfExtents": list(shapes["halfExtents"]),
+    }
+    for i, kind in enumerate(shapes["shapeTypes"]):
+        if kind == p.GEOM_BOX:
+            kw = box_shape_kwargs(shapes["halfExtents"][i], box_contacts)
+            out["shapeTypes"][i], out["fileNames"][i] = kw["shapeType"], kw["fileName"]
+            out["meshScales"][i], out["flags"][i], out["halfExtents"][i] = kw["meshScale"], kw["flags"], [0, 0, 0]
+    return out
 
 
 def _neighbour_rgba(j: int):
@@ -28,6 +49,7 @@ class ShelfBodies:
     def __init__(self, c, env_cfg: dict, num_neighbours: int):
         self.c, self.sh = c, env_cfg["shelf"]
         self.static_maximal = bool(env_cfg["contact"]["static_maximal"])
+        self.box_contacts = str(env_cfg["contact"]["box_contacts"])  # the neighbours' box parts
         self.visuals = bool(env_cfg.get("visuals", False))
         self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
         self._build_boards()
@@ -44,6 +66,8 @@ class ShelfBodies:
         self.dynamic_start: list[tuple] = []
 
     def _board(self, half, pos):
+        # boards and walls stay box primitives: as hulls they made the book-board contact worse (measured,
+        # docs/contact_fidelity.md)
         return box_body(self.c, half, pos, self.sh["lateral_friction"], self.static_maximal, rgba=WOOD_RGBA)
 
     def _build_boards(self):
@@ -68,8 +92,9 @@ class ShelfBodies:
         c = self.c
         hx, hy, hz = half
         r = float(self.sh["spine_radius_m"])
+        boxes = self.box_contacts
         if r == 0.0:  # square spine (env.shelf.spine_radius_m=0): one exact box
-            col = c.createCollisionShape(p.GEOM_BOX, halfExtents=list(half))
+            col = c.createCollisionShape(**box_shape_kwargs(half, boxes))
             vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba)) if visual else -1
         else:
             shapes = dict(
@@ -79,7 +104,7 @@ class ShelfBodies:
                 lengths=[0, 0, 2 * hz],
                 collisionFramePositions=[[r / 2, 0, 0], [-hx + r / 2, side * r / 2, 0], [-hx + r, -side * (hy - r), 0]],
             )
-            col = c.createCollisionShapeArray(**shapes)
+            col = c.createCollisionShapeArray(**_shape_array(shapes, boxes))
             vis = (
                 -1
                 if not visual
@@ -94,6 +119,8 @@ class ShelfBodies:
             )
         b = rigid_body(c, mass, col, vis, pos, self.static_maximal)
         c.changeDynamics(b, -1, lateralFriction=self.sh["lateral_friction"])
+        if boxes == "sat_hull":
+            c.changeDynamics(b, -1, collisionMargin=0.0)
         return b
 
     # ---------------------------------------------------------------- episode

@@ -20,6 +20,8 @@ contact:                   # contact model and its measurement (bookrl/sim/conta
   static_maximal: true     # shelf and static neighbours as rigid (maximal-coordinate) bodies: identical physics, faster
   book_shape: box          # box (exact, box-box contacts) | hull (convex hull + margin: contacts before touching)
   book_margin_m: 0.001     # hull only: edge rounding and contact margin
+  box_contacts: box        # the book's and the neighbours' boxes (boards stay boxes): box (box-box detector, contacts once penetrating) |
+                           # sat_hull (hulls with polyhedral features: face-clipped manifolds incl. points about to touch)
   book_stiffness: null     # per-body contact spring of the book, N/m (null = solver ERP); needs book_damping
   book_damping: null       # N s/m
 
