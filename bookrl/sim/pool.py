@@ -33,7 +33,6 @@ def _fields(dof):
         "state": ((StateLayout(dof).size,), np.float64),
         "reset_mask": ((), np.bool_),
         **setup_fields(dof),  # what the masked scenes are reset to (bookrl.sim.setup.SceneSetup)
-        "finger_q": ((), np.float64),
     }
 
 
@@ -70,7 +69,7 @@ class _SceneGroup:
             i = self.lo + k
             if not a["reset_mask"][i]:
                 continue
-            a["finger_q"][i] = scene.reset(read_setup(a, i))
+            scene.reset(read_setup(a, i))
             scene.read(a["state"][i])
 
     def step(self, n_substeps):
