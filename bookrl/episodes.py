@@ -20,6 +20,7 @@ import time
 import numpy as np
 import torch
 
+from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import require
 from bookrl.insertion import METRICS
 from bookrl.task.success import FAILURE_MODES
@@ -59,8 +60,8 @@ class EpisodeRunner:
         if self.on_step is not None:
             self.on_step(self.td, self.env)
 
-    def _step(self) -> tuple[list[dict], np.ndarray]:
-        """One control step of every scene; (results of the episodes that ended, done mask)."""
+    def _step(self) -> list[dict]:
+        """One control step of every scene; the results of the episodes that ended on it."""
         from torchrl.envs.utils import step_mdp
 
         with torch.no_grad():
@@ -76,7 +77,7 @@ class EpisodeRunner:
             td["_reset"] = torch.as_tensor(done).reshape(self.n, 1)
             td = self.env.reset(td)
         self.td = td
-        return ended, done
+        return ended
 
     def run(self, rows: dict | None = None, *, steps: int | None = None, progress: bool = False) -> list[dict]:
         require((rows is None) != (steps is None), "EpisodeRunner.run: give rows or steps, not both")
@@ -85,7 +86,7 @@ class EpisodeRunner:
                 self._start(None)
             out = []
             for _ in range(int(steps)):
-                out += self._step()[0]
+                out += self._step()
             return out
         total = len(rows["index"])
         results: list = [None] * total
@@ -94,7 +95,7 @@ class EpisodeRunner:
             self._start(rows)
             done_count = 0
             while done_count < total:
-                for r in self._step()[0]:
+                for r in self._step():
                     if r["id"] >= 0:
                         results[r["id"]] = r
                         done_count += 1
@@ -131,11 +132,11 @@ def controller_actor(cfg, env):
     n = int(env.batch_size[0])
     policy = str(cfg.eval.policy)
     if mode == "nominal" or policy == "zero":
-        zeros = torch.zeros(n, 6)
+        zeros = torch.zeros(n, ACTION_DIM)
         return (lambda td: td.set("action", zeros.clone())), None
     if policy == "random":
         gen = torch.Generator().manual_seed(int(cfg.seed))
-        return (lambda td: td.set("action", torch.rand(n, 6, generator=gen) * 2 - 1)), None
+        return (lambda td: td.set("action", torch.rand(n, ACTION_DIM, generator=gen) * 2 - 1)), None
     require(policy == "checkpoint", f"eval.policy '{policy}' unknown; allowed: checkpoint, zero, random")
     require(
         cfg.checkpoint is not None,
@@ -146,12 +147,9 @@ def controller_actor(cfg, env):
     return load_policy(str(cfg.checkpoint), cfg, env)
 
 
-def run_controller(
-    cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None, prepare=None
-) -> list[dict]:
+def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
-    the checkpoint's normaliser), run every row once, close. prepare(env) runs after the build
-    (e.g. rendering extras)."""
+    the checkpoint's normaliser), run every row once, close."""
     from torchrl.envs import TransformedEnv
 
     from bookrl.cli import make_env
@@ -160,8 +158,6 @@ def run_controller(
     try:
         act, transform = controller_actor(cfg, env)
         run_env = TransformedEnv(env, transform) if transform is not None else env
-        if prepare is not None:
-            prepare(env)
         return run_episodes(run_env, act, rows, progress=progress, on_step=on_step)
     finally:
         env.close()

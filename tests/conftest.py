@@ -27,6 +27,7 @@ def run_to_end(task, rows, policy=None, max_steps=None):
 
     from bookrl.env import BookInsertionEnv
     from bookrl.episodes import run_episodes
+    from bookrl.insertion import METRICS
     from bookrl.task.success import MODE_INDEX
 
     env = BookInsertionEnv(task)  # not closed here: the caller owns the task
@@ -42,7 +43,5 @@ def run_to_end(task, rows, policy=None, max_steps=None):
         task.max_steps = saved
     modes = np.array([MODE_INDEX[r["failure_mode"]] for r in results])
     steps = np.array([r["steps"] for r in results])
-    errors = {
-        k: np.array([r[k] for r in results]) for k in results[0] if k not in ("id", "slot", "success", "failure_mode", "steps")
-    }
+    errors = {k: np.array([r[k] for r in results]) for k in METRICS}
     return modes, steps, errors

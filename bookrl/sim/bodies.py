@@ -46,6 +46,12 @@ def box_body(
     vis = c.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba))
     b = rigid_body(c, mass, col, vis, pos, static_maximal)
     c.changeDynamics(b, -1, lateralFriction=friction)
-    if box_contacts == "sat_hull":
-        c.changeDynamics(b, -1, collisionMargin=0.0)  # the hull is the box itself; no rounding margin
+    finish_box_contacts(c, b, box_contacts)
     return b
+
+
+def finish_box_contacts(c, body: int, box_contacts: str) -> None:
+    """What a body built with box_shape_kwargs needs afterwards: a sat_hull box has no rounding margin
+    (the hull is the box itself)."""
+    if box_contacts == "sat_hull":
+        c.changeDynamics(body, -1, collisionMargin=0.0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from bookrl.sim.bodies import FAR_AWAY, box_body, box_shape_kwargs, rigid_body
+from bookrl.sim.bodies import FAR_AWAY, box_body, box_shape_kwargs, finish_box_contacts, rigid_body
 
 # Largest neighbour box; smaller static books are represented by moving it (see _place_static).
 NEIGH_BOX_THICKNESS_M = 0.040
@@ -119,8 +119,7 @@ class ShelfBodies:
             )
         b = rigid_body(c, mass, col, vis, pos, self.static_maximal)
         c.changeDynamics(b, -1, lateralFriction=self.sh["lateral_friction"])
-        if boxes == "sat_hull":
-            c.changeDynamics(b, -1, collisionMargin=0.0)
+        finish_box_contacts(c, b, boxes)
         return b
 
     # ---------------------------------------------------------------- episode
