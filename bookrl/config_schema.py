@@ -28,6 +28,7 @@ from bookrl.errors import BookRLError
 
 SCHEMA_NAME = "bookrl_schema"
 SEED_MAX = 2**32
+UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.training.update_autocast)
 
 
 # ------------------------------------------------------------------ robot
@@ -172,6 +173,7 @@ class ContactConfig:
     solver_residual_threshold: float = MISSING
     engine: Dict[str, Any] = field(default_factory=dict)  # extra setPhysicsEngineParameter keywords
     static_maximal: bool = MISSING
+    dynamic_maximal: bool = MISSING
     book_shape: str = MISSING
     book_margin_m: float = MISSING
     box_contacts: str = MISSING
@@ -304,6 +306,7 @@ class TrainConfig:
     eval_bank: str = MISSING
     eval_n: int = MISSING
     torch_threads: int = MISSING
+    precision: str = MISSING
 
 
 @dataclass
@@ -785,6 +788,7 @@ def _check_train(c: _Checker, bank_names) -> None:
     if n > _bank_size(bank):
         _fail(t + "eval_n", n, f"bank '{bank}' has {_bank_size(bank)} conditions")
     c.count(t + "torch_threads", 1)
+    c.choice(t + "precision", UPDATE_PRECISIONS)
 
 
 def _check_rollout(c: _Checker) -> None:

@@ -39,6 +39,27 @@ def obs_normaliser(clip: float = 10.0) -> Compose:
     )
 
 
+class MixedPrecisionMLP(MLP):
+    """TorchRL's MLP whose output layer always runs in float32.
+
+    Under a bfloat16 CPU autocast (train.precision, the PPO update only) the hidden layers' matrix
+    products run in bf16 (on CPUs with AMX tiles ~2.5x faster than fp32 for the update, measured) while
+    the outputs (the Gaussian's mean, the value) are computed in fp32 from the bf16 hidden features, so
+    log-probabilities and ratios are not rounded to bf16. Without autocast it is exactly TorchRL's MLP
+    (same layers, same state_dict keys).
+    """
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        if not torch.is_autocast_enabled("cpu"):
+            return super().forward(*inputs)
+        x = torch.cat([*inputs], -1) if len(inputs) > 1 else inputs[0]
+        layers = list(self)
+        for layer in layers[:-1]:
+            x = layer(x)
+        with torch.autocast("cpu", enabled=False):
+            return layers[-1](x.float())
+
+
 def make_actor(
     action_spec,
     hidden=HIDDEN,
@@ -55,7 +76,7 @@ def make_actor(
     The release dimension starts with a smaller std: release is requested above 0.5 and cannot be
     undone, so std 0.3 released at random within ~20 steps (measured: 0 % rollout success).
     """
-    mean = MLP(in_features=obs_dim, out_features=act_dim, num_cells=list(hidden), activation_class=nn.ReLU)
+    mean = MixedPrecisionMLP(in_features=obs_dim, out_features=act_dim, num_cells=list(hidden), activation_class=nn.ReLU)
     last = [m for m in mean.modules() if isinstance(m, nn.Linear)][-1]
     with torch.no_grad():
         last.weight.mul_(last_layer_gain)
@@ -87,5 +108,5 @@ def deterministic(actor):
 
 
 def make_critic(hidden=HIDDEN, obs_dim: int = OBS_DIM) -> ValueOperator:
-    net = MLP(in_features=obs_dim, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
+    net = MixedPrecisionMLP(in_features=obs_dim, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
     return ValueOperator(net, in_keys=[OBS_KEY])

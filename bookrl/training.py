@@ -390,17 +390,39 @@ def train_loop(run: Run, collector):
     return path, progress, stop.stop
 
 
+def update_dtype(precision: str) -> torch.dtype:
+    """The PPO update's matrix-product dtype for train.precision: auto = bf16 where the CPU has AMX tiles
+    (bf16 products ~2.5x faster than fp32 there, measured: docs/throughput.md), else fp32 (without AMX,
+    bf16 is emulated and slower)."""
+    if precision == "auto":
+        amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
+        precision = "bf16" if amx else "fp32"
+    return torch.bfloat16 if precision == "bf16" else torch.float32
+
+
 def ppo_update(run: Run, batch) -> dict:
-    """GAE on the batch, then train.epochs passes over it in minibatches; per-minibatch diagnostics."""
+    """GAE on the batch, then train.epochs passes over it in minibatches; per-minibatch diagnostics.
+
+    With a bf16 train.precision the loss's network passes run under a CPU autocast (policy.MixedPrecisionMLP
+    keeps their output layers, and so every log-probability, ratio and loss, in fp32; Adam's state and the
+    weights stay fp32). GAE and collection always run in fp32."""
     t = run.cfg.train
     with torch.no_grad():
         run.gae(batch)
-    run.buffer.empty()
-    run.buffer.extend(batch.reshape(-1))
+    flat = batch.reshape(-1)
+    # One minibatch per epoch (the paper's sizes): the whole batch is the minibatch, and a shuffled copy of it
+    # (what the buffer's sampler without replacement returns) gives the same loss up to summation order, so
+    # the ~9 % of the update that the shuffle and gather cost is skipped (the loss clones what it changes).
+    whole = run.sizes.minibatch == run.sizes.frames_per_batch
+    if not whole:
+        run.buffer.empty()
+        run.buffer.extend(flat)
     diag = collections.defaultdict(list)
+    dtype = update_dtype(str(t.precision))
     for _ in range(int(t.epochs)):
         for _ in range(run.sizes.frames_per_batch // run.sizes.minibatch):
-            out = run.loss_module(run.buffer.sample())
+            with torch.autocast("cpu", dtype=dtype, enabled=dtype != torch.float32):
+                out = run.loss_module(flat if whole else run.buffer.sample())
             loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
             run.optim.zero_grad()
             loss.backward()

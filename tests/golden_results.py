@@ -21,7 +21,9 @@ from hydra import compose, initialize_config_dir
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 BANK, N = "controller_3mm", 64
 EVAL = [f"eval.bank={BANK}", f"eval.n={N}", "eval.progress=false", "env.num_envs=16", "env.num_workers=2"]
-TRAIN = ["+experiment=residual", "train=tiny", "train.torch_threads=1", "seed=0"]
+# fp32: the golden residual was captured before train.precision existed (bf16 is an intentional change of the
+# update's arithmetic, checked by its own test and by a train=quick run: docs/throughput.md)
+TRAIN = ["+experiment=residual", "train=tiny", "train.torch_threads=1", "train.precision=fp32", "seed=0"]
 
 
 def _cfg(overrides):

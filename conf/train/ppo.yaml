@@ -30,3 +30,5 @@ eval_every_frames: 2_000_000  # deterministic policy on eval_n conditions of eva
 eval_bank: controller_3mm
 eval_n: 64
 torch_threads: 2           # intra-op threads for the PPO update (the env uses one while collecting)
+precision: auto           # the PPO update's matrix products: fp32 | bf16 (autocast; outputs, losses and Adam stay fp32) |
+                          # auto (bf16 where the CPU has AMX tiles, ~2.5x faster there; fp32 elsewhere: bf16 without them is slower)
