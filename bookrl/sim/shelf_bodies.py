@@ -49,6 +49,7 @@ class ShelfBodies:
     def __init__(self, c, env_cfg: dict, num_neighbours: int):
         self.c, self.sh = c, env_cfg["shelf"]
         self.static_maximal = bool(env_cfg["contact"]["static_maximal"])
+        self.dynamic_maximal = bool(env_cfg["contact"]["dynamic_maximal"])
         self.box_contacts = str(env_cfg["contact"]["box_contacts"])  # the neighbours' box parts
         self.visuals = bool(env_cfg.get("visuals", False))
         self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
@@ -117,7 +118,7 @@ class ShelfBodies:
                     rgbaColors=[list(rgba)] * 3,
                 )
             )
-        b = rigid_body(c, mass, col, vis, pos, self.static_maximal)
+        b = rigid_body(c, mass, col, vis, pos, self.static_maximal, self.dynamic_maximal)
         c.changeDynamics(b, -1, lateralFriction=self.sh["lateral_friction"])
         finish_box_contacts(c, b, boxes)
         return b
