@@ -18,7 +18,7 @@ contact:                   # contact model and its measurement (bookrl/sim/conta
   solver_residual_threshold: 1.0e-7   # PyBullet default
   engine: {}               # further setPhysicsEngineParameter keywords: +env.contact.engine.contactSlop=0.0
   static_maximal: true     # shelf and static neighbours as rigid (maximal-coordinate) bodies: identical physics, faster
-  dynamic_maximal: true    # movable neighbours (env.neighbours=dynamic) as rigid bodies (~1.6x env rate), not one-link multibodies
+  dynamic_maximal: false   # movable neighbours (env.neighbours=dynamic) as rigid bodies (~1.6x env rate) instead of one-link multibodies; NOT the same outcomes (docs/throughput.md)
   book_shape: box          # box (exact, box-box contacts) | hull (convex hull + margin: contacts before touching)
   book_margin_m: 0.001     # hull only: edge rounding and contact margin
   box_contacts: box        # the book's and the neighbours' boxes (boards stay boxes): box (box-box detector, contacts once penetrating) |
