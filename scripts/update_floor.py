@@ -1,11 +1,12 @@
 """Benchmark: the arithmetic floor of the PPO update at the paper's sizes on this machine.
 
-    python scripts/update_floor.py [--threads 2] [--batch 8192] [--epochs 10]
+    python scripts/update_floor.py [--threads 2] [--batch 8192] [--epochs 10] [--precision fp32|bf16]
 
 Forward + backward + Adam step of two plain MLPs of the policy's sizes (12-256-256-6 actor mean and
 12-256-256-1 critic, ReLU), one minibatch of `batch` samples per epoch, nothing else: what any PPO
 update of this network must spend. Compare with `python -m bookrl.bench bench.mode=train`'s
-update_s_per_batch. Prints one JSON line.
+update_s_per_batch. --precision bf16 runs the passes under a bf16 CPU autocast (train.precision=bf16).
+Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -36,14 +37,18 @@ def main():
     ap.add_argument("--batch", type=int, default=8192)
     ap.add_argument("--epochs", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--precision", choices=("fp32", "bf16"), default="fp32")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     actor, critic = mlp(ACTION_DIM), mlp(1)
     opt = torch.optim.Adam([*actor.parameters(), *critic.parameters()], lr=1e-4)
     x = torch.randn(args.batch, OBS_DIM)
 
+    bf16 = args.precision == "bf16"
+
     def epoch():
-        loss = actor(x).square().mean() + critic(x).square().mean()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss = actor(x).float().square().mean() + critic(x).float().square().mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -58,6 +63,7 @@ def main():
         json.dumps(
             {
                 "threads": args.threads,
+                "precision": args.precision,
                 "batch": args.batch,
                 "epoch_s": round(per_epoch, 4),
                 "update_floor_s_per_batch": round(per_epoch * args.epochs, 3),
