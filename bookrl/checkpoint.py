@@ -16,6 +16,7 @@ import torch
 
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, require
+from bookrl.manifest import verify_shipped
 from bookrl.task.observation import OBS_DIM
 
 FORMAT = "bookrl-ppo-1"
@@ -68,6 +69,7 @@ def load(path) -> dict:
             + (f", e.g. {inside[0]}" if inside else " (a run's <run dir>/checkpoints/last.pt)")
         )
     require(path.is_file(), f"checkpoint '{path}' not found")
+    verify_shipped(path)
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # truncated / not a torch file

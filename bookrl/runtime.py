@@ -49,6 +49,7 @@ from bookrl.control.fusion import ACTION_DIM, MODES
 from bookrl.control.pipeline import Controller, ControllerSpec
 from bookrl.control.release import GRIPPER_COMMANDS
 from bookrl.errors import BookRLError, require
+from bookrl.manifest import verify_shipped
 from bookrl.task.observation import OBS_DIM, observation
 from bookrl.task.slot_frame import TaskState, rot_to_quat, seated_lead_depth, task_state
 
@@ -157,6 +158,9 @@ class ResidualRuntime:
         import torch
 
         require(Path(policy_path).is_file(), f"policy '{policy_path}' not found")
+        verify_shipped(policy_path)  # shipped exports (policies/NAME/) are checked against policies/manifest.json
+        if isinstance(meta_path, (str, Path)):
+            verify_shipped(meta_path)
         try:
             policy = torch.jit.load(str(policy_path), map_location="cpu").eval()
         except Exception as err:  # not a TorchScript file

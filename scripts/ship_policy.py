@@ -1,0 +1,87 @@
+"""Ship a trained policy: copy a run's last checkpoint into policies/, export it, record it in the manifest.
+
+    python scripts/ship_policy.py RUN_DIR NAME --commit SHA [--eval EVAL_DIR] [--note TEXT]
+
+RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json). Writes
+policies/NAME.pt (the resumable checkpoint, loadable with checkpoint=policies/NAME.pt), policies/NAME/
+(policy.pt TorchScript + policy_meta.json, for bookrl.runtime) and NAME's entry in policies/manifest.json:
+every file with its sha256 (bookrl.checkpoint.load verifies it), controller, robot, seed, frames, wall
+time, the commit whose code trained it, its training summary and, with --eval, the summary of an
+evaluation of it (`bookrl.evaluate`'s summary.json). Every file must stay under 2 MB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+from bookrl import checkpoint as ckpt
+from bookrl import manifest
+from bookrl.cli import CONF_DIR
+from bookrl.export import export
+
+ROOT = Path(__file__).resolve().parents[1]
+POLICIES = ROOT / "policies"
+MAX_BYTES = 2 * 1024 * 1024
+EVAL_KEYS = ("bank", "n", "success_rate", "failures", "overlap_mm", "peak_force_n")
+
+
+def _file_entry(path: Path) -> dict:
+    size = path.stat().st_size
+    if size >= MAX_BYTES:
+        raise SystemExit(f"{path}: {size} bytes, shipped files must stay under {MAX_BYTES}")
+    return {"file": str(path.relative_to(POLICIES)), "sha256": manifest.sha256(path), "bytes": size}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("name")
+    ap.add_argument("--commit", required=True, help="the commit whose code trained the run")
+    ap.add_argument("--eval", type=Path, default=None, help="an evaluation run dir of this policy (summary.json)")
+    ap.add_argument("--note", default="")
+    args = ap.parse_args()
+    src = args.run_dir / "checkpoints" / "last.pt"
+    data = ckpt.load(src)
+    summary = json.loads((args.run_dir / "train_summary.json").read_text())
+    POLICIES.mkdir(exist_ok=True)
+    dst = POLICIES / f"{args.name}.pt"
+    shutil.copyfile(src, dst)
+    mode = data["meta"]["mode"]
+    os.chdir(ROOT)  # the export's meta records the checkpoint path: relative to the repository, nothing of this machine
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"+experiment={mode}", f"checkpoint={dst.relative_to(ROOT)}"])
+    export(cfg, POLICIES / args.name)
+    config = data["config"]
+    entry = {
+        **_file_entry(dst),
+        "export": [_file_entry(POLICIES / args.name / f) for f in ("policy.pt", "policy_meta.json")],
+        "controller": mode,
+        "robot": data["meta"]["robot"],
+        "seed": int(config["seed"]),
+        "frames": int(data["frames"]),
+        "wall_s": float(summary["wall_s"]),
+        "train": {k: config["train"][k] for k in ("total_frames", "num_envs", "rollout_steps", "epochs", "precision")},
+        "env": {k: config["env"][k] for k in ("physics_hz", "control_hz", "neighbours")},
+        "contact": config["env"]["contact"],
+        "commit": args.commit,
+        "training_summary": summary,
+        "note": args.note,
+    }
+    if args.eval is not None:
+        ev = json.loads((args.eval / "summary.json").read_text())
+        entry["evaluation"] = {k: ev[k] for k in EVAL_KEYS if k in ev}
+    manifest_path = POLICIES / manifest.MANIFEST
+    listing = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {"format": 1, "policies": []}
+    listing["policies"] = [e for e in listing["policies"] if e["file"] != entry["file"]] + [entry]
+    manifest_path.write_text(json.dumps(listing, indent=1) + "\n")
+    print(json.dumps({"shipped": entry["file"], "sha256": entry["sha256"], "bytes": entry["bytes"]}))
+
+
+if __name__ == "__main__":
+    main()

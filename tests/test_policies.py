@@ -1,0 +1,95 @@
+"""The shipped policies (policies/): listed with their hashes, verified on load, and they evaluate as
+recorded."""
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from bookrl import checkpoint as ckpt
+from bookrl.errors import BookRLError
+from bookrl.evaluation import evaluate
+from bookrl.manifest import sha256
+from tests.conftest import make_cfg
+
+ROOT = Path(__file__).resolve().parents[1]
+POLICIES = ROOT / "policies"
+MANIFEST = json.loads((POLICIES / "manifest.json").read_text())["policies"]
+RECORDED = ROOT / "docs" / "results" / "policies"
+REQUIRED = ("file", "sha256", "bytes", "export", "controller", "robot", "seed", "frames", "wall_s", "commit", "training_summary")
+
+
+def _files(entry):
+    return [entry, *entry["export"]]
+
+
+@pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
+def test_every_shipped_file_is_listed_with_its_hash_and_under_2_mb(entry):
+    assert all(k in entry for k in REQUIRED), [k for k in REQUIRED if k not in entry]
+    for f in _files(entry):
+        path = POLICIES / f["file"]
+        assert path.stat().st_size == f["bytes"] < 2 * 1024 * 1024
+        assert sha256(path) == f["sha256"], f["file"]
+
+
+@pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
+def test_a_shipped_checkpoint_loads_as_what_its_manifest_says(entry):
+    data = ckpt.load(POLICIES / entry["file"])
+    assert data["meta"]["mode"] == entry["controller"]
+    assert data["meta"]["robot"] == entry["robot"]
+    assert data["frames"] == entry["frames"]
+    assert data["config"]["seed"] == entry["seed"]
+
+
+def test_a_changed_shipped_checkpoint_is_refused_in_one_line(tmp_path):
+    entry = MANIFEST[0]
+    shutil.copy(POLICIES / "manifest.json", tmp_path / "manifest.json")
+    bad = tmp_path / entry["file"]
+    raw = bytearray((POLICIES / entry["file"]).read_bytes())
+    raw[-100] ^= 0xFF  # one flipped byte
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(BookRLError, match="sha256") as err:
+        ckpt.load(bad)
+    assert "\n" not in str(err.value) and entry["file"] in str(err.value)
+
+
+@pytest.mark.parametrize("entry", [e for e in MANIFEST if "evaluation" in e], ids=lambda e: e["file"])
+def test_a_shipped_policy_evaluates_as_recorded(entry, tmp_path):
+    """The first 16 conditions of the recorded evaluation (run with the default 16 scenes) give the same
+    outcomes now. (With another number of scenes the policy's batched matrix products round differently,
+    and contact-rich episodes can end a few steps apart.)"""
+    name = entry["file"].removesuffix(".pt")
+    ev = entry["evaluation"]
+    with open(RECORDED / name / f"{ev['bank']}_{ev['n']}.csv") as f:
+        want = list(csv.DictReader(f))[:16]
+    cfg = make_cfg(
+        f"+experiment={entry['controller']}",
+        f"checkpoint={POLICIES / entry['file']}",
+        f"eval.bank={ev['bank']}",
+        "eval.n=16",
+        "env.num_envs=16",
+        "env.num_workers=0",
+        "eval.progress=false",
+    )
+    evaluate(cfg, tmp_path)
+    with open(tmp_path / "results.csv") as f:
+        got = list(csv.DictReader(f))
+    for key in ("id", "success", "failure_mode", "steps"):
+        assert [r[key] for r in got] == [r[key] for r in want], key
+
+
+def test_a_changed_shipped_export_is_refused_by_the_runtime(tmp_path):
+    from bookrl.runtime import ResidualRuntime
+
+    entry = MANIFEST[0]
+    name = entry["file"].removesuffix(".pt")
+    shutil.copy(POLICIES / "manifest.json", tmp_path / "manifest.json")
+    shutil.copytree(POLICIES / name, tmp_path / name)
+    rt = ResidualRuntime.load(tmp_path / name / "policy.pt", tmp_path / name / "policy_meta.json")
+    assert rt.mode == entry["controller"]
+    meta = tmp_path / name / "policy_meta.json"
+    meta.write_text(meta.read_text().replace('"seat_depth_m": ', '"seat_depth_m": 1'))
+    with pytest.raises(BookRLError, match="sha256"):
+        ResidualRuntime.load(tmp_path / name / "policy.pt", meta)
