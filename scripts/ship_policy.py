@@ -14,16 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
-
-from hydra import compose, initialize_config_dir
 
 from bookrl import checkpoint as ckpt
 from bookrl import manifest
-from bookrl.cli import CONF_DIR
-from bookrl.export import export
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
@@ -53,10 +50,9 @@ def main():
     dst = POLICIES / f"{args.name}.pt"
     shutil.copyfile(src, dst)
     mode = data["meta"]["mode"]
-    os.chdir(ROOT)  # the export's meta records the checkpoint path: relative to the repository, nothing of this machine
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"+experiment={mode}", f"checkpoint={dst.relative_to(ROOT)}"])
-    export(cfg, POLICIES / args.name)
+    # the export's meta records the checkpoint path: relative to the repository, nothing of this machine
+    cmd = [sys.executable, "-m", "bookrl.export", f"+experiment={mode}", f"checkpoint={dst.relative_to(ROOT)}"]
+    subprocess.run([*cmd, f"export.out={(POLICIES / args.name).relative_to(ROOT)}"], cwd=ROOT, check=True)
     config = data["config"]
     entry = {
         **_file_entry(dst),
