@@ -202,3 +202,23 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
     assert "vertical_overlap_mm" in summary and all(float(r["peak_force_n"]) >= 0 for r in rows)
     within = sum(r["success"] == "True" and float(r["lateral_overlap_mm"]) <= 0.5 for r in rows) / len(rows)
     assert summary["success_rate_within_overlap"] == pytest.approx(within)
+
+
+def test_env_fidelity_is_the_default_env_with_the_measured_hull_model_levers():
+    """env=fidelity (conf/env/fidelity.yaml) is the model measured in docs/contact_fidelity.md as B at 240 Hz /
+    15 iterations, and nothing else."""
+    from omegaconf import OmegaConf
+
+    levers = [
+        "env.contact.box_contacts=sat_hull",
+        "env.contact.book_stiffness=1e6",
+        "env.contact.book_damping=5e3",
+        "env.control.drive.gravity_compensation=true",
+        "env.control.drive.wrench_limit=[15,15,15,1,1,1]",
+        "env.control.drive.torque_floor_nm=0.5",
+        "env.physics_hz=240",
+        "env.solver_iterations=15",
+    ]
+    named = OmegaConf.to_container(make_cfg("env=fidelity").env, resolve=True)
+    assert named == OmegaConf.to_container(make_cfg(*levers).env, resolve=True)
+    assert named != OmegaConf.to_container(make_cfg().env, resolve=True)
