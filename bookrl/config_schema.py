@@ -28,7 +28,7 @@ from bookrl.errors import BookRLError
 
 SCHEMA_NAME = "bookrl_schema"
 SEED_MAX = 2**32
-UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.training.update_autocast)
+UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.training.update_dtype)
 
 
 # ------------------------------------------------------------------ robot
