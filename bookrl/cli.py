@@ -37,6 +37,9 @@ def check_group_overrides(argv=None) -> None:
                 sys.exit(2)
 
 
+EXIT_INTERRUPTED = 130  # the shell's convention for a process ended by SIGINT
+
+
 def run_main(main) -> None:
     """Entry point of every Hydra command: early override checks (group choices, then the whole
     config composed once and validated, so that a bad value is one line before Hydra starts a run),
@@ -48,6 +51,9 @@ def run_main(main) -> None:
     except BookRLError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    except KeyboardInterrupt:  # a second Ctrl-C / SIGTERM (training.StopFlag gives up at once): one line, not a traceback
+        print("interrupted: stopped at once (bookrl.train writes last.pt on the way out)", file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
 
 
 OPTION_FLAGS = ("-m", "--multirun")

@@ -131,6 +131,35 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     assert 0 < data["frames"] < 1000000 and last.endswith("last.pt")
 
 
+def test_a_second_signal_stops_at_once_in_one_line(capsys, monkeypatch):
+    """`timeout` signals its child and then its process group, and users press Ctrl-C twice: the first
+    signal asks for a checkpoint after the batch, the second gives up at once, as one line and exit 130."""
+    import signal
+
+    from bookrl.cli import EXIT_INTERRUPTED, run_main
+    from bookrl.training import StopFlag
+
+    stop = StopFlag()
+    try:
+        stop._handle(signal.SIGINT, None)
+        assert stop.stop
+        with pytest.raises(KeyboardInterrupt):
+            stop._handle(signal.SIGINT, None)
+    finally:
+        stop.restore()
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    interrupted.frozen_bank = False
+    monkeypatch.setattr("sys.argv", ["bookrl.train"])
+    with pytest.raises(SystemExit) as exit_:
+        run_main(interrupted)
+    assert exit_.value.code == EXIT_INTERRUPTED
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("interrupted") and not any("Traceback" in line for line in err)
+
+
 @pytest.mark.parametrize(
     "backend, pattern", [("csv", "logs/scalars/train/success.csv"), ("tensorboard", "tb/events.out.tfevents.*")]
 )
