@@ -5,7 +5,8 @@
 Runs the nominal controller on one bank row in-process and records, after every physics substep:
 the deepest lateral overlap and its contact-point count and normal force, the book's velocity along
 that contact normal, the book's and the hand's angular velocity, and the geometric depth of the
-book's deepest corner inside the touching neighbour's main box (a check on the manifold's number).
+book's deepest corner inside the touching neighbour's main box (a check on the manifold's number;
+only with env.contact.static_maximal=false, nan otherwise).
 Prints the substeps around the deepest overlap and the share of substeps above 0.25 mm.
 """
 
@@ -46,7 +47,8 @@ def substep_record(scene) -> tuple:
     if pts:
         deepest = max(pts, key=lambda pt: -pt[8])
         depth, normal = -deepest[8] * 1000, np.array(deepest[7])
-        geo = corner_depth_mm(c, scene.book, scene.book_size, deepest[2])
+        multibody = not scene.cfg["contact"]["static_maximal"]  # the corner check needs shape data
+        geo = corner_depth_mm(c, scene.book, scene.book_size, deepest[2]) if multibody else float("nan")
     else:
         depth, normal, geo = 0.0, np.zeros(3), 0.0
     return (depth, geo, len(pts), sum(pt[9] for pt in pts), float(np.dot(v, normal)) * 1000, *np.degrees(w), *np.degrees(hand_w))
@@ -60,12 +62,11 @@ def main():
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        # static_maximal=false: identical trajectories (tested), and PyBullet answers getCollisionShapeData
-        # (the corner check) only for multibodies
-        cfg = compose(
-            config_name="config",
-            overrides=["env.num_envs=1", "env.num_workers=0", "env.contact.static_maximal=false", *args.overrides],
-        )
+        # The configuration as given: PyBullet answers getCollisionShapeData (the corner check) only for
+        # multibodies, so the corner column needs env.contact.static_maximal=false, which leaves the box
+        # model's trajectories identical (tested) but not the sat_hull model's (env=fidelity: row 73 of
+        # clearance_1mm reads 0.195 mm deepest with multibody neighbours, 0.558 mm as configured).
+        cfg = compose(config_name="config", overrides=["env.num_envs=1", "env.num_workers=0", *args.overrides])
     task = make_task(cfg, mode="nominal")
     rows, _ = banks.load(args.bank, cfg.env, task.robot.dof)
     task.reset(None, take(rows, [args.row]))
