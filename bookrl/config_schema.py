@@ -25,6 +25,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from bookrl.errors import BookRLError
+from bookrl.task.book_pose import book_pose_mode
 
 SCHEMA_NAME = "bookrl_schema"
 SEED_MAX = 2**32
@@ -134,6 +135,11 @@ class PerturbationConfig:
 
 
 @dataclass
+class ObservationConfig:
+    book_pose: Any = MISSING  # true | from_tcp (a boolean or a string: bookrl.task.book_pose.book_pose_mode)
+
+
+@dataclass
 class ReleaseConfig:
     open_s: float = MISSING
     retreat_s: float = MISSING
@@ -233,6 +239,7 @@ class EnvConfig:
     start: StartConfig = field(default_factory=StartConfig)
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     narrow_factor: float = MISSING
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
     fault: FaultConfig = field(default_factory=FaultConfig)
@@ -665,6 +672,7 @@ def _check_env_grasp_control(c: _Checker, e: str) -> None:
     for k in PerturbationConfig.__dataclass_fields__:
         c.nonneg(f"{e}perturbation.{k}")
     c.fraction(e + "narrow_factor")
+    book_pose_mode(c.get(e + "observation.book_pose"))  # one line naming the value and the allowed ones
     k = e + "control."
     c.vector(k + "unit_m", 3, positive=True)
     c.vector(k + "unit_deg", 2, positive=True)

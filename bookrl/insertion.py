@@ -26,6 +26,7 @@ from bookrl.scenario import ScenarioStream, take, validate
 from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
 from bookrl.sim.pool import ScenePool
 from bookrl.sim.setup import SceneSetups
+from bookrl.task.book_pose import PerceivedBook, book_pose_of
 from bookrl.task.observation import observation
 from bookrl.task.phase import PHASE_GRASPED, PHASE_POST
 from bookrl.task.reward import reward_terms
@@ -122,6 +123,7 @@ class InsertionTask:
         self.stream = ScenarioStream(self.cfg, seed, robot.dof)  # training conditions (seeded)
         self.start_pose = StartPosePlanner(robot, self.kin, self.cfg)
         self.pool = ScenePool(robot, self.cfg.plain(), n, w)
+        self.seen_book = PerceivedBook(book_pose_of(self.cfg), n)  # env.observation.book_pose
         self.L = self.pool.layout
         self.timers = defaultdict(float)  # seconds spent per stage (the benchmark reports them)
         self._alloc()
@@ -144,7 +146,6 @@ class InsertionTask:
         self.max_neigh_disp = z()
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
 
-    # ------------------------------------------------------------------ scenarios
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
         """Reset the masked scenes to `rows` (one scenario row per masked scene) or to sampled rows."""
@@ -178,7 +179,7 @@ class InsertionTask:
         self.release_depth[idx] = np.nan
         self.max_neigh_disp[idx] = 0.0
         self.ready = True
-        self._kinematics()
+        self._kinematics(reset_idx=idx)
         self.tgt_pos[idx] = self.tcp_pos[idx]
         self.tgt_rot[idx] = self.tcp_rot[idx]
         self.prev_depth = self.true_state.lead_depth.copy()
@@ -187,7 +188,7 @@ class InsertionTask:
         return self.observe()
 
     # ------------------------------------------------------------------ state
-    def _kinematics(self):
+    def _kinematics(self, reset_idx=None):
         t0 = time.perf_counter()
         q = self.state[:, self.L.q]
         self.tcp_pos, self.tcp_rot, self.J = self.kin.fk_jacobian(q)
@@ -196,10 +197,14 @@ class InsertionTask:
         book_pos, book_quat = s[:, self.L.book_pos], s[:, self.L.book_quat].copy()
         bad = ~np.all(np.isfinite(book_quat), axis=1) | (np.linalg.norm(book_quat, axis=1) < 1e-9)
         book_quat[bad] = (0.0, 0.0, 0.0, 1.0)  # blown-up scene: flagged as a fault in _outcome
-        # True slot frame: success, failure, reward. Perceived (seen) frame: observation and control.
+        # True slot frame and book pose: success, failure, reward. Perceived (seen) frame and the book pose the
+        # robot has (bookrl.task.book_pose; from_tcp records the grasp of the scenes just reset): observation, control.
         self.true_state = task_state(book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.slot_origin, self.book_size)
+        seen_pos, seen_quat = self.seen_book(
+            book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.phase == PHASE_GRASPED, reset_idx
+        )
         self.seen_state = task_state(
-            book_pos, book_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size, self.est_rot
+            seen_pos, seen_quat, self.tcp_pos, self.tcp_rot, self.est_origin, self.book_size, self.est_rot
         )
 
     @property

@@ -97,6 +97,14 @@ perturbation:
   slot_yaw_deg: 1.0
 narrow_factor: 0.4
 
+observation:               # what the observation and the nominal controller see (bookrl/task/book_pose.py)
+  # Book pose: true = the simulator's. from_tcp = the paper's hardware: the measured TCP pose composed with
+  # the TCP-to-book transform recorded at reset, so in-hand slip is invisible; after release (phases 0.5, 1;
+  # no book measurement) frozen in the world where it was last reconstructed while grasped (the hand retreats
+  # and pushes but does not carry the book). Success, failure and reward use the true pose either way.
+  # A policy trained with one is evaluated with the same (checkpoint check; policy_meta.json carries it).
+  book_pose: true          # true | from_tcp
+
 control:
   # one unit of action per control step (SPEC): x, y, z (m), yaw, pitch (deg)
   unit_m: [0.002, 0.001, 0.0015]
