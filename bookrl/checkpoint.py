@@ -17,6 +17,7 @@ import torch
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, require
 from bookrl.manifest import verify_shipped
+from bookrl.task.book_pose import book_pose_of
 from bookrl.task.observation import OBS_DIM
 
 FORMAT = "bookrl-ppo-1"
@@ -86,8 +87,16 @@ def load(path) -> dict:
     return data
 
 
-def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM, hidden=None) -> None:
-    """The checkpoint fits this controller and env (and, to resume training, train.hidden)."""
+def trained_book_pose(data: dict) -> str:
+    """env.observation.book_pose the checkpoint was trained with ('true' for checkpoints from before the key)."""
+    return book_pose_of((data.get("config") or {}).get("env") or {})
+
+
+def check_compatible(
+    data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM, hidden=None, book_pose: str | None = None
+) -> None:
+    """The checkpoint fits this controller and env (and, to resume training, train.hidden; given book_pose,
+    the book pose of the observation: a policy is evaluated with the book pose it was trained with)."""
     saved = data.get("meta")
     require(
         isinstance(saved, dict) and all(k in saved for k in META_KEYS),
@@ -102,6 +111,13 @@ def check_compatible(data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_di
         f"checkpoint '{path}' has observation/action size {saved['obs_dim']}/{saved['act_dim']}; "
         f"this env has {obs_dim}/{act_dim}",
     )
+    if book_pose is not None:
+        trained = trained_book_pose(data)
+        require(
+            trained == book_pose,
+            f"checkpoint '{path}' was trained with env.observation.book_pose={trained}, not {book_pose}; "
+            f"use env.observation.book_pose={trained}",
+        )
     if hidden is not None:
         have = [int(h) for h in saved["hidden"]]
         require(
@@ -143,6 +159,6 @@ def load_policy(path, cfg, env):
     from bookrl.policy import deterministic
 
     data = load(path)
-    check_compatible(data, path, str(cfg.controller.mode))
+    check_compatible(data, path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env))
     actor, norm = restore_policy(data, env.action_spec)
     return deterministic(actor), norm

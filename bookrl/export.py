@@ -10,9 +10,9 @@ checkpoint's frozen observation normalisation (running mean / std, clip 10) is i
 as `bookrl.policy.RunningObsNorm` computes it (variance = E[x^2] - E[x]^2 with E[x^2] clamped at
 E[x]^2, std clamped at the transform's eps), followed by the actor's mean head and the tanh squash
 of TorchRL's deterministic TanhNormal sample. `policy_meta.json` holds what a runtime needs around
-the network (bookrl.runtime.ResidualRuntime reads it): controller mode, observation scales, action
-unit sizes (= per-step limits), release threshold and script, control / physics rates, nominal
-gains, robot and the frames trained. The last printed line is the output directory.
+the network (bookrl.runtime.ResidualRuntime reads it): controller mode, observation scales and book
+pose (env.observation.book_pose), action unit sizes (= per-step limits), release threshold and
+script, control / physics rates, nominal gains, robot and the frames trained. The last printed line is the output directory.
 """
 
 from __future__ import annotations
@@ -143,6 +143,7 @@ def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str 
     """
     from bookrl.control.pipeline import ControllerSpec
     from bookrl.task import observation as O
+    from bookrl.task.book_pose import book_pose_of
 
     env, robot = cfg["env"], cfg["robot"]
     c = env["control"]
@@ -160,6 +161,8 @@ def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str 
             "scales": list(O.OBS_SCALES),
             "scale_units": list(O.OBS_SCALE_UNITS),
             "frame": "perceived slot frame: x from the shelf mouth toward the back, y along the row, z up",
+            # env.observation.book_pose of training: true (a book pose per step) | from_tcp (TCP + grasp transform)
+            "book_pose": book_pose_of(env),
         },
         "action": spec["action"],
         "per_step_limits": {

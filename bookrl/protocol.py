@@ -35,6 +35,7 @@ from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
 from bookrl.cli import hydra_output_dir, positive_int, run_main
 from bookrl.errors import BookRLError, cli_guard, require
 from bookrl.scenario import paired_scenarios, take
+from bookrl.task.book_pose import book_pose_of
 
 NEEDS_NO_CHECKPOINT = ("nominal",)
 AGGREGATE_SHOWN = ("controller", "bank", "point", "n", "mean", "sd", "n_seeds")  # per aggregate, in the last line
@@ -49,18 +50,20 @@ def note(msg: str) -> None:
 # ------------------------------------------------------------------ runs and checkpoints
 
 
-def checkpoint_seed(path: str, controller: str):
-    """The training seed recorded in a checkpoint (None if absent); fails early on a wrong checkpoint."""
+def checkpoint_seed(path: str, controller: str, book_pose: str | None = None):
+    """The training seed recorded in a checkpoint (None if absent); fails early on a wrong checkpoint
+    (or, given book_pose, one trained with another env.observation.book_pose)."""
     from bookrl import checkpoint as ckpt
 
     data = ckpt.load(path)
-    ckpt.check_compatible(data, path, controller)
+    ckpt.check_compatible(data, path, controller, book_pose=book_pose)
     seed = (data.get("config") or {}).get("seed")
     return int(seed) if seed is not None else None
 
 
-def plan_runs(runs_cfg) -> list[dict]:
-    """[{controller, checkpoint, seed, tag}] in config order; controllers without checkpoints are skipped."""
+def plan_runs(runs_cfg, book_pose: str | None = None) -> list[dict]:
+    """[{controller, checkpoint, seed, tag}] in config order; controllers without checkpoints are skipped.
+    book_pose: the run's env.observation.book_pose, which every checkpoint must have been trained with."""
     plan = []
     for entry in runs_cfg:
         controller = str(entry["controller"])
@@ -77,7 +80,7 @@ def plan_runs(runs_cfg) -> list[dict]:
                 {
                     "controller": controller,
                     "checkpoint": path,
-                    "seed": checkpoint_seed(path, controller),
+                    "seed": checkpoint_seed(path, controller, book_pose),
                     "tag": f"{controller}_{k}",
                 }
             )
@@ -196,7 +199,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
     points = select_points(p)
-    runs = plan_runs(p.runs)
+    runs = plan_runs(p.runs, book_pose_of(cfg.env))
     n = None if p.get("n", None) is None else positive_int(p.n, "protocol.n")
     progress = bool(cfg.eval.progress)
     res_dir = out_dir / "results"
@@ -479,11 +482,11 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
     return paired
 
 
-def _paired_runs(p) -> tuple[str, str, dict, list[dict]]:
+def _paired_runs(p, book_pose: str) -> tuple[str, str, dict, list[dict]]:
     """(a, b, A's one run, B's runs: one per checkpoint, none when B has no checkpoint)."""
     a, b = str(p.controller_a), str(p.controller_b)
-    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}])
-    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}])
+    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], book_pose)
+    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], book_pose)
     require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
     return a, b, runs_a[0], runs_b
 
@@ -503,7 +506,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
     rows = paired_conditions(cfg.env, p, robot.dof)
     if p.get("n", None) is not None:  # smoke runs: the first n perturbations of every level
         rows = take(rows, np.flatnonzero(rows["perturbation"] < positive_int(p.n, "protocol.n")))
-    a, b, run_a, runs_b = _paired_runs(p)
+    a, b, run_a, runs_b = _paired_runs(p, book_pose_of(cfg.env))
     progress = bool(cfg.eval.progress)
     res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress)
     base_meta = {

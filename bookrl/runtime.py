@@ -11,10 +11,14 @@ State in, per control step (all in the robot's *perceived* slot frame: x from th
 the back, y along the row, z up; origin on the base-board top at the gap's centre line):
 book pose (position + rotation matrix or xyzw quaternion), tool (TCP) pose, gripper opening
 (sum of both finger positions / (2 * finger stroke), 0 closed .. 1 open), book size (depth,
-thickness, height in m). Command out: task-space increment (dx, dy, dz, dyaw, dpitch) in metres /
-radians in the slot frame (translate along the slot axes, rotate about slot z then slot y, about
-the TCP: `apply_delta` below does it), whether release was requested on this step, the phase, and
-the gripper command ("hold" = keep squeezing, "open", "close" = close fully).
+thickness, height in m). A policy trained with env.observation.book_pose=from_tcp (its meta's
+observation.book_pose) takes no book pose: the runtime is reset with the calibrated grasp transform
+(`reset(book_in_tcp=T)`, the book's 4x4 pose in the TCP frame) and reconstructs the book from the
+TCP while grasped, frozen in place after release, exactly as the simulation does (bookrl.task.book_pose).
+Command out: task-space increment (dx, dy, dz, dyaw, dpitch) in metres / radians in the slot frame
+(translate along the slot axes, rotate about slot z then slot y, about the TCP: `apply_delta` below
+does it), whether release was requested on this step, the phase, and the gripper command ("hold" =
+keep squeezing, "open", "close" = close fully).
 
 What a ROS 2 node calls (pseudo-code; no rclpy here):
 
@@ -22,8 +26,10 @@ What a ROS 2 node calls (pseudo-code; no rclpy here):
     rt = ResidualRuntime.load("policy.pt", "policy_meta.json")     # or ResidualRuntime.nominal_only("policy_meta.json")
     T_slot = perception.slot_pose_in_base()                          # once, at hand-off (4x4)
     target = tf.lookup("base", "tcp")                                # commanded TCP pose, starts at the measured one
+    rt.reset(book_in_tcp=T_book_in_tcp)                              # from_tcp policies: the grasp calibration
     every 1 / rt.control_hz seconds:
-        T_tcp = tf.lookup("base", "tcp"); T_book = T_tcp @ T_book_in_tcp   # grasp offset (or a tracker)
+        T_tcp = tf.lookup("base", "tcp")
+        T_book = None if rt.book_pose == "from_tcp" else tracker.book_in_base()  # from_tcp: reconstructed
         state = RobotState.from_world(T_book, T_tcp, T_slot, gripper.opening() / gripper.max_opening(), BOOK_SIZE)
         cmd = rt.step(state)
         target = apply_delta(target, cmd.delta, T_slot)              # accumulate in the slot frame
@@ -50,7 +56,9 @@ from bookrl.control.pipeline import Controller, ControllerSpec
 from bookrl.control.release import GRIPPER_COMMANDS
 from bookrl.errors import BookRLError, require
 from bookrl.manifest import verify_shipped
+from bookrl.task.book_pose import PerceivedBook, book_in_tcp, book_pose_mode
 from bookrl.task.observation import OBS_DIM, observation
+from bookrl.task.phase import PHASE_GRASPED
 from bookrl.task.slot_frame import TaskState, rot_to_quat, seated_lead_depth, task_state
 
 
@@ -66,10 +74,11 @@ def _rot(r) -> np.ndarray:
 
 @dataclass
 class RobotState:
-    """Geometric state in the perceived slot frame (one robot)."""
+    """Geometric state in the perceived slot frame (one robot). The book pose is None when the runtime
+    reconstructs it from the TCP (book_pose from_tcp)."""
 
-    book_pos: np.ndarray  # (3,) book centre
-    book_rot: np.ndarray  # (3,3) book axes (depth, thickness, height) as columns, or (4,) xyzw quaternion
+    book_pos: np.ndarray | None  # (3,) book centre
+    book_rot: np.ndarray | None  # (3,3) book axes (depth, thickness, height) as columns, or (4,) xyzw quaternion
     tcp_pos: np.ndarray  # (3,)
     tcp_rot: np.ndarray  # (3,3) TCP axes as columns (z = approach), or (4,) quaternion
     opening: float  # gripper opening, normalised to [0, 1]
@@ -77,12 +86,13 @@ class RobotState:
 
     @classmethod
     def from_world(cls, T_book, T_tcp, T_slot, opening, book_size) -> "RobotState":
-        """4x4 poses in one common frame (robot base or world) -> state in the slot frame T_slot."""
-        T_book, T_tcp, T_slot = (np.asarray(T, dtype=np.float64) for T in (T_book, T_tcp, T_slot))
+        """4x4 poses in one common frame (robot base or world) -> state in the slot frame T_slot (T_book may be None)."""
+        T_tcp, T_slot = (np.asarray(T, dtype=np.float64) for T in (T_tcp, T_slot))
         Ft, o = T_slot[:3, :3].T, T_slot[:3, 3]
+        T_book = None if T_book is None else np.asarray(T_book, dtype=np.float64)
         return cls(
-            Ft @ (T_book[:3, 3] - o),
-            Ft @ T_book[:3, :3],
+            None if T_book is None else Ft @ (T_book[:3, 3] - o),
+            None if T_book is None else Ft @ T_book[:3, :3],
             Ft @ (T_tcp[:3, 3] - o),
             Ft @ T_tcp[:3, :3],
             float(opening),
@@ -98,18 +108,32 @@ class Command(NamedTuple):
     action: np.ndarray  # (6,) fused action in units of the per-step limits (a_g in column 5)
 
 
-def task_state_of(state: RobotState) -> TaskState:
-    """TaskState (batch of 1) of a slot-frame state: bookrl.task.slot_frame.task_state with an identity frame."""
-    book_quat = rot_to_quat(_rot(state.book_rot)[None])
-    z = np.zeros((1, 3))
+def task_state_of(state: RobotState, book: PerceivedBook | None = None, grasped: bool = True) -> TaskState:
+    """TaskState (batch of 1) of a slot-frame state: bookrl.task.slot_frame.task_state with an identity frame.
+
+    book: a from_tcp PerceivedBook holding the grasp transform; the book pose then comes from the TCP
+    (while `grasped`) or stays where it was last reconstructed, and state.book_pos / book_rot are not read."""
+    tcp_pos, tcp_rot = np.asarray(state.tcp_pos, dtype=np.float64)[None], _rot(state.tcp_rot)[None]
+    if book is None or book.mode == "true":
+        require(
+            state.book_pos is not None and state.book_rot is not None, "RobotState has no book pose; book_pose true needs one"
+        )
+        book_pos, book_quat = np.asarray(state.book_pos, dtype=np.float64)[None], rot_to_quat(_rot(state.book_rot)[None])
+    else:
+        book_pos, book_quat = book(None, None, tcp_pos, tcp_rot, np.array([grasped]))
     return task_state(
-        np.asarray(state.book_pos, dtype=np.float64)[None],
-        book_quat,
-        np.asarray(state.tcp_pos, dtype=np.float64)[None],
-        _rot(state.tcp_rot)[None],
-        z,
-        np.asarray(state.book_size, dtype=np.float64)[None],
+        book_pos, book_quat, tcp_pos, tcp_rot, np.zeros((1, 3)), np.asarray(state.book_size, dtype=np.float64)[None]
     )
+
+
+def grasp_transform(T_book, T_tcp) -> np.ndarray:
+    """The book's 4x4 pose in the TCP frame from both poses in one frame (the calibration at the hand-off);
+    the rigid inverse (R^T), as the simulation records it (bookrl.task.book_pose.book_in_tcp)."""
+    T_book, T_tcp = np.asarray(T_book, dtype=np.float64), np.asarray(T_tcp, dtype=np.float64)
+    pos, rot = book_in_tcp(T_book[None, :3, 3], T_book[None, :3, :3], T_tcp[None, :3, 3], T_tcp[None, :3, :3])
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rot[0], pos[0]
+    return out
 
 
 META_FORMAT = "bookrl-policy-1"  # policy_meta.json's format tag (written by bookrl.export)
@@ -147,6 +171,8 @@ class ResidualRuntime:
         self.control_hz = self.spec.control_hz  # the release script's step counts follow it
         self.seat_depth_m = float(m["seat_depth_m"])  # for the default book (book_size_m)
         self.default_book_depth_m = float(m["book_size_m"][0])
+        # The book pose the policy was trained with (metas written before issue 14 have none: the true pose).
+        self.book_pose = book_pose_mode(m["observation"].get("book_pose", "true"), "policy meta observation.book_pose")
         self.reset()
 
     @property
@@ -171,9 +197,17 @@ class ResidualRuntime:
     def nominal_only(cls, meta, control_hz: float | None = None) -> "ResidualRuntime":
         return cls(meta, None, control_hz, nominal_only=True)
 
-    def reset(self):
+    def reset(self, book_in_tcp=None):
+        """A new episode. book_in_tcp: the calibrated grasp transform (4x4 book pose in the TCP frame, see
+        grasp_transform); book_pose from_tcp needs it before the first step, book_pose true ignores it."""
         self.ctrl = Controller(self.spec, 1)
         self.steps = 0
+        self.book = PerceivedBook(self.book_pose, 1)
+        self.has_grasp = book_in_tcp is not None
+        if book_in_tcp is not None:
+            T = np.asarray(book_in_tcp, dtype=np.float64)
+            require(T.shape == (4, 4), f"book_in_tcp must be a 4x4 pose; got shape {T.shape}")
+            self.book.set_grasp([0], T[:3, 3], T[:3, :3])
 
     @property
     def phase(self) -> float:
@@ -192,6 +226,12 @@ class ResidualRuntime:
         self.ctrl.timer[0] = value
 
     # ------------------------------------------------------------------ pieces
+    def task_state(self, state: RobotState) -> TaskState:
+        """The task state this runtime works in (task_state_of with its book pose: the state's, or from_tcp's)."""
+        if self.book_pose == "from_tcp":
+            require(self.has_grasp, "policy book_pose from_tcp: reset(book_in_tcp=T) with the grasp transform first")
+        return task_state_of(state, self.book, grasped=self.phase == PHASE_GRASPED)
+
     def seat_depth(self, state: RobotState) -> np.ndarray:
         """(1,) target leading-face depth of this book (bookrl.task.slot_frame.seated_lead_depth)."""
         return np.array([seated_lead_depth(float(state.book_size[0]), self.seat_depth_m, self.default_book_depth_m)])
@@ -213,7 +253,7 @@ class ResidualRuntime:
     # ------------------------------------------------------------------ step
     def step(self, state: RobotState) -> Command:
         """One control step: the simulation's controller (bookrl.control.pipeline) on this state."""
-        s = task_state_of(state)
+        s = self.task_state(state)
         seat = self.seat_depth(state)
         policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, ACTION_DIM))
         cmd = self.ctrl.command(s, seat, policy)

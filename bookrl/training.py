@@ -25,6 +25,7 @@ from bookrl import checkpoint as ckpt
 from bookrl.cli import make_env, positive_int
 from bookrl.errors import require
 from bookrl.robot import robot_from_cfg
+from bookrl.task.book_pose import book_pose_of
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
 
@@ -246,7 +247,7 @@ def resume_state(cfg, last_path: Path, mode: str):
     if resume is None:
         return None, None
     state = ckpt.load(resume)
-    ckpt.check_compatible(state, resume, mode, hidden=list(cfg.train.hidden))
+    ckpt.check_compatible(state, resume, mode, hidden=list(cfg.train.hidden), book_pose=book_pose_of(cfg.env))
     return resume, state
 
 

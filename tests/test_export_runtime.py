@@ -1,5 +1,6 @@
 """Facts about the deployment path: the exported TorchScript policy and the runtime compute exactly
-what the simulated task computes (policy action, fused command, release script, nominal)."""
+what the simulated task computes (policy action, fused command, release script, nominal), also for
+a policy of env.observation.book_pose=from_tcp, to which the runtime gives no book pose at all."""
 
 import json
 import subprocess
@@ -15,14 +16,16 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 import bookrl.insertion as insertion_mod
 from bookrl import checkpoint as ckpt
 from bookrl.cli import make_env, make_task
+from bookrl.errors import BookRLError
 from bookrl.export import build_meta, export
 from bookrl.policy import make_actor, obs_normaliser
-from bookrl.runtime import GRIPPER_COMMANDS, ResidualRuntime, RobotState, task_state_of
+from bookrl.runtime import GRIPPER_COMMANDS, ResidualRuntime, RobotState, grasp_transform
 from bookrl.scenario import sample_scenarios
 from bookrl.task.slot_frame import quat_to_rot
 from tests.conftest import make_cfg
 
 SMALL = ["env.num_envs=2", "env.num_workers=0"]
+BOOK_POSE = {"late": [], "eager": [], "from_tcp": ["env.observation.book_pose=from_tcp"]}  # overrides per variant
 
 
 def _pose(pos, rot):
@@ -31,19 +34,29 @@ def _pose(pos, rot):
     return T
 
 
-def robot_states(task):
-    """What a real robot has, per scene: world poses of book and tool, the perceived slot pose, opening, size."""
+def robot_states(task, book: bool = True):
+    """What a real robot has, per scene: world poses of book (book=False: none, the from_tcp robot) and tool,
+    the perceived slot pose, opening, size."""
     L = task.L
     book_rot = quat_to_rot(task.state[:, L.book_quat])
     opening = task.opening()
     return [
         RobotState.from_world(
-            _pose(task.state[i, L.book_pos], book_rot[i]),
+            _pose(task.state[i, L.book_pos], book_rot[i]) if book else None,
             _pose(task.tcp_pos[i], task.tcp_rot[i]),
             _pose(task.est_origin[i], task.est_rot[i]),
             opening[i],
             task.book_size[i],
         )
+        for i in range(task.n)
+    ]
+
+
+def grasp_calibrations(task):
+    """Per scene, the book's pose in the TCP frame from the scene as placed (what the hand-off calibration gives)."""
+    book_rot = quat_to_rot(task.state[:, task.L.book_quat])
+    return [
+        grasp_transform(_pose(task.state[i, task.L.book_pos], book_rot[i]), _pose(task.tcp_pos[i], task.tcp_rot[i]))
         for i in range(task.n)
     ]
 
@@ -86,12 +99,14 @@ def exported(tmp_path_factory):
     base = {"obs_norm": norm_state, "frames": 60, "meta": meta, "config": OmegaConf.to_container(cfg, resolve=True)}
     out = {}
     # "late": the policy rarely asks for release; "eager": a release bias so the policy releases early and the
-    # scripted sequence and the post-release phase run within the test.
-    for name, bias in (("late", -3.0), ("eager", 0.8)):
+    # scripted sequence and the post-release phase run within the test; "from_tcp": eager, trained (its saved
+    # config says) with env.observation.book_pose=from_tcp.
+    for name, bias in (("late", -3.0), ("eager", 0.8), ("from_tcp", 0.8)):
         sd = {k: v.clone() for k, v in actor.state_dict().items()}
         last_bias = [k for k in sd if k.endswith("bias")][-1]
         sd[last_bias][5] = bias
-        path = ckpt.save(root / f"{name}.pt", {"actor": sd, **base})
+        config = OmegaConf.to_container(make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[name]), resolve=True)
+        path = ckpt.save(root / f"{name}.pt", {"actor": sd, **base, "config": config})
         export(make_cfg("+experiment=residual", f"checkpoint={path}"), root / name)
         out[name] = (path, root / name)
     return cfg, out
@@ -106,11 +121,16 @@ def test_export_writes_the_policy_and_meta_with_mode_rates_units_release_and_nor
     assert meta["release"]["open_steps"] == 9 and meta["release"]["retreat_steps"] == 15
     assert len(meta["normalisation"]["mean"]) == 12 and min(meta["normalisation"]["std"]) >= np.float32(1e-4)
     assert (out["late"][1] / "policy.pt").exists()
+    # The book pose of training travels with the policy.
+    assert meta["observation"]["book_pose"] == "true"
+    assert json.loads((out["from_tcp"][1] / "policy_meta.json").read_text())["observation"]["book_pose"] == "from_tcp"
 
 
-@pytest.mark.parametrize("variant", ["late", "eager"])
+@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp"])
 def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatch):
-    cfg, out = exported
+    _, out = exported
+    cfg = make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[variant])
+    from_tcp = variant == "from_tcp"
     path, folder = out[variant]
     data = ckpt.load(path)
     env = make_env(cfg)
@@ -127,9 +147,13 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     compared, phases = 0, set()
     try:
         td = tenv.reset()
+        for rt, nrt, grasp in zip(runtimes, nominal_rt, grasp_calibrations(task)):
+            assert rt.book_pose == nrt.book_pose == ("from_tcp" if from_tcp else "true")
+            rt.reset(book_in_tcp=grasp)
+            nrt.reset(book_in_tcp=grasp)
         for _ in range(70):
             raw = torch.as_tensor(task.observe(), dtype=torch.float32)
-            states = robot_states(task)
+            states = robot_states(task, book=not from_tcp)
             sim_nominal = task.nominal()
             with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
                 td = actor(td)
@@ -137,7 +161,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
             torch.testing.assert_close(exp, td["action"], rtol=0, atol=1e-5)
             for i, s in enumerate(states):  # the runtime's observation is the env's (before normalisation)
                 np.testing.assert_allclose(
-                    runtimes[i].observe(task_state_of(s), s.opening, runtimes[i].seat_depth(s))[0],
+                    runtimes[i].observe(runtimes[i].task_state(s), s.opening, runtimes[i].seat_depth(s))[0],
                     raw[i].double(),
                     rtol=0,
                     atol=1e-6,
@@ -160,14 +184,17 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     finally:
         tenv.close()
     assert compared == 70
-    if variant == "eager":
+    if variant != "late":
         assert phases == {0.0, 0.5, 1.0}, phases
 
 
-def test_nominal_runtime_reproduces_a_whole_nominal_episode(tmp_path, monkeypatch):
-    """Nominal mode, easy conditions: every command of the episode (approach, release script, seating) matches."""
-    cfg = make_cfg("+experiment=nominal", *SMALL)
+@pytest.mark.parametrize("book_pose", ["true", "from_tcp"])
+def test_nominal_runtime_reproduces_a_whole_nominal_episode(tmp_path, monkeypatch, book_pose):
+    """Nominal mode, easy conditions: every command of the episode (approach, release script, seating) matches;
+    with from_tcp the runtime has the TCP and the grasp calibration only, never a book pose."""
+    cfg = make_cfg("+experiment=nominal", *SMALL, f"env.observation.book_pose={book_pose}")
     meta = build_meta(OmegaConf.to_container(cfg, resolve=True), "nominal")
+    assert meta["observation"]["book_pose"] == book_pose
     task = make_task(cfg)
     rows = sample_scenarios(cfg.env, 7, 2, 0.005, 0.0, "broad", 7)
     rec = SimRecorder(task, monkeypatch)
@@ -176,9 +203,11 @@ def test_nominal_runtime_reproduces_a_whole_nominal_episode(tmp_path, monkeypatc
     success = np.zeros(task.n, bool)
     try:
         task.reset(None, rows)
+        for rt, grasp in zip(rts, grasp_calibrations(task)):
+            rt.reset(book_in_tcp=grasp)
         done = np.zeros(task.n, bool)
         for _ in range(task.max_steps):
-            states = robot_states(task)
+            states = robot_states(task, book=book_pose == "true")
             cmds = [rt.step(s) for rt, s in zip(rts, states)]
             _, _, _, term, trunc, info = task.step(np.zeros((task.n, 6)))
             sim = rec.log[-1]
@@ -225,11 +254,68 @@ def test_export_refuses_a_bad_checkpoint_in_one_line(tmp_path):
 
 
 def test_runtime_refuses_a_meta_without_policy_and_a_missing_policy_file(exported):
-    from bookrl.errors import BookRLError
-
     _, out = exported
     folder = out["late"][1]
     with pytest.raises(BookRLError, match="needs a policy"):
         ResidualRuntime(folder / "policy_meta.json")
     with pytest.raises(BookRLError, match="not found"):
         ResidualRuntime.load(folder / "missing.pt", folder / "policy_meta.json")
+
+
+def test_runtime_needs_the_grasp_for_from_tcp_and_a_book_pose_otherwise():
+    cfg = make_cfg("+experiment=nominal", *SMALL)
+    task = make_task(cfg)
+    try:
+        task.reset(None, sample_scenarios(cfg.env, 7, 2, 0.005, 0.0, "broad", 7))
+        no_book = robot_states(task, book=False)[0]
+    finally:
+        task.close()
+    container = OmegaConf.to_container(cfg, resolve=True)
+    with pytest.raises(BookRLError, match="no book pose; book_pose true needs one"):
+        ResidualRuntime.nominal_only(build_meta(container, "nominal")).step(no_book)
+    container["env"]["observation"]["book_pose"] = "from_tcp"
+    rt = ResidualRuntime.nominal_only(build_meta(container, "nominal"))
+    with pytest.raises(BookRLError, match=r"reset\(book_in_tcp=T\) with the grasp transform first"):
+        rt.step(no_book)
+    meta = build_meta(container, "nominal")
+    meta["observation"]["book_pose"] = "tracker"
+    with pytest.raises(BookRLError, match="^policy meta observation.book_pose='tracker' not allowed; allowed: true, from_tcp$"):
+        ResidualRuntime.nominal_only(meta)
+    del meta["observation"]["book_pose"]  # a meta written before the key: the true pose
+    assert ResidualRuntime.nominal_only(meta).book_pose == "true"
+
+
+def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, tmp_path):
+    from bookrl.protocol import plan_runs
+
+    _, out = exported
+    for name, trained, other in (("late", "true", "from_tcp"), ("from_tcp", "from_tcp", "true")):
+        path = str(out[name][0])
+        want = (
+            f"checkpoint '{path}' was trained with env.observation.book_pose={trained}, not {other}; "
+            f"use env.observation.book_pose={trained}"
+        )
+        with pytest.raises(BookRLError) as err:
+            ckpt.load_policy(path, make_cfg("+experiment=residual", f"env.observation.book_pose={other}"), None)
+        assert str(err.value) == want
+        with pytest.raises(BookRLError, match="was trained with"):  # protocols check every checkpoint before any run
+            plan_runs([{"controller": "residual", "checkpoints": [path]}], other)
+        assert plan_runs([{"controller": "residual", "checkpoints": [path]}], trained)[0]["checkpoint"] == path
+    # The command: one error line, exit code 2, no traceback (pybullet prints its build banner on import).
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bookrl.evaluate",
+            "+experiment=residual",
+            f"checkpoint={out['from_tcp'][0]}",
+            "eval.n=1",
+            *SMALL,
+            f"hydra.run.dir={tmp_path}",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: checkpoint") and "was trained with env.observation.book_pose=from_tcp, not true" in last
