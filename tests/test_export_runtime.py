@@ -301,6 +301,14 @@ def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, 
         with pytest.raises(BookRLError, match="was trained with"):  # protocols check every checkpoint before any run
             plan_runs([{"controller": "residual", "checkpoints": [path]}], other)
         assert plan_runs([{"controller": "residual", "checkpoints": [path]}], trained)[0]["checkpoint"] == path
+    # Resuming a run with another book pose would mix two observations in one policy.
+    from bookrl.training import resume_state
+
+    path = str(out["from_tcp"][0])
+    with pytest.raises(BookRLError, match="was trained with env.observation.book_pose=from_tcp, not true"):
+        resume_state(make_cfg("+experiment=residual", f"resume={path}"), tmp_path / "last.pt", "residual")
+    cfg = make_cfg("+experiment=residual", f"resume={path}", "env.observation.book_pose=from_tcp")
+    assert resume_state(cfg, tmp_path / "last.pt", "residual")[0] == path
     # The command: one error line, exit code 2, no traceback (pybullet prints its build banner on import).
     res = subprocess.run(
         [
