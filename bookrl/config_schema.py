@@ -25,6 +25,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from bookrl.errors import BookRLError
+from bookrl.scenario import PAIRED_SLOT_ERRORS
 from bookrl.task.book_pose import book_pose_mode
 
 SCHEMA_NAME = "bookrl_schema"
@@ -395,6 +396,7 @@ class ProtocolConfig:
     yaw_deg: Optional[float] = None
     seed: Optional[int] = None
     shared_layout: Optional[bool] = None
+    slot_error: Optional[str] = None  # none | drawn (scenario.PAIRED_SLOT_ERRORS)
     controller_a: Optional[str] = None
     controller_b: Optional[str] = None
 
@@ -835,6 +837,8 @@ def _check_protocol(c: _Checker, bank_names) -> None:
     for k in ("lateral_mm", "yaw_deg"):
         if p.get(k) is not None:
             c.nonneg(f"protocol.{k}")
+    if p.get("slot_error") is not None:
+        c.choice("protocol.slot_error", PAIRED_SLOT_ERRORS)
 
 
 # ------------------------------------------------------------------ frozen banks fix their conditions

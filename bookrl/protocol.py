@@ -293,7 +293,8 @@ MIN_PAIRED_CLEARANCE_MM = 0.1
 def paired_conditions(env_cfg, p, dof: int) -> dict:
     """The paired protocol's matched conditions (scenario.paired_scenarios) from its config `p`:
     levels x 10 perturbations at p.clearances_mm, the target gap at p.locations (the blocking
-    factor), start offsets +-p.lateral_mm and +-p.yaw_deg, shelf layout from p.seed / p.shared_layout."""
+    factor), start offsets +-p.lateral_mm and +-p.yaw_deg, shelf layout from p.seed / p.shared_layout,
+    and with p.slot_error=drawn a perceived-slot-frame error per condition (none when unset)."""
     clearances_mm = [float(c) for c in p.clearances_mm]
     locations = [int(s) for s in p.locations]
     require(len(clearances_mm) > 0, "paired: no constraint levels (protocol.clearances_mm is empty)")
@@ -309,7 +310,13 @@ def paired_conditions(env_cfg, p, dof: int) -> dict:
         float(p.yaw_deg),
         int(p.seed),
         bool(p.shared_layout),
+        slot_error_of(p),
     )
+
+
+def slot_error_of(p) -> str:
+    """protocol.slot_error, 'none' where a paired config predates the key."""
+    return str(p.get("slot_error", None) or "none")
 
 
 def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list[str]) -> dict:
@@ -341,6 +348,8 @@ def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str]
                 "slot",
                 "lateral_mm",
                 "yaw_deg",
+                "slot_lateral_mm",
+                "slot_yaw_deg",
                 f"{a}_success",
                 f"{a}_failure",
                 f"{b}_success",
@@ -356,6 +365,8 @@ def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str]
                     int(rows["slot_index"][i]),
                     round(float(rows["p_lateral"][i]) * 1000, 3),
                     round(float(np.degrees(rows["p_yaw"][i])), 3),
+                    round(float(rows["e_lateral"][i]) * 1000, 3),
+                    round(float(np.degrees(rows["e_yaw"][i])), 3),
                     int(ra["success"]),
                     ra["failure_mode"],
                     int(rb["success"]),
@@ -414,7 +425,8 @@ def _table_md(names: tuple[str, str], tables, meta) -> str:
         f"# Paired protocol: {a} (A) vs {b} (B)",
         "",
         f"{meta['robot']}, {meta['control_hz']} Hz control, {meta['neighbours']} neighbours, "
-        f"checkpoint {meta['checkpoint']}. Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
+        f"perceived-slot error {meta['slot_error']}, book pose {meta['book_pose']}, checkpoint {meta['checkpoint']}. "
+        f"Exact two-sided McNemar on the {o['a_only'] + o['b_only']} "
         f"discordant pairs: p = {o['p_value']:.4g} (paper: {pt['b_only']} vs {pt['a_only']}, p = {pt['p_value']}).",
         "",
         "| " + " | ".join(head) + " |",
@@ -491,6 +503,19 @@ def _paired_runs(p, book_pose: str) -> tuple[str, str, dict, list[dict]]:
     return a, b, runs_a[0], runs_b
 
 
+def _paired_setup(cfg, robot: str, levels_mm: dict) -> dict:
+    """What paired.json records of the setup beside the tables (robot, rate, neighbours, conditions, book pose)."""
+    return {
+        "robot": robot,
+        "control_hz": int(cfg.env.control_hz),
+        "neighbours": str(cfg.env.neighbours),
+        "levels_mm": levels_mm,
+        "locations": [int(s) for s in cfg.protocol.locations],
+        "slot_error": slot_error_of(cfg.protocol),
+        "book_pose": book_pose_of(cfg.env),
+    }
+
+
 def run_paired(cfg, out_dir: Path) -> dict:
     from bookrl.episodes import evaluate_rows
     from bookrl.robot import robot_from_cfg
@@ -509,13 +534,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
     a, b, run_a, runs_b = _paired_runs(p, book_pose_of(cfg.env))
     progress = bool(cfg.eval.progress)
     res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress)
-    base_meta = {
-        "robot": robot.name,
-        "control_hz": int(cfg.env.control_hz),
-        "neighbours": str(cfg.env.neighbours),
-        "levels_mm": dict(zip(levels, clearances)),
-        "locations": [int(s) for s in p.locations],
-    }
+    base_meta = _paired_setup(cfg, robot.name, dict(zip(levels, clearances)))
     out = {
         "protocol": "paired",
         "robot": robot.name,

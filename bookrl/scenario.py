@@ -35,6 +35,13 @@ def _uniform(rng, lo_hi, size=None):
     return rng.uniform(lo, hi, size)
 
 
+def perturbation_draw(rng, env_cfg, name: str, factor: float) -> np.float64:
+    """One scalar perturbation field (PERTURBATIONS): uniform in +-its range in env.perturbation, times
+    factor, in SI units (m, rad). Every bank's draw and the paired protocol's slot errors come from here."""
+    key, unit = PERTURBATIONS[name]
+    return np.float64(rng.uniform(-1.0, 1.0) * float(env_cfg.perturbation[key]) * unit * factor)
+
+
 def sample_row(
     env_cfg, seed: int, index: int, clearance_m: float, scale: float, stage: str, dof: int, random_book: bool | None = None
 ) -> dict:
@@ -57,8 +64,8 @@ def sample_row(
         "gaps": _uniform(rng, shelf.other_gap_m, n_loc),
     }
     factor = scale * (float(env_cfg.narrow_factor) if stage == "narrow" else 1.0)
-    for name, (key, unit) in PERTURBATIONS.items():
-        row[name] = np.float64(rng.uniform(-1.0, 1.0) * float(env_cfg.perturbation[key]) * unit * factor)
+    for name in PERTURBATIONS:
+        row[name] = perturbation_draw(rng, env_cfg, name, factor)
     row["joint_noise"] = rng.uniform(-1.0, 1.0, dof) * float(env_cfg.perturbation.joint_rad) * factor
     # Book geometry and contact: the default book, or (env.book.randomize / a bank's book_random) drawn
     # from env.book.ranges, with the mass from a drawn density so that it follows the size.
@@ -145,10 +152,23 @@ def take(batch: dict, idx) -> dict:
 PAIRED_PERTURBATIONS = ((0, 0), (0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
 PAIRED_STAGE = "broad"  # stage of the shelf draw (scale 0); its start perturbations are replaced below
 PAIRED_FILL_STREAM = 1  # third word of the fill draw's seed (seed, layout, 1): apart from sample_row's (seed, index)
+# protocol.slot_error: none (the paper's conditions) | drawn (each condition also carries a perceived-slot-frame
+# error, e_lateral and e_yaw, drawn as every bank draws them at perturbation scale 1 from (seed, condition, 2))
+PAIRED_SLOT_ERRORS = ("none", "drawn")
+PAIRED_SLOT_ERROR_STREAM = 2
+SLOT_ERROR_FIELDS = ("e_lateral", "e_yaw")
 
 
 def paired_scenarios(
-    env_cfg, dof: int, clearances_m, locations, lateral_m: float, yaw_deg: float, seed: int, shared_layout: bool
+    env_cfg,
+    dof: int,
+    clearances_m,
+    locations,
+    lateral_m: float,
+    yaw_deg: float,
+    seed: int,
+    shared_layout: bool,
+    slot_error: str = "none",
 ) -> dict:
     """The matched conditions of the paired protocol: len(clearances_m) levels x 10 perturbations.
 
@@ -159,7 +179,14 @@ def paired_scenarios(
     between-book gap drawn from (seed, layout, 1), so exactly one gap of the row is the target. Every
     start perturbation is zero except p_lateral (+-lateral_m) and p_yaw (+-yaw_deg). Extra integer
     columns: level (index into clearances_m), perturbation (0..9).
+
+    slot_error "drawn": condition k also gets the perceived-slot-frame error of every other bank (e_lateral,
+    e_yaw: uniform over the training range, scale 1) from its own stream (seed, k, PAIRED_SLOT_ERROR_STREAM),
+    so the rest of the row is that of "none" and condition k's error does not depend on the shelf layout.
     """
+    require(
+        slot_error in PAIRED_SLOT_ERRORS, f"paired: slot_error '{slot_error}' unknown; allowed: {', '.join(PAIRED_SLOT_ERRORS)}"
+    )
     n_loc = int(env_cfg.shelf.num_locations)
     for s in locations:
         require(0 <= s < n_loc, f"paired: location {s} not allowed; slot indices are 0..{n_loc - 1}")
@@ -177,6 +204,10 @@ def paired_scenarios(
             row["p_yaw"] = np.float64(np.radians(signs[1] * float(yaw_deg)))
             row["level"] = np.int64(level)
             row["perturbation"] = np.int64(i)
+            if slot_error == "drawn":
+                stream = np.random.default_rng(np.random.SeedSequence([int(seed), k, PAIRED_SLOT_ERROR_STREAM]))
+                for name in SLOT_ERROR_FIELDS:
+                    row[name] = perturbation_draw(stream, env_cfg, name, 1.0)
             rows.append(row)
     return stack_rows(rows)
 

@@ -203,6 +203,93 @@ def test_paired_conditions_cross_levels_locations_and_signed_perturbations_on_on
     assert np.all(rows["neigh_thickness"] == rows["neigh_thickness"][0])
 
 
+# Content hashes (bookrl.banks.content_hash) of the paired conditions of conf/protocol/paired.yaml: the rows
+# before protocol.slot_error existed (one shelf; a layout per condition), and the slot_error=drawn rows.
+PAIRED_SHA256 = "ab308b3c7ce6e0d2464de0fe96e457b2f84f5bd42be03a4b9ab8480deaeed326"
+PAIRED_PER_LAYOUT_SHA256 = "a17518de69f326afd3e3d4b41835ebc0bdc210f00f2d32e091940d3c0ac6ef0d"
+PAIRED_DRAWN_SHA256 = "9ad1b185a3aad73e500d0f421f6f48c50f73cee574c11c78290d5bc6a5209d8f"
+
+
+def _paired_rows(*overrides):
+    from bookrl.protocol import paired_conditions
+
+    cfg = make_cfg("+protocol=paired", "robot=panda", *overrides)
+    return cfg, paired_conditions(cfg.env, cfg.protocol, 7)
+
+
+def test_paired_conditions_are_those_of_before_the_slot_error_option_and_every_bank_keeps_its_hash():
+    from bookrl import banks
+
+    assert make_cfg("+protocol=paired").protocol.slot_error == "none"  # the default: the paper's conditions
+    assert banks.content_hash(_paired_rows()[1]) == PAIRED_SHA256
+    assert banks.content_hash(_paired_rows("protocol.slot_error=none")[1]) == PAIRED_SHA256
+    assert banks.content_hash(_paired_rows("protocol.shared_layout=false")[1]) == PAIRED_PER_LAYOUT_SHA256
+    # scenario.perturbation_draw is the one draw of every bank: each regenerates to its manifest hash.
+    cfg, manifest = make_cfg(), banks.read_manifest()
+    assert set(manifest) == set(banks.RECIPES)
+    for name in banks.RECIPES:
+        assert banks.content_hash(banks.generate(name, cfg.env, 7)) == manifest[name]["sha256"], name
+
+
+def test_paired_slot_error_drawn_adds_the_banks_slot_error_to_the_paper_conditions():
+    from scipy.stats import ks_2samp, kstest
+
+    from bookrl import banks
+    from bookrl.scenario import SLOT_ERROR_FIELDS
+
+    cfg, none = _paired_rows()
+    _, drawn = _paired_rows("protocol.slot_error=drawn")
+    # The paper's conditions unchanged (levels, locations, shelf, +-3 mm / +-3 deg offsets, zero other errors) ...
+    assert set(drawn) == set(none)
+    for key in set(none) - set(SLOT_ERROR_FIELDS):
+        np.testing.assert_array_equal(drawn[key], none[key], err_msg=key)
+    assert np.all(none["e_lateral"] == 0) and np.all(none["e_yaw"] == 0)
+    # ... plus a slot error per condition, inside the training range (scale 1), every one its own.
+    bound = {"e_lateral": cfg.env.perturbation.slot_lateral_m, "e_yaw": np.radians(cfg.env.perturbation.slot_yaw_deg)}
+    for name in SLOT_ERROR_FIELDS:
+        assert np.all(np.abs(drawn[name]) <= bound[name]) and len(np.unique(drawn[name])) == 30, name
+    # Frozen: the same seed gives the same rows (the pinned hash), another seed other errors; a condition's
+    # error does not depend on whether the conditions share one shelf.
+    assert banks.content_hash(drawn) == banks.content_hash(_paired_rows("protocol.slot_error=drawn")[1]) == PAIRED_DRAWN_SHA256
+    _, other = _paired_rows("protocol.slot_error=drawn", "protocol.seed=3106")
+    assert not np.any(other["e_lateral"] == drawn["e_lateral"])
+    _, per_layout = _paired_rows("protocol.slot_error=drawn", "protocol.shared_layout=false")
+    np.testing.assert_array_equal(per_layout["e_yaw"], drawn["e_yaw"])
+    # The spread is the other banks' draw: over 100 seeds (3,000 conditions), the same distribution as the
+    # controller_3mm bank's errors (two-sample KS) and uniform over +-the range.
+    from bookrl.protocol import paired_conditions
+
+    bank = banks.generate("controller_3mm", cfg.env, 7)
+    p = make_cfg("+protocol=paired", "protocol.slot_error=drawn").protocol
+    many = []
+    for seed in range(100):
+        p.seed = seed
+        many.append(paired_conditions(cfg.env, p, 7))
+    for name in SLOT_ERROR_FIELDS:
+        ours = np.concatenate([r[name] for r in many])
+        assert ks_2samp(ours, bank[name]).pvalue > 0.01, name
+        assert kstest(ours / bound[name], "uniform", args=(-1.0, 2.0)).pvalue > 0.01, name
+        assert np.abs(ours).max() > 0.99 * bound[name] and abs(np.std(ours) / np.std(bank[name]) - 1) < 0.1, name
+
+
+def test_paired_protocol_with_drawn_slot_errors_records_them_per_condition(tmp_path):
+    import csv
+
+    # Nominal against itself (no checkpoint needed): the same controller on the same conditions agrees.
+    _in_process(
+        tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", "protocol.slot_error=drawn", "protocol.controller_b=nominal"
+    )
+    paired = json.loads((tmp_path / "paired.json").read_text())
+    assert paired["slot_error"] == "drawn" and paired["book_pose"] == "true"
+    assert paired["table"]["n"] == 3 and paired["table"]["a_only"] == paired["table"]["b_only"] == 0
+    _, rows = _paired_rows("protocol.slot_error=drawn")
+    first = rows["perturbation"] < 1
+    lines = list(csv.DictReader(open(tmp_path / "paired_conditions.csv")))
+    np.testing.assert_allclose([float(x["slot_lateral_mm"]) for x in lines], rows["e_lateral"][first] * 1000, atol=1e-3)
+    np.testing.assert_allclose([float(x["slot_yaw_deg"]) for x in lines], np.degrees(rows["e_yaw"][first]), atol=1e-3)
+    assert "perceived-slot error drawn" in (tmp_path / "paired_table.md").read_text()
+
+
 def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp_path):
     # The default robot is the xArm7; the Panda keeps this test independent of the second embodiment.
     out = _in_process(tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", f"protocol.residual=[{ckpt}]")
@@ -210,6 +297,7 @@ def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp
     paired = json.loads((tmp_path / "paired.json").read_text())
     assert paired["controller_a"] == "nominal" and paired["controller_b"] == "residual"
     assert paired["control_hz"] == 20 and paired["neighbours"] == "dynamic"
+    assert paired["slot_error"] == "none" and paired["book_pose"] == "true"  # the paper's conditions, the true pose
     t = paired["table"]
     assert t["n"] == 3 and t["both_succeed"] + t["both_fail"] + t["a_only"] + t["b_only"] == 3
     assert set(paired["marginal"]) == {"loose", "medium", "tight"}

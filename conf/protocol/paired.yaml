@@ -23,6 +23,11 @@ protocol:
   locations: [2, 5, 8]       # slot indices (of env.shelf.num_locations) standing in for the 3 physical locations
   lateral_mm: 3.0            # +- lateral start offset (paper: 3 mm)
   yaw_deg: 3.0               # +- yaw start offset (paper: 3 deg)
+  # Perceived-slot-frame error (env.perturbation.slot_lateral_m / slot_yaw_deg: the vision estimate of the slot
+  # vs the true gap), which every frozen bank carries: none = the paper's 30 conditions as listed (exact slot);
+  # drawn = each condition also carries one, drawn as the banks draw it (uniform, training range, scale 1) from
+  # (seed, condition): the same shelf, levels, locations and offsets, frozen by the seed.
+  slot_error: none           # none | drawn
   seed: 3006                 # shelf layout (neighbour sizes, recesses, other gaps) from sample_row(seed, ...)
   shared_layout: true        # one shelf for all 30 conditions (one physical shelf); false = a layout per condition
   n: null                    # run only the first n perturbations of every level (smoke tests; null = all 10)
