@@ -96,13 +96,31 @@ def make_actor(
     )
 
 
+# Rows per policy evaluation in deterministic(): every batch is cut into blocks of this many rows and the last
+# block zero-padded, so each matrix product has the same shape whatever the number of scenes. CPU GEMM kernels
+# are chosen by shape, and a row's result then depends only on that row: measured, one row alone or among 8
+# differs from the same row among 16-256 by up to 1.2e-7, which the physics amplifies into a different
+# trajectory (a shipped policy on 8 conditions of controller_3mm: other overlaps with env.num_envs=1 than =8).
+POLICY_BLOCK_ROWS = 64
+
+
 def deterministic(actor):
-    """td -> td with the policy's deterministic action (tanh of the mean), no gradients."""
+    """td -> td with the policy's deterministic action (tanh of the mean), no gradients; a row's action is
+    independent of the batch around it (POLICY_BLOCK_ROWS)."""
+    from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     def act(td):
+        obs = td.get(OBS_KEY)
+        actions = []
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-            return actor(td)
+            for lo in range(0, obs.shape[0], POLICY_BLOCK_ROWS):
+                rows = obs[lo : lo + POLICY_BLOCK_ROWS]
+                block = torch.zeros((POLICY_BLOCK_ROWS, *obs.shape[1:]), dtype=obs.dtype)
+                block[: len(rows)] = rows
+                out = actor(TensorDict({OBS_KEY: block}, batch_size=[POLICY_BLOCK_ROWS]))
+                actions.append(out.get("action")[: len(rows)])
+        return td.set("action", torch.cat(actions))
 
     return act
 

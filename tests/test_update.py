@@ -127,3 +127,20 @@ def test_an_update_in_either_precision_moves_the_weights_the_same_way(precision)
         runs[prec] = torch.cat([(p.detach() - s).flatten() for p, s in zip(run.params, start)])
     cos = torch.nn.functional.cosine_similarity(runs["fp32"], runs[precision], dim=0)
     assert float(cos) > 0.99
+
+
+def test_a_rows_deterministic_action_does_not_depend_on_the_batch_around_it():
+    """Evaluation: the same observation gives bit-identical actions alone, among 7 others or in a batch of 100
+    (across a block boundary of POLICY_BLOCK_ROWS), so a bank row's outcome does not depend on env.num_envs."""
+    from bookrl.policy import POLICY_BLOCK_ROWS, deterministic
+
+    torch.manual_seed(0)
+    act = deterministic(make_actor(SPEC, last_layer_gain=1.0))
+    obs = torch.randn(100, OBS_DIM)
+    batched = act(TensorDict({OBS_KEY: obs}, batch_size=[100])).get("action")
+    for i in (0, 5, POLICY_BLOCK_ROWS - 1, POLICY_BLOCK_ROWS, 99):
+        alone = act(TensorDict({OBS_KEY: obs[i : i + 1]}, batch_size=[1])).get("action")[0]
+        lo = min(max(0, i - 3), 100 - 8)
+        among = act(TensorDict({OBS_KEY: obs[lo : lo + 8]}, batch_size=[8])).get("action")[i - lo]
+        assert torch.equal(alone, batched[i]) and torch.equal(among, batched[i])
+    assert batched.abs().max() > 0.1  # a non-trivial policy
