@@ -99,6 +99,7 @@ class ShelfConfig:
     back_board_height_m: float = MISSING
     wall_thickness_m: float = MISSING
     wall_height_m: float = MISSING
+    floor_z_m: float = MISSING
 
 
 @dataclass
@@ -660,6 +661,10 @@ def _check_env_book_shelf(c: _Checker, e: str) -> None:
         c.nonneg(s + k)
     for k in ("mouth_x_m", "board_top_z_m"):
         c.number(s + k)
+    board_bottom = c.get(s + "board_top_z_m") - c.get(s + "base_board_thickness_m")
+    c.number(
+        s + "floor_z_m", hi=board_bottom, hi_open=True, what=f"must be below the base board's bottom (z = {board_bottom:g} m)"
+    )
     for k in ("neighbour_thickness_m", "neighbour_height_m", "neighbour_recess_m", "other_gap_m"):
         c.pair(s + k)
 

@@ -64,6 +64,7 @@ EVAL_CASES = [
     (["eval.policy=best"], "eval.policy='best' not allowed"),
     (["env.book.ranges.depth_m=[0.2,0.1]"], "env.book.ranges.depth_m=[0.2, 0.1] not allowed"),
     (["env.narrow_factor=1.5"], "env.narrow_factor=1.5 not allowed; must be a fraction in [0, 1]"),
+    (["env.shelf.floor_z_m=0.5"], "env.shelf.floor_z_m=0.5 not allowed; must be below the base board's bottom (z = 0.48 m)"),
     # a frozen bank fixes its conditions
     (
         ["env.clearance_mm=5"],

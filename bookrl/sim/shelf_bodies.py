@@ -1,4 +1,4 @@
-"""The shelf in one PyBullet client: base and back boards, two side walls, the neighbour books.
+"""The shelf in one PyBullet client: base and back boards, two side walls, the neighbour books, the floor.
 
 Static neighbours (the paper) are two pools of fixed boxes built once and moved into place every
 episode; dynamic neighbours (env.neighbours=dynamic) are movable bodies made anew every episode.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
+from bookrl.errors import require
 from bookrl.sim.bodies import FAR_AWAY, box_body, box_shape_kwargs, finish_box_contacts, rigid_body
 
 # Largest neighbour box; smaller static books are represented by moving it (see _place_static).
@@ -17,6 +18,11 @@ NEIGH_BOX_THICKNESS_M = 0.040
 NEIGH_BOX_HEIGHT_M = 0.300
 DYNAMIC_REAR_GAP_M = 0.001  # dynamic neighbours: rear face this far off the back board (no initial contact)
 WOOD_RGBA = (0.55, 0.38, 0.22, 1.0)
+# The floor: a static slab whose top is env.shelf.floor_z_m, FLOOR_HALF_SIZE_M either side of the robot base in x
+# and y (the robot reaches < 1 m; FAR_AWAY, where unused bodies wait, lies outside it), FLOOR_THICKNESS_M thick.
+FLOOR_HALF_SIZE_M = 2.0
+FLOOR_THICKNESS_M = 0.1
+FLOOR_RGBA = (0.5, 0.5, 0.5, 1.0)
 SIDES = (-1.0, 1.0)  # -1: the slot lies at +y of the book; +1: at -y
 
 
@@ -63,6 +69,7 @@ class ShelfBodies:
                 side: [self._neighbour(half, side, FAR_AWAY, rgba=_neighbour_rgba(j)) for j in range(num_neighbours)]
                 for side in SIDES
             }
+        self.floor = self._build_floor()  # after the boards and the static neighbours: their body ids are unchanged
         self.dynamic: list[int] = []
         self.dynamic_start: list[tuple] = []
 
@@ -81,6 +88,16 @@ class ShelfBodies:
         )
         self.back_board = self._board((back_t, half_w, back_h), (mouth + depth + back_t, 0, top + back_h))
         self.walls = [self._board((depth / 2, sh["wall_thickness_m"] / 2, sh["wall_height_m"] / 2), FAR_AWAY) for _ in range(2)]
+
+    def _build_floor(self) -> int:
+        sh = self.sh
+        require(
+            sh["floor_z_m"] < sh["board_top_z_m"] - sh["base_board_thickness_m"],
+            f"env.shelf.floor_z_m={sh['floor_z_m']} not allowed; must be below the base board's bottom",
+        )
+        half = (FLOOR_HALF_SIZE_M, FLOOR_HALF_SIZE_M, FLOOR_THICKNESS_M / 2)
+        pos = (0.0, 0.0, sh["floor_z_m"] - FLOOR_THICKNESS_M / 2)
+        return box_body(self.c, half, pos, sh["lateral_friction"], self.static_maximal, rgba=FLOOR_RGBA)
 
     def _neighbour(self, half, side, pos, mass=0.0, rgba=(0.25, 0.35, 0.5, 1.0), visual=True):
         """A neighbour book: a box whose slot-side front edge (its spine edge) is rounded with radius r.

@@ -62,6 +62,10 @@ shelf:
   back_board_height_m: 0.40          # above the base-board top
   wall_thickness_m: 0.02             # side walls, outside their inner faces at the row ends (wall_gap_m)
   wall_height_m: 0.36                # above the base-board top
+  # The floor (a static slab under shelf and robot) that catches what falls off the shelf: without it a
+  # knocked-off neighbour fell for the whole episode (displacements of tens of metres). Its top is the plane the
+  # robot base stands on (z = 0; base-board bottom at 0.60 - 0.12 = 0.48 m); the floor-robot pair is filtered out.
+  floor_z_m: 0.0
 
 grasp:
   rear_face_behind_tcp_m: 0.020  # book rear face 20 mm behind the TCP: fingertips (TCP + 11 mm) stay outside a 37 mm slot
