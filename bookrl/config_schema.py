@@ -199,6 +199,11 @@ class FaultConfig:
 
 
 @dataclass
+class DisturbanceConfig:
+    topple_tilt_deg: float = MISSING
+
+
+@dataclass
 class SuccessConfig:
     rear_outside_max_m: float = MISSING
     lead_from_back_max_m: float = MISSING
@@ -245,6 +250,7 @@ class EnvConfig:
     control: ControlConfig = field(default_factory=ControlConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
     fault: FaultConfig = field(default_factory=FaultConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     seat_depth_m: float = MISSING
     success: SuccessConfig = field(default_factory=SuccessConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -722,6 +728,7 @@ def _check_env_outcome(c: _Checker, e: str) -> None:
             c.number(e + "fault.topple_upright_max_dot", -1, 1, what="allowed: -1 <= topple_upright_max_dot <= 1 (a cosine)")
         else:
             c.positive(f"{e}fault.{name}")
+    c.number(e + "disturbance.topple_tilt_deg", 0, 90, lo_open=True, what="allowed: 0 < topple_tilt_deg <= 90 (degrees)")
     c.positive(e + "seat_depth_m")
     for name in SuccessConfig.__dataclass_fields__:
         if name == "hold_updates":

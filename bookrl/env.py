@@ -5,11 +5,13 @@ All N scenes step at once; partial resets come through `_reset` with a "_reset" 
 Inputs: "action" (N, 6) in [-1, 1]. Scenario rows: sampled from the env's seeded stream, or, after
 `set_scenarios(rows)`, taken in order from those rows (frozen banks), one per reset scene.
 Outputs, every step, all declared in the specs: "observation" (N, 12); the episode bookkeeping a
-trainer or evaluator needs: "success", "failure_mode" (index into bookrl.task.success.FAILURE_MODES),
-"slot_index", "episode_steps", "phase", "condition" (position of the scene's row in the rows given to
-`set_scenarios`; -1 for a sampled row or a scene kept busy after the last row); each reward term
-("reward_<term>"); and "metrics" (float64), the episode's numbers so far (at a done step: its final
-numbers): the true-slot-frame errors, release depth, neighbour displacement and contact maxima.
+trainer or evaluator needs: "success" (the task's verdict) and "success_paper" (the paper's criteria against
+the original slot; the same with fixed neighbours, bookrl.task.verdict), "failure_mode" (index into
+bookrl.task.success.FAILURE_MODES), "slot_index", "episode_steps", "phase", "condition" (position of the
+scene's row in the rows given to `set_scenarios`; -1 for a sampled row or a scene kept busy after the last
+row); each reward term ("reward_<term>"); and "metrics" (float64), the episode's numbers so far (at a done
+step: its final numbers): the true-slot-frame errors, release depth, what the movable neighbours went
+through, the lateral margins and contact maxima (bookrl.insertion.METRICS).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ class BookInsertionEnv(EnvBase):
         obs = {
             "observation": Unbounded(shape=(n, OBS_DIM), dtype=f32),
             "success": Categorical(2, shape=(n, 1), dtype=torch.bool),
+            "success_paper": Categorical(2, shape=(n, 1), dtype=torch.bool),
             "failure_mode": Categorical(len(FAILURE_MODES), shape=(n, 1), dtype=torch.int64),
             "slot_index": Categorical(int(task.cfg.shelf.num_locations), shape=(n, 1), dtype=torch.int64),
             "episode_steps": Unbounded(shape=(n, 1), dtype=torch.int64),
@@ -84,10 +87,11 @@ class BookInsertionEnv(EnvBase):
         out = {
             "observation": t(obs),
             "slot_index": t(task.slot_index, torch.int64),
-            "episode_steps": t(task.steps, torch.int64),
+            "episode_steps": t(task.episode_steps(), torch.int64),
             "phase": t(task.phase),
             "condition": t(self.condition, torch.int64),
             "success": t(info["success"] if info else np.zeros(n, bool), torch.bool),
+            "success_paper": t(info["success_paper"] if info else np.zeros(n, bool), torch.bool),
             "failure_mode": t(info["failure_mode"] if info else np.zeros(n, np.int64), torch.int64),
             "metrics": TensorDict({k: t(v, torch.float64) for k, v in task.metrics().items()}, batch_size=[n]),
         }

@@ -4,7 +4,7 @@
     runner = EpisodeRunner(env, act); runner.run(steps=500)   # the seeded stream for 500 steps (benchmarks)
 
 Rows go in through `env.set_scenarios`; each scene's outcome comes out of the step's "next" keys
-("condition", "success", "failure_mode", "slot_index", "episode_steps", "metrics"), so a result is
+("condition", "success", "success_paper", "failure_mode", "slot_index", "episode_steps", "metrics"), so a result is
 read from what the env declares in its specs, never from its internals. Evaluation, protocols,
 rollout videos, benchmarks and tests all run episodes through here; `on_step(td, env)` is called
 after the first reset and after every step (with the step's "next" tensordict) for per-step work
@@ -25,7 +25,9 @@ from bookrl.errors import require
 from bookrl.insertion import METRICS
 from bookrl.task.success import FAILURE_MODES
 
-RESULT_FIELDS = ("id", "slot", "success", "failure_mode", "steps") + METRICS
+# success: the task's verdict; success_paper: the paper's criteria against the original slot (they differ only
+# with movable neighbours: bookrl.task.verdict)
+RESULT_FIELDS = ("id", "slot", "success", "success_paper", "failure_mode", "steps") + METRICS
 
 
 def _result(nxt, i: int) -> dict:
@@ -34,6 +36,7 @@ def _result(nxt, i: int) -> dict:
         "id": int(nxt["condition"][i, 0]),
         "slot": int(nxt["slot_index"][i, 0]),
         "success": mode == 0,
+        "success_paper": bool(nxt["success_paper"][i, 0]),
         "failure_mode": FAILURE_MODES[mode],
         "steps": int(nxt["episode_steps"][i, 0]),
         **{k: float(nxt["metrics", k][i, 0]) for k in METRICS},

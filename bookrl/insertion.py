@@ -27,6 +27,7 @@ from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
 from bookrl.sim.pool import ScenePool
 from bookrl.sim.setup import SceneSetups
 from bookrl.task.book_pose import PerceivedBook, book_pose_of
+from bookrl.task.disturbance import NeighboursNow, slot_frame_faces
 from bookrl.task.observation import observation
 from bookrl.task.phase import PHASE_GRASPED, PHASE_POST
 from bookrl.task.reward import reward_terms
@@ -34,9 +35,13 @@ from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
 from bookrl.task.start_pose import StartPosePlanner
 from bookrl.task.success import SuccessThresholds, classify, evaluate_success
 from bookrl.task.terminations import FaultThresholds, terminations
+from bookrl.task.verdict import Verdicts
 
 # Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
-# release depth, neighbour displacement and the contact-fidelity maxima (bookrl.sim.contacts).
+# release depth, what the movable neighbours went through (bookrl.task.verdict.Verdicts.metrics: largest
+# displacement mm and tilt deg, most knocked off the board at once; all 0 with fixed neighbours), the
+# lateral margins in the original slot and in the final gap (mm, >= 0 inside) and the contact-fidelity
+# maxima (bookrl.sim.contacts).
 METRICS = (
     "lead_depth_mm",
     "rear_depth_mm",
@@ -46,6 +51,10 @@ METRICS = (
     "upright",
     "release_depth_mm",
     "neighbour_disp_mm",
+    "neighbour_tilt_deg",
+    "neighbours_knocked_off",
+    "lateral_margin_mm",
+    "gap_margin_mm",
     "lateral_overlap_mm",
     "vertical_overlap_mm",
     "peak_force_n",
@@ -68,10 +77,10 @@ def _check_sizes(env_cfg, mode: str):
     return n, w, phys, ctrl
 
 
-def episode_metrics(s, release_depth, max_neigh_disp, contact) -> dict:
-    """METRICS per scene from the true-frame task state, the release depth (m, NaN before release), the
-    largest neighbour displacement (m) and the contact maxima (N, 3: lateral / vertical overlap m,
-    shelf force N; None when env.contact.metrics is off: NaN)."""
+def episode_metrics(s, release_depth, verdicts: dict, contact) -> dict:
+    """METRICS per scene from the true-frame task state, the release depth (m, NaN before release),
+    Verdicts.metrics (the neighbours, the lateral margins) and the contact maxima (N, 3: lateral / vertical
+    overlap m, shelf force N; None when env.contact.metrics is off: NaN)."""
     if contact is None:
         contact = np.full((len(release_depth), 3), np.nan)
     return {
@@ -82,7 +91,7 @@ def episode_metrics(s, release_depth, max_neigh_disp, contact) -> dict:
         "yaw_deg": np.degrees(s.yaw),
         "upright": s.upright,
         "release_depth_mm": release_depth * 1000,
-        "neighbour_disp_mm": max_neigh_disp * 1000,
+        **verdicts,
         "lateral_overlap_mm": contact[:, 0] * 1000,
         "vertical_overlap_mm": contact[:, 1] * 1000,
         "peak_force_n": contact[:, 2],
@@ -118,6 +127,7 @@ class InsertionTask:
         self.ctrl = Controller(ControllerSpec.from_cfg(env_cfg, nominal_cfg, mode), n)
         self.thresholds = SuccessThresholds.from_cfg(env_cfg.success)
         self.faults = FaultThresholds.from_cfg(env_cfg.fault)
+        self.verdicts = Verdicts.for_env(n, env_cfg, self.thresholds)
         self.reward_w = dict(env_cfg.reward)
         self.kin = Kinematics(robot, float(c.ik_damping))
         self.stream = ScenarioStream(self.cfg, seed, robot.dof)  # training conditions (seeded)
@@ -132,7 +142,7 @@ class InsertionTask:
     def _alloc(self):
         n = self.n
         z = lambda *shape: np.zeros((n,) + shape)  # noqa: E731
-        self.steps, self.hold = np.zeros(n, int), np.zeros(n, int)
+        self.steps = np.zeros(n, int)
         self.release_depth = z()
         self.slot_origin, self.slot_width, self.slot_depth = z(3), z(), z()
         # Perceived slot frame (controller + observation): origin and axes in the world.
@@ -143,7 +153,6 @@ class InsertionTask:
         self.state = np.zeros((n, self.L.size))
         self.slot_index = np.zeros(n, int)
         self.ready = False  # a first reset has placed every scene
-        self.max_neigh_disp = z()
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
 
     # ------------------------------------------------------------------ reset
@@ -175,9 +184,8 @@ class InsertionTask:
         self.slot_index[idx] = rows["slot_index"]
         self.ctrl.reset(idx)
         self.steps[idx] = 0
-        self.hold[idx] = 0
+        self.verdicts.reset(idx)
         self.release_depth[idx] = np.nan
-        self.max_neigh_disp[idx] = 0.0
         self.ready = True
         self._kinematics(reset_idx=idx)
         self.tgt_pos[idx] = self.tcp_pos[idx]
@@ -249,54 +257,50 @@ class InsertionTask:
         return self._outcome(policy_action if self.controller_mode != "nominal" else np.zeros_like(policy_action))
 
     def _outcome(self, residual):
-        """After the physics: terminations, success (held for hold_updates steps), reward, failure mode."""
+        """After the physics: terminations, the two success verdicts (bookrl.task.verdict), reward, failure mode."""
         self._kinematics()
         s, th = self.true_state, self.thresholds
-        ends = terminations(
-            s,
-            np.all(np.isfinite(self.state), axis=1),
-            self.prev_book_pos,
-            self.control_hz,
-            self.tcp_rot,
-            self.grasp_offset,
-            self.phase == PHASE_GRASPED,
-            self.faults,
-        )
+        finite, grasped = np.all(np.isfinite(self.state), axis=1), self.phase == PHASE_GRASPED
+        ends = terminations(s, finite, self.prev_book_pos, self.control_hz, self.tcp_rot, self.grasp_offset, grasped, self.faults)
         self.prev_book_pos = s.book_pos.copy()
         fault, failed = ends.fault, ends.dropped | ends.grasp_lost
         released = self.phase >= PHASE_POST
-        check = evaluate_success(s, released, self.slot_width, self.slot_depth, th)
-        self.hold = np.where(check.flags["all"], self.hold + 1, 0)
-        success = (self.hold >= th.hold_updates) & ~fault & ~failed
+        st, L = self.state, self.L
+        faces = slot_frame_faces(st[:, L.gap_faces], self.slot_origin)
+        now = NeighboursNow(st[:, L.neigh_disp], st[:, L.neigh_tilt], st[:, L.neigh_off], faces)
+        paper = evaluate_success(s, released, self.slot_width, self.slot_depth, th)
+        v = self.verdicts.update(paper, s, self.book_size, now, fault | failed)
+        if v.newly.any():
+            self.verdicts.freeze(v.newly, self._live_metrics(), self.steps)
+        success, check = v.success, v.check
         terms = reward_terms(
-            self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase, success, failed, residual
+            self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase, v.newly, failed, residual
         )
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
-        terminated = success | fault | failed
+        terminated = v.decided | fault | failed
         truncated = (self.steps >= self.max_steps) & ~terminated
-        self.max_neigh_disp = np.maximum(self.max_neigh_disp, self.state[:, self.L.neigh_disp])
-        mode = classify(
-            success,
-            fault,
-            ends.dropped,
-            ends.grasp_lost,
-            released,
-            np.nan_to_num(self.release_depth, nan=-1.0),
-            check.flags,
-            th.insufficient_depth_release_m,
-        )
+        depth, lim = np.nan_to_num(self.release_depth, nan=-1.0), th.insufficient_depth_release_m
+        mode = classify(success, fault, ends.dropped, ends.grasp_lost, released, depth, check.flags, lim, v.disturbed)
         obs = self.observe()
         if np.any(fault):  # a blown-up scene must not poison the batch (NaN observation / reward)
             obs = np.where(fault[:, None], np.nan_to_num(obs, nan=0.0, posinf=1.0, neginf=-1.0), obs)
             reward = np.where(np.isfinite(reward), reward, 0.0)
-        info = {"failure_mode": mode, "success": success, "flags": check.flags, "steps": self.steps.copy()}
-        return obs, reward, terms, terminated, truncated, info
+        info = {"failure_mode": mode, "success": success, "success_paper": v.success_paper, "flags": check.flags}
+        return obs, reward, terms, terminated, truncated, {**info, "steps": self.episode_steps()}
+
+    def _live_metrics(self) -> dict:
+        contact = self.state[:, self.L.contact] if self.cfg.contact.metrics else None
+        return episode_metrics(self.true_state, self.release_depth, self.verdicts.metrics(), contact)
 
     def metrics(self) -> dict:
-        """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones)."""
-        contact = self.state[:, self.L.contact] if self.cfg.contact.metrics else None
-        return episode_metrics(self.true_state, self.release_depth, self.max_neigh_disp, contact)
+        """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones:
+        with movable neighbours those of the step its verdict was reached at, bookrl.task.verdict)."""
+        return self.verdicts.judged_metrics(self._live_metrics())
+
+    def episode_steps(self) -> np.ndarray:
+        """Control steps of each episode so far (as judged, like metrics)."""
+        return self.verdicts.judged_steps(self.steps)
 
     def render(self, i: int, **kwargs) -> np.ndarray:
         return self.pool.render(int(i), **kwargs)

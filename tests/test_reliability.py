@@ -65,6 +65,7 @@ EVAL_CASES = [
     (["env.book.ranges.depth_m=[0.2,0.1]"], "env.book.ranges.depth_m=[0.2, 0.1] not allowed"),
     (["env.narrow_factor=1.5"], "env.narrow_factor=1.5 not allowed; must be a fraction in [0, 1]"),
     (["env.shelf.floor_z_m=0.5"], "env.shelf.floor_z_m=0.5 not allowed; must be below the base board's bottom (z = 0.48 m)"),
+    (["env.disturbance.topple_tilt_deg=0"], "env.disturbance.topple_tilt_deg=0 not allowed; allowed: 0 < topple_tilt_deg <= 90"),
     # a frozen bank fixes its conditions
     (
         ["env.clearance_mm=5"],

@@ -170,7 +170,7 @@ class BookScene:
         if self.probe is not None:
             self.probe.write(out[L.contact])
         if self.shelf.dynamic:
-            out[L.neigh_disp] = self.shelf.max_displacement()
+            self.shelf.measure(out[L.neigh])
 
     def raw_step(self, n_substeps: int):
         """Physics alone (the benchmark's raw bound): stepSimulation of this scene as it stands, with

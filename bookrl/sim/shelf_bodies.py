@@ -23,6 +23,9 @@ WOOD_RGBA = (0.55, 0.38, 0.22, 1.0)
 FLOOR_HALF_SIZE_M = 2.0
 FLOOR_THICKNESS_M = 0.1
 FLOOR_RGBA = (0.5, 0.5, 0.5, 1.0)
+# ShelfBodies.measure writes this many values: largest displacement, largest tilt, number knocked off, and
+# the two slot-side gap faces (point, inward unit normal: 6 values each)
+NEIGH_STATE_SIZE = 15
 SIDES = (-1.0, 1.0)  # -1: the slot lies at +y of the book; +1: at -y
 
 
@@ -72,6 +75,8 @@ class ShelfBodies:
         self.floor = self._build_floor()  # after the boards and the static neighbours: their body ids are unchanged
         self.dynamic: list[int] = []
         self.dynamic_start: list[tuple] = []
+        self.dynamic_face: list[tuple] = []  # per dynamic neighbour: (side, half thickness m)
+        self.gap_pair = (0, 0)  # indices into self.dynamic of the books left and right of the slot
 
     def _board(self, half, pos):
         # boards and walls stay box primitives: as hulls they made the book-board contact worse (measured,
@@ -145,7 +150,7 @@ class ShelfBodies:
         """Remove the dynamic neighbours (they are not part of the scene's pristine snapshot)."""
         for b in self.dynamic:
             self.c.removeBody(b)
-        self.dynamic = []
+        self.dynamic, self.dynamic_face = [], []
 
     def place_neighbours(self, neighbours: np.ndarray):
         """neighbours: bookrl.shelf.NEIGHBOUR_DTYPE records, one per book of the row."""
@@ -164,6 +169,9 @@ class ShelfBodies:
             half = ((back - x_front) / 2 - DYNAMIC_REAR_GAP_M / 2, t / 2, h / 2)
             pos = (x_front + half[0], y_face + side * t / 2, rec["z_bottom_m"] + h / 2)
             self.dynamic.append(self._neighbour(half, side, pos, mass=mass, visual=self.visuals))
+            self.dynamic_face.append((float(side), float(t) / 2))
+        sides = [side for side, _ in self.dynamic_face]
+        self.gap_pair = (len(sides) - 1 - sides[::-1].index(-1.0), sides.index(1.0))
 
     def _place_static(self, neighbours):
         # A fixed-size box whose slot-side face and front face sit exactly where the book's would; the
@@ -197,10 +205,31 @@ class ShelfBodies:
         """Remember where the dynamic neighbours start (displacement reference)."""
         self.dynamic_start = [self.c.getBasePositionAndOrientation(b)[0] for b in self.dynamic]
 
-    def max_displacement(self) -> float:
-        """Largest displacement of a dynamic neighbour since mark_start (m)."""
-        disp = 0.0
-        for b, start in zip(self.dynamic, self.dynamic_start):
-            now = self.c.getBasePositionAndOrientation(b)[0]
-            disp = max(disp, float(np.linalg.norm(np.subtract(now, start))))
-        return disp
+    def measure(self, out: np.ndarray) -> None:
+        """The dynamic neighbours now, into out (NEIGH_STATE_SIZE values, StateLayout.neigh): [0] largest
+        displacement since mark_start (m), [1] largest tilt from upright (rad), [2] how many are knocked off
+        (centre below the base-board top or outside the board's top face), [3:9] / [9:15] the slot-side face of
+        the book left / right of the slot: its centre point and unit normal into the gap (world frame)."""
+        c = self.c
+        disp = tilt = 0.0
+        off = 0
+        for j, (b, start) in enumerate(zip(self.dynamic, self.dynamic_start)):
+            pos, quat = c.getBasePositionAndOrientation(b)
+            disp = max(disp, float(np.linalg.norm(np.subtract(pos, start))))
+            up = 1.0 - 2.0 * (quat[0] ** 2 + quat[1] ** 2)  # body z axis . world z
+            tilt = max(tilt, float(np.arccos(np.clip(up, -1.0, 1.0))))
+            off += not self._on_board(pos)
+            if j in self.gap_pair:
+                side, half_t = self.dynamic_face[j]
+                normal = -side * np.asarray(c.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 1]
+                k = 3 if j == self.gap_pair[0] else 9
+                out[k : k + 3] = np.asarray(pos) + half_t * normal
+                out[k + 3 : k + 6] = normal
+        out[0], out[1], out[2] = disp, tilt, off
+
+    def _on_board(self, pos) -> bool:
+        """Centre above the base board's top face (x from its mouth edge to its back edge, y within its width)."""
+        sh = self.sh
+        x0 = sh["mouth_x_m"] - sh["base_board_overhang_m"]
+        x1 = sh["mouth_x_m"] + sh["slot_depth_m"] + sh["base_board_overhang_m"]
+        return x0 <= pos[0] <= x1 and abs(pos[1]) <= sh["board_width_m"] / 2 and pos[2] >= sh["board_top_z_m"]

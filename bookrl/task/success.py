@@ -75,24 +75,30 @@ FAILURE_MODES = (
     "insufficient_depth",
     "incomplete_seating",
     "misaligned",
+    "neighbour_disturbed",  # appended: the indices above are unchanged
 )
 MODE_INDEX = {m: i for i, m in enumerate(FAILURE_MODES)}
 
 
 def classify(
-    success, fault, dropped, grasp_lost, released, release_depth, flags, insufficient_depth_release_m: float
+    success, fault, dropped, grasp_lost, released, release_depth, flags, insufficient_depth_release_m: float, disturbed=None
 ) -> np.ndarray:
-    """Index into FAILURE_MODES for finished episodes (vectorised, first matching rule wins).
+    """Index into FAILURE_MODES for finished episodes (vectorised, first matching rule wins, in the order
+    physics_fault, dropped, grasp_lost, neighbour_disturbed, stalled, insufficient_depth, incomplete_seating,
+    misaligned).
 
     dropped: the book fell (off the shelf or over); grasp_lost: it slid or turned out of the fingers
-    before release (typically a jam in the slot while the tool kept moving); stalled: still grasped
-    at the timeout, never released.
+    before release (typically a jam in the slot while the tool kept moving); neighbour_disturbed: a movable
+    neighbour was knocked off the shelf or toppled (bookrl.task.disturbance; None = none was); stalled: still
+    grasped at the timeout, never released.
     """
     depth_ok = flags["rear_inside"] & flags["lead_deep"]
     mode = np.full(success.shape, MODE_INDEX["misaligned"], dtype=np.int64)
     mode = np.where(~depth_ok, MODE_INDEX["incomplete_seating"], mode)
     mode = np.where(~depth_ok & (release_depth < insufficient_depth_release_m), MODE_INDEX["insufficient_depth"], mode)
     mode = np.where(~released, MODE_INDEX["stalled"], mode)
+    if disturbed is not None:
+        mode = np.where(disturbed, MODE_INDEX["neighbour_disturbed"], mode)
     mode = np.where(grasp_lost, MODE_INDEX["grasp_lost"], mode)
     mode = np.where(dropped, MODE_INDEX["dropped"], mode)
     mode = np.where(fault, MODE_INDEX["physics_fault"], mode)

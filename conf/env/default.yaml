@@ -135,6 +135,12 @@ fault:
   drop_below_m: 0.06       # book centre this far below its seated height = fell off
   topple_upright_max_dot: 0.5  # book upright axis . world up below this (tilted > 60 deg) = toppled
 
+disturbance:               # movable neighbours (env.neighbours=dynamic) judged (bookrl/task/disturbance.py)
+  # A neighbour tilted more than this from upright (upright axis . world up < cos 20 deg = 0.94) = toppled. Leaning
+  # within the row's gaps stays far below it (<= 10 mm of gap over >= 200 mm of height: < 3 deg); a neighbour whose
+  # centre is below the base-board top or off the board's top face = knocked off (geometry, no threshold).
+  topple_tilt_deg: 20.0
+
 seat_depth_m: 0.165        # target leading-face depth after seating the default book (success needs >= 144.8 mm);
                            # another book is seated with its rear face at the same place (9 mm inside the mouth)
 

@@ -1,0 +1,77 @@
+"""Movable neighbours judged (env.neighbours=dynamic): disturbance, and the gap as it ends up. Pure numpy.
+
+knocked off: a neighbour's centre fell below the base-board top or left the board's top face (counted by
+    the scene, bookrl.sim.shelf_bodies.ShelfBodies.measure; geometry, no threshold);
+toppled: a neighbour tilted more than `env.disturbance.topple_tilt_deg` from upright;
+final-gap containment: every corner of the book lies on the gap side of the slot-side face plane of both
+    books adjacent to the slot, in their poses now, within the paper's lateral tolerance
+    (env.success.lateral_tolerance_m). With fixed neighbours those planes are the original slot bounds
+    y = +-slot_width / 2, and the margin is the paper's lateral margin (tested).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from bookrl.task.slot_frame import TaskState
+
+# The 8 corners of a box in units of its half extents.
+_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+
+
+class NeighboursNow(NamedTuple):
+    """What the scenes measured of their movable neighbours after a step (zeros with fixed ones)."""
+
+    disp: np.ndarray  # (N,) largest displacement since the episode started, m
+    tilt: np.ndarray  # (N,) largest tilt from upright, rad
+    knocked_off: np.ndarray  # (N,) how many are off the base board
+    faces: np.ndarray  # (N, 2, 6) the gap faces in the true slot frame (slot_frame_faces)
+
+
+@dataclass(frozen=True)
+class DisturbanceThresholds:
+    """env.disturbance (conf/env/default.yaml)."""
+
+    topple_tilt_deg: float  # a neighbour tilted more than this from upright has toppled
+
+    @classmethod
+    def from_cfg(cls, cfg) -> "DisturbanceThresholds":
+        return cls(**{k: float(cfg[k]) for k in cls.__dataclass_fields__})
+
+
+def disturbed(tilt_max_rad: np.ndarray, knocked_off_max: np.ndarray, th: DisturbanceThresholds) -> np.ndarray:
+    """(N,) bool: a neighbour was knocked off or toppled (the episode's largest tilt and knocked-off count)."""
+    return (knocked_off_max > 0) | (tilt_max_rad > np.radians(th.topple_tilt_deg))
+
+
+def gap_margin(s: TaskState, book_size: np.ndarray, faces: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """(N,) m, >= 0 when the book is inside the gap: the smallest signed distance of a book corner to the
+    two face planes (positive on the gap side), plus the tolerance.
+
+    s: true-slot-frame task state; book_size (N, 3); faces (N, 2, 6): per slot-side face a point on it and its
+    unit normal into the gap, in the true slot frame (axes = world, so a world normal serves as it is).
+    """
+    corners = s.book_pos[:, None, :] + np.einsum("nij,nkj->nki", s.book_rot, _CORNERS * (0.5 * book_size[:, None, :]))
+    point, normal = faces[:, :, None, :3], faces[:, :, None, 3:]
+    dist = np.sum((corners[:, None, :, :] - point) * normal, axis=-1)  # (N, face, corner)
+    return dist.min(axis=(1, 2)) + tolerance_m
+
+
+def slot_frame_faces(world_faces: np.ndarray, slot_origin: np.ndarray) -> np.ndarray:
+    """(N, 2, 6) gap faces in the true slot frame from the scenes' (N, 12) world-frame ones (StateLayout.gap_faces:
+    point, normal of the face left then right of the slot); the true frame's axes are the world's."""
+    faces = np.asarray(world_faces, dtype=np.float64).reshape(-1, 2, 6).copy()
+    faces[:, :, :3] -= slot_origin[:, None, :]
+    return faces
+
+
+def original_faces(slot_width: np.ndarray) -> np.ndarray:
+    """(N, 2, 6) the slot's own bounds as gap faces in the slot frame: y = -w/2 facing +y, y = +w/2 facing -y."""
+    n = len(slot_width)
+    faces = np.zeros((n, 2, 6))
+    faces[:, 0, 1], faces[:, 0, 4] = -0.5 * slot_width, 1.0
+    faces[:, 1, 1], faces[:, 1, 4] = 0.5 * slot_width, -1.0
+    return faces
