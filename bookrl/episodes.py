@@ -150,6 +150,17 @@ def controller_actor(cfg, env):
     return load_policy(str(cfg.checkpoint), cfg, env)
 
 
+def _check_policy(cfg) -> None:
+    """The checkpoint that controller_actor will load fits cfg (controller, sizes, env.observation.book_pose)."""
+    if str(cfg.controller.mode) == "nominal" or str(cfg.eval.policy) != "checkpoint" or cfg.checkpoint is None:
+        return  # nothing to load, or controller_actor's own one-line errors
+    from bookrl import checkpoint as ckpt
+    from bookrl.task.book_pose import book_pose_of
+
+    path = str(cfg.checkpoint)
+    ckpt.check_compatible(ckpt.load(path), path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env))
+
+
 def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
     the checkpoint's normaliser), run every row once, close."""
@@ -157,6 +168,7 @@ def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, prog
 
     from bookrl.cli import make_env
 
+    _check_policy(cfg)  # a wrong checkpoint fails before any scene is built
     env = make_env(cfg, num_envs=num_envs, mode=mode)
     try:
         act, transform = controller_actor(cfg, env)

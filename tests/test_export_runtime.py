@@ -327,3 +327,17 @@ def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, 
     assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
     last = res.stderr.strip().splitlines()[-1]
     assert last.startswith("error: checkpoint") and "was trained with env.observation.book_pose=from_tcp, not true" in last
+
+
+def test_evaluation_refuses_a_mismatched_checkpoint_before_building_any_scene(exported, monkeypatch):
+    import bookrl.cli as cli
+    from bookrl.episodes import run_controller
+
+    def no_scenes(*args, **kwargs):
+        raise AssertionError("scenes were built before the checkpoint was checked")
+
+    monkeypatch.setattr(cli, "make_env", no_scenes)
+    cfg = make_cfg("+experiment=residual", f"checkpoint={exported[1]['from_tcp'][0]}", *SMALL)
+    rows = sample_scenarios(cfg.env, 0, 1, 0.003, 1.0, "broad", 7)
+    with pytest.raises(BookRLError, match="was trained with env.observation.book_pose=from_tcp, not true"):
+        run_controller(cfg, rows, 1)
