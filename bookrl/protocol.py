@@ -354,6 +354,8 @@ def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str]
                 f"{a}_failure",
                 f"{b}_success",
                 f"{b}_failure",
+                f"{a}_success_paper",
+                f"{b}_success_paper",
             ]
         )
         for i, (ra, rb) in enumerate(zip(res_a, res_b)):
@@ -371,6 +373,8 @@ def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str]
                     ra["failure_mode"],
                     int(rb["success"]),
                     rb["failure_mode"],
+                    int(ra.get("success_paper", ra["success"])),
+                    int(rb.get("success_paper", rb["success"])),
                 ]
             )
 
@@ -459,6 +463,7 @@ def _level_summaries(rows, res_a, res_b, names: tuple[str, str], levels, tables,
                     "n": len(sel),
                     "clearance_mm": float(tables["levels"][level]["clearance_mm"]),
                     "success_rate": k / len(sel),
+                    "success_rate_paper": sum(r.get("success_paper", r["success"]) for r in sel) / len(sel),
                     "ci_low": lo,
                     "ci_high": hi,
                     "failures": {m: modes.count(m) for m in sorted(set(modes))},
@@ -479,11 +484,14 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
         w.writerows(_table_lines(tables))
     (out_dir / "paired_table.md").write_text(_table_md(names, tables, meta))
     o = tables["overall"]
+    op = paired_table(*(np.array([r.get("success_paper", r["success"]) for r in res], bool) for res in (res_a, res_b)))
     paired = {
         "protocol": "paired",
         "controller_a": a,
         "controller_b": b,
         "table": {k: o[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
+        # the same 2x2 table and McNemar test on the paper's verdict (identical with fixed neighbours)
+        "table_paper": {k: op[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
         "marginal": {lv: {a: t["rate_a"], b: t["rate_b"]} for lv, t in tables["levels"].items()},
         "levels": tables["levels"],
         "locations": tables["locations"],

@@ -8,6 +8,7 @@ JSON, a Hydra multirun with its sweep collector, the rollout command's own confi
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -301,6 +302,15 @@ def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp
     t = paired["table"]
     assert t["n"] == 3 and t["both_succeed"] + t["both_fail"] + t["a_only"] + t["b_only"] == 3
     assert set(paired["marginal"]) == {"loose", "medium", "tight"}
+    # the paper's verdict beside the task's: its own 2x2 table, and in every level summary and condition line
+    tp = paired["table_paper"]
+    assert tp["n"] == 3 and tp["both_succeed"] + tp["both_fail"] + tp["a_only"] + tp["b_only"] == 3
+    with open(tmp_path / "paired_conditions.csv") as fh:
+        lines = list(csv.DictReader(fh))
+    assert len(lines) == 3
+    for summ in paired["summaries"]:
+        col = [int(r[f"{summ['controller']}_success_paper"]) for r in lines if r["level"] == summ["level"]]
+        assert summ["success_rate_paper"] == sum(col) / len(col)
     assert (tmp_path / "paired_table.csv").is_file() and (tmp_path / "paired_table.md").is_file()
     from bookrl.report import run as report_run
 
