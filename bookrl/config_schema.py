@@ -201,6 +201,7 @@ class FaultConfig:
 @dataclass
 class DisturbanceConfig:
     topple_tilt_deg: float = MISSING
+    max_displacement_mm: Optional[float] = None
 
 
 @dataclass
@@ -729,6 +730,8 @@ def _check_env_outcome(c: _Checker, e: str) -> None:
         else:
             c.positive(f"{e}fault.{name}")
     c.number(e + "disturbance.topple_tilt_deg", 0, 90, lo_open=True, what="allowed: 0 < topple_tilt_deg <= 90 (degrees)")
+    if c.get(e + "disturbance.max_displacement_mm") is not None:
+        c.positive(e + "disturbance.max_displacement_mm", what="must be > 0 (mm), or null for no limit")
     c.positive(e + "seat_depth_m")
     for name in SuccessConfig.__dataclass_fields__:
         if name == "hold_updates":

@@ -115,6 +115,22 @@ def test_disturbance_thresholds():
     tilt = np.radians([0.0, 19.9, 20.1, 0.0])
     off = np.array([0, 0, 0, 1])
     np.testing.assert_array_equal(disturbed(tilt, off, th), [False, False, True, True])
+    # a displacement limit (env.disturbance.max_displacement_mm) adds "pushed away"; none by default
+    disp = np.array([0.004, 0.002, 0.0, 0.0])
+    np.testing.assert_array_equal(disturbed(tilt, off, th, disp), [False, False, True, True])
+    limited = DisturbanceThresholds(topple_tilt_deg=20.0, max_displacement_mm=3.0)
+    np.testing.assert_array_equal(disturbed(tilt, off, limited, disp), [True, False, True, True])
+    assert DIST_TH.max_displacement_mm is None
+
+
+def test_a_bad_displacement_limit_is_refused_in_one_line():
+    from bookrl.config_schema import validate
+    from bookrl.errors import BookRLError
+
+    with pytest.raises(BookRLError, match="max_displacement_mm"):
+        validate(make_cfg("env.disturbance.max_displacement_mm=-2"))
+    limited = DisturbanceThresholds.from_cfg(make_cfg("env.disturbance.max_displacement_mm=5").env.disturbance)
+    assert limited.max_displacement_mm == 5.0
 
 
 def test_neighbour_disturbed_ranks_after_the_book_failures_and_before_the_rest():

@@ -3,6 +3,8 @@
 knocked off: a neighbour's centre fell below the base-board top or left the board's top face (counted by
     the scene, bookrl.sim.shelf_bodies.ShelfBodies.measure; geometry, no threshold);
 toppled: a neighbour tilted more than `env.disturbance.topple_tilt_deg` from upright;
+pushed away (only when `env.disturbance.max_displacement_mm` is set; null by default, so that pushing the
+    neighbours aside to make room is allowed, as on a real shelf): a neighbour displaced farther than that;
 final-gap containment: every corner of the book lies on the gap side of the slot-side face plane of both
     books adjacent to the slot, in their poses now, within the paper's lateral tolerance
     (env.success.lateral_tolerance_m). With fixed neighbours those planes are the original slot bounds
@@ -36,15 +38,23 @@ class DisturbanceThresholds:
     """env.disturbance (conf/env/default.yaml)."""
 
     topple_tilt_deg: float  # a neighbour tilted more than this from upright has toppled
+    max_displacement_mm: float | None = None  # a neighbour displaced farther than this is disturbed (None: no limit)
 
     @classmethod
     def from_cfg(cls, cfg) -> "DisturbanceThresholds":
-        return cls(**{k: float(cfg[k]) for k in cls.__dataclass_fields__})
+        limit = cfg.get("max_displacement_mm")
+        return cls(topple_tilt_deg=float(cfg["topple_tilt_deg"]), max_displacement_mm=None if limit is None else float(limit))
 
 
-def disturbed(tilt_max_rad: np.ndarray, knocked_off_max: np.ndarray, th: DisturbanceThresholds) -> np.ndarray:
-    """(N,) bool: a neighbour was knocked off or toppled (the episode's largest tilt and knocked-off count)."""
-    return (knocked_off_max > 0) | (tilt_max_rad > np.radians(th.topple_tilt_deg))
+def disturbed(
+    tilt_max_rad: np.ndarray, knocked_off_max: np.ndarray, th: DisturbanceThresholds, disp_max_m: np.ndarray | None = None
+) -> np.ndarray:
+    """(N,) bool: a neighbour was knocked off or toppled, or (with a displacement limit) pushed farther than it
+    (the episode's largest tilt, knocked-off count and displacement)."""
+    hit = (knocked_off_max > 0) | (tilt_max_rad > np.radians(th.topple_tilt_deg))
+    if th.max_displacement_mm is not None and disp_max_m is not None:
+        hit = hit | (disp_max_m * 1000.0 > th.max_displacement_mm)
+    return hit
 
 
 def gap_margin(s: TaskState, book_size: np.ndarray, faces: np.ndarray, tolerance_m: float) -> np.ndarray:

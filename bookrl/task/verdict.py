@@ -84,7 +84,7 @@ class Verdicts:
         self.gap_margin = gap_margin(s, book_size, now.faces, self.th.lateral_tolerance_m)
         check = with_gap(paper, self.gap_margin)
         self.hold = np.where(check.flags["all"], self.hold + 1, 0)
-        hit = disturbed(self.tilt_max, self.off_max, self.dist_th)
+        hit = disturbed(self.tilt_max, self.off_max, self.dist_th, self.disp_max)
         newly = (self.hold >= hold_n) & ~ended & ~hit & ~self.reached
         self.reached |= newly
         decided = (self.reached | hit) & self.paper_reached

@@ -140,6 +140,10 @@ disturbance:               # movable neighbours (env.neighbours=dynamic) judged 
   # within the row's gaps stays far below it (<= 10 mm of gap over >= 200 mm of height: < 3 deg); a neighbour whose
   # centre is below the base-board top or off the board's top face = knocked off (geometry, no threshold).
   topple_tilt_deg: 20.0
+  # A neighbour displaced farther than this (mm, largest over the episode) = disturbed too. null = no limit: the
+  # book may push its neighbours aside to make room, as on a real shelf (first 200 of deploy_xarm7_3mm, nominal:
+  # displacement median 2.6 / p90 5.9 mm). A protocol choice: set it to judge stricter.
+  max_displacement_mm: null
 
 seat_depth_m: 0.165        # target leading-face depth after seating the default book (success needs >= 144.8 mm);
                            # another book is seated with its rear face at the same place (9 mm inside the mouth)
