@@ -153,12 +153,23 @@ def restore_policy(data: dict, action_spec):
     return actor, norm
 
 
-def load_policy(path, cfg, env):
-    """(act, normaliser): act is td -> td with a deterministic "action"; the caller wraps its env in the
-    frozen normaliser (a TorchRL transform) so observations are normalised exactly as in training."""
-    from bookrl.policy import deterministic
-
+def checked_policy(path, cfg) -> dict:
+    """The checkpoint at path, checked against cfg's controller and env.observation.book_pose (no env needed:
+    evaluation checks before it builds any scene)."""
     data = load(path)
     check_compatible(data, path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env))
+    return data
+
+
+def policy_from(data: dict, env):
+    """(act, normaliser) of a checked checkpoint: act is td -> td with a deterministic "action"; the caller wraps
+    its env in the frozen normaliser (a TorchRL transform) so observations are normalised exactly as in training."""
+    from bookrl.policy import deterministic
+
     actor, norm = restore_policy(data, env.action_spec)
     return deterministic(actor), norm
+
+
+def load_policy(path, cfg, env):
+    """checked_policy then policy_from."""
+    return policy_from(checked_policy(path, cfg), env)

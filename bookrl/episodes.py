@@ -126,11 +126,12 @@ def _progress(total: int):
 # ------------------------------------------------------------------ controllers
 
 
-def controller_actor(cfg, env):
+def controller_actor(cfg, env, data: dict | None = None):
     """(act, transform) for the configured controller and `eval.policy`: act is td -> td with "action"
     set; transform is the checkpoint's frozen observation normaliser to wrap the env with (or None).
     nominal (or eval.policy=zero): zero policy action; random: uniform in [-1, 1] (seeded);
-    checkpoint: the trained policy of `checkpoint=PATH`, deterministic."""
+    checkpoint: the trained policy of `checkpoint=PATH`, deterministic (data: that checkpoint, already read and
+    checked by checked_policy; None = read it here)."""
     mode = str(cfg.controller.mode)
     n = int(env.batch_size[0])
     policy = str(cfg.eval.policy)
@@ -145,20 +146,19 @@ def controller_actor(cfg, env):
         cfg.checkpoint is not None,
         f"controller '{mode}' needs checkpoint=PATH (or eval.policy=zero|random for an untrained policy)",
     )
-    from bookrl.checkpoint import load_policy
+    from bookrl.checkpoint import checked_policy, policy_from
 
-    return load_policy(str(cfg.checkpoint), cfg, env)
+    return policy_from(data if data is not None else checked_policy(str(cfg.checkpoint), cfg), env)
 
 
-def _check_policy(cfg) -> None:
-    """The checkpoint that controller_actor will load fits cfg (controller, sizes, env.observation.book_pose)."""
+def _policy_checkpoint(cfg) -> dict | None:
+    """The checkpoint controller_actor restores, read and checked (controller, sizes, env.observation.book_pose);
+    None where the controller loads none (or controller_actor reports a missing one in its own line)."""
     if str(cfg.controller.mode) == "nominal" or str(cfg.eval.policy) != "checkpoint" or cfg.checkpoint is None:
-        return  # nothing to load, or controller_actor's own one-line errors
-    from bookrl import checkpoint as ckpt
-    from bookrl.task.book_pose import book_pose_of
+        return None
+    from bookrl.checkpoint import checked_policy
 
-    path = str(cfg.checkpoint)
-    ckpt.check_compatible(ckpt.load(path), path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env))
+    return checked_policy(str(cfg.checkpoint), cfg)
 
 
 def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None) -> list[dict]:
@@ -168,10 +168,10 @@ def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, prog
 
     from bookrl.cli import make_env
 
-    _check_policy(cfg)  # a wrong checkpoint fails before any scene is built
+    data = _policy_checkpoint(cfg)  # read once; a wrong checkpoint fails before any scene is built
     env = make_env(cfg, num_envs=num_envs, mode=mode)
     try:
-        act, transform = controller_actor(cfg, env)
+        act, transform = controller_actor(cfg, env, data)
         run_env = TransformedEnv(env, transform) if transform is not None else env
         return run_episodes(run_env, act, rows, progress=progress, on_step=on_step)
     finally:
