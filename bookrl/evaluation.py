@@ -53,7 +53,7 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "perturbation_scale": float(scale),
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
         # the paper's criteria against the original slot (bookrl.task.verdict): the same rate with fixed neighbours
-        "success_rate_paper": sum(r.get("success_paper", r["success"]) for r in results) / max(n, 1),
+        "success_rate_paper": sum(r["success_paper"] for r in results) / max(n, 1),
         # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
         "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,

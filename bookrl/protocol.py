@@ -320,10 +320,12 @@ def slot_error_of(p) -> str:
 
 
 def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list[str]) -> dict:
-    """Overall and per-level 2x2 tables (stats.paired_table) and per-location marginal rates."""
+    """Overall and per-level 2x2 tables (stats.paired_table) and per-location marginal rates; overall_paper: the
+    overall table on the paper's verdict (identical with fixed neighbours)."""
     sa = np.array([r["success"] for r in res_a], bool)
     sb = np.array([r["success"] for r in res_b], bool)
-    out = {"overall": paired_table(sa, sb), "levels": {}, "locations": {}}
+    pa, pb = (np.array([r["success_paper"] for r in res], bool) for res in (res_a, res_b))
+    out = {"overall": paired_table(sa, sb), "overall_paper": paired_table(pa, pb), "levels": {}, "locations": {}}
     for li, name in enumerate(levels):
         m = rows["level"] == li
         if m.any():
@@ -373,8 +375,8 @@ def _write_conditions_csv(path: Path, rows, res_a, res_b, names: tuple[str, str]
                     ra["failure_mode"],
                     int(rb["success"]),
                     rb["failure_mode"],
-                    int(ra.get("success_paper", ra["success"])),
-                    int(rb.get("success_paper", rb["success"])),
+                    int(ra["success_paper"]),
+                    int(rb["success_paper"]),
                 ]
             )
 
@@ -463,7 +465,7 @@ def _level_summaries(rows, res_a, res_b, names: tuple[str, str], levels, tables,
                     "n": len(sel),
                     "clearance_mm": float(tables["levels"][level]["clearance_mm"]),
                     "success_rate": k / len(sel),
-                    "success_rate_paper": sum(r.get("success_paper", r["success"]) for r in sel) / len(sel),
+                    "success_rate_paper": sum(r["success_paper"] for r in sel) / len(sel),
                     "ci_low": lo,
                     "ci_high": hi,
                     "failures": {m: modes.count(m) for m in sorted(set(modes))},
@@ -484,14 +486,13 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
         w.writerows(_table_lines(tables))
     (out_dir / "paired_table.md").write_text(_table_md(names, tables, meta))
     o = tables["overall"]
-    op = paired_table(*(np.array([r.get("success_paper", r["success"]) for r in res], bool) for res in (res_a, res_b)))
     paired = {
         "protocol": "paired",
         "controller_a": a,
         "controller_b": b,
         "table": {k: o[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
         # the same 2x2 table and McNemar test on the paper's verdict (identical with fixed neighbours)
-        "table_paper": {k: op[k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
+        "table_paper": {k: tables["overall_paper"][k] for k in ("both_succeed", "both_fail", "a_only", "b_only", "p_value", "n")},
         "marginal": {lv: {a: t["rate_a"], b: t["rate_b"]} for lv, t in tables["levels"].items()},
         "levels": tables["levels"],
         "locations": tables["locations"],
