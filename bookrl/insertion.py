@@ -270,7 +270,7 @@ class InsertionTask:
         now = NeighboursNow(st[:, L.neigh_disp], st[:, L.neigh_tilt], st[:, L.neigh_off], faces)
         paper = evaluate_success(s, released, self.slot_width, self.slot_depth, th)
         v = self.verdicts.update(paper, s, self.book_size, now, fault | failed)
-        if v.newly.any():
+        if self.verdicts.dynamic and v.newly.any():  # fixed neighbours freeze nothing: no metrics to compute
             self.verdicts.freeze(v.newly, self._live_metrics(), self.steps)
         success, check = v.success, v.check
         terms = reward_terms(
