@@ -477,6 +477,7 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool) -> Path:
         evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
     summary = {
         "frames": run.frames,
+        "frames_start": progress.frames_start,  # > 0 for a resumed chunk (scripts/park_run.py sums chunks)
         "wall_s": round(time.time() - progress.t_start, 1),
         "transitions_per_s": round(progress.tps, 1),
         **{k: v for k, v in run.stats.scalars().items() if k == "rollout/success_trailing"},

@@ -190,3 +190,38 @@ def test_a_run_evaluates_once_at_its_final_frame_count(tmp_path):
     train(cfg, tmp_path)
     rows = (tmp_path / "logs" / "scalars" / "eval" / "success.csv").read_text().split()
     assert [r.split(",")[0] for r in rows] == ["1024"]
+
+
+def test_a_parked_run_resumes_from_a_clean_dir_with_continuous_logs(trained, tmp_path):
+    """park -> unpark into a new run dir -> resume -> park: two chunk records, each logged step once."""
+    import csv
+    import json
+
+    from scripts.park_run import park, unpark
+
+    cfg, run, path = trained
+    parked = tmp_path / "runs" / "tiny"
+    park(run, parked)
+    run2 = tmp_path / "run2"
+    unpark(parked, run2)
+    cfg2 = make_cfg("+experiment=residual", *TINY, "train.total_frames=2048")
+    train(cfg2, run2)  # resumes from run2's own last.pt
+    park(run2, parked)
+    chunks = json.loads((parked / "chunks.json").read_text())
+    assert [(c["frames_start"], c["frames"]) for c in chunks["chunks"]] == [(0, 1024), (1024, 2048)]
+    assert chunks["total_wall_s"] == pytest.approx(sum(c["wall_s"] for c in chunks["chunks"]), abs=0.2)
+    with (parked / "logs" / "scalars" / "ppo" / "loss_objective.csv").open() as fh:
+        steps = [int(float(r[0])) for r in csv.reader(fh) if r]
+    assert steps == sorted(set(steps)) and steps[0] <= 1024 < steps[-1] == 2048
+
+
+def test_parking_refuses_a_checkpoint_without_its_summary(trained, tmp_path):
+    from bookrl.errors import BookRLError
+    from scripts.park_run import park
+
+    cfg, run, path = trained
+    bare = tmp_path / "bare"
+    (bare / "checkpoints").mkdir(parents=True)
+    (bare / "checkpoints" / "last.pt").write_bytes(path.read_bytes())
+    with pytest.raises(BookRLError, match="train_summary.json not found"):
+        park(bare, tmp_path / "runs" / "x")
