@@ -2,7 +2,8 @@
 
     python scripts/ship_policy.py RUN_DIR NAME --commit SHA [--eval EVAL_DIR] [--note TEXT]
 
-RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json). Writes
+RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
+chunks (runs/NAME: last.pt, chunks.json; scripts/park_run.py). Writes
 policies/NAME.pt (the resumable checkpoint, loadable with checkpoint=policies/NAME.pt), policies/NAME/
 (policy.pt TorchScript + policy_meta.json, for bookrl.runtime) and NAME's entry in policies/manifest.json:
 every file with its sha256 (bookrl.checkpoint.load verifies it), controller, robot, seed, frames, wall
@@ -35,6 +36,24 @@ def _file_entry(path: Path) -> dict:
     return {"file": str(path.relative_to(POLICIES)), "sha256": manifest.sha256(path), "bytes": size}
 
 
+def _trained(run_dir: Path) -> tuple[Path, dict]:
+    """(last checkpoint, training summary) of a run dir, or of a run parked in chunks (scripts/park_run.py:
+    runs/NAME/last.pt + chunks.json, whose wall time is the sum of its chunks')."""
+    chunks = run_dir / "chunks.json"
+    if not chunks.is_file():
+        return run_dir / "checkpoints" / "last.pt", json.loads((run_dir / "train_summary.json").read_text())
+    parked = json.loads(chunks.read_text())
+    last = parked["chunks"][-1]
+    summary = {
+        "frames": parked["frames"],
+        "wall_s": parked["total_wall_s"],
+        "transitions_per_s": round(parked["frames"] / parked["total_wall_s"], 1),
+        "rollout/success_trailing": last["success_trailing"],
+        "chunks": parked["chunks"],
+    }
+    return run_dir / "last.pt", summary
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("run_dir", type=Path)
@@ -43,9 +62,8 @@ def main():
     ap.add_argument("--eval", type=Path, default=None, help="an evaluation run dir of this policy (summary.json)")
     ap.add_argument("--note", default="")
     args = ap.parse_args()
-    src = args.run_dir / "checkpoints" / "last.pt"
+    src, summary = _trained(args.run_dir)
     data = ckpt.load(src)
-    summary = json.loads((args.run_dir / "train_summary.json").read_text())
     POLICIES.mkdir(exist_ok=True)
     dst = POLICIES / f"{args.name}.pt"
     shutil.copyfile(src, dst)
