@@ -9,8 +9,10 @@ normalisation like SB3 VecNormalize, two-stage curriculum, periodic checkpoints 
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import signal
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -225,6 +227,20 @@ def checkpoint_path(run_dir: Path, frames: int | None = None) -> Path:
     return run_dir / "checkpoints" / ("last.pt" if frames is None else f"frames_{frames:09d}.pt")
 
 
+def source_commit() -> str:
+    """The commit of the code that runs (short hash, '-dirty' with uncommitted changes to tracked files), or
+    'unknown' outside a git checkout: recorded in train_summary.json when the run starts."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "-uno"], capture_output=True, text=True)
+    except OSError:
+        return "unknown"
+    if head.returncode != 0:
+        return "unknown"
+    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
 def train_sizes(cfg) -> tuple[str, Sizes]:
     """(controller mode, batch geometry), checked before anything is built."""
     t = cfg.train
@@ -327,6 +343,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
     from torchrl.collectors import Collector
 
     mode, sizes = train_sizes(cfg)
+    commit = source_commit()
     resume, state = resume_state(cfg, checkpoint_path(run_dir), mode)
     print(f"run dir: {run_dir}\ncheckpoints: {checkpoint_path(run_dir).parent}", flush=True)
     torch.manual_seed(int(cfg.seed))
@@ -352,7 +369,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
         base.close()
         raise
     path, progress, stopped = train_loop(run, collector)
-    return finish(run, progress, path, stopped)
+    return finish(run, progress, path, stopped, commit)
 
 
 def train_loop(run: Run, collector):
@@ -361,7 +378,6 @@ def train_loop(run: Run, collector):
     t = run.cfg.train
     stop = StopFlag()
     progress = Progress.starting_at(run.frames, t)
-    torch.set_num_threads(int(t.torch_threads))
     t_collect = time.time()  # start of the next batch's collection (bench.mode=train reads perf/collect_s)
     try:
         for i, batch in enumerate(collector):
@@ -369,7 +385,8 @@ def train_loop(run: Run, collector):
             perf = {"collect_s": t_update - t_collect, "collected_broad": float(run.task.stream.stage == "broad")}
             run.frames += batch.numel()
             run.stats.add(run.frames, batch)
-            diag = ppo_update(run, batch)
+            with intra_op_threads(int(t.torch_threads)):
+                diag = ppo_update(run, batch)
             collector.update_policy_weights_()
             perf["update_s"] = time.time() - t_update
             advance_curriculum(run)
@@ -389,6 +406,20 @@ def train_loop(run: Run, collector):
         path = run.save(run.last_path)
         run.env.close()
     return path, progress, stop.stop
+
+
+@contextlib.contextmanager
+def intra_op_threads(n: int):
+    """torch's intra-op thread count set to n inside, restored after. The update runs on train.torch_threads;
+    collection keeps the one thread an env sets (bookrl.kinematics.set_single_thread: batched IK beside the
+    workers). Set once at the start instead, the first periodic evaluation's env put the update on one thread
+    for the rest of the run (0.31 -> 0.45-0.50 s per batch from 2M transitions on, docs/throughput.md)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def update_dtype(precision: str) -> torch.dtype:
@@ -471,7 +502,7 @@ def checkpoint_and_evaluate(run: Run, progress: Progress) -> None:
         progress.next_eval += int(t.eval_every_frames)
 
 
-def finish(run: Run, progress: Progress, path: Path, stopped: bool) -> Path:
+def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str = "unknown") -> Path:
     """Final evaluation (unless stopped by a signal or just evaluated), train_summary.json, the dynamics figure."""
     if not stopped and int(run.cfg.train.eval_n) > 0 and progress.evaluated_at != run.frames:
         evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
@@ -480,6 +511,7 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool) -> Path:
         "frames_start": progress.frames_start,  # > 0 for a resumed chunk (scripts/park_run.py sums chunks)
         "wall_s": round(time.time() - progress.t_start, 1),
         "transitions_per_s": round(progress.tps, 1),
+        "commit": commit,  # the code that ran this run (or chunk of it)
         **{k: v for k, v in run.stats.scalars().items() if k == "rollout/success_trailing"},
     }
     (run.run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))

@@ -70,7 +70,7 @@ def chunk_record(run_dir: Path, frames: int, previous: list[dict]) -> dict:
         "wall_s": float(s["wall_s"]),
         "transitions_per_s": float(s["transitions_per_s"]),
         "success_trailing": s.get("rollout/success_trailing"),
-        "commit": _commit(),
+        "commit": s.get("commit", f"{_commit()}?"),  # '?': a summary from before the field; HEAD when parked
         "parked": datetime.date.today().isoformat(),
     }
 

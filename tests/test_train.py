@@ -225,3 +225,21 @@ def test_parking_refuses_a_checkpoint_without_its_summary(trained, tmp_path):
     (bare / "checkpoints" / "last.pt").write_bytes(path.read_bytes())
     with pytest.raises(BookRLError, match="train_summary.json not found"):
         park(bare, tmp_path / "runs" / "x")
+
+
+def test_every_update_runs_on_train_torch_threads_also_after_a_periodic_evaluation(tmp_path, monkeypatch):
+    """A periodic evaluation builds an env, which sets one intra-op thread for IK; the updates after it keep
+    train.torch_threads (they ran on one thread for the rest of the run before)."""
+    import bookrl.training as training
+
+    seen = []
+    original = training.ppo_update
+
+    def recording(run, batch):
+        seen.append((run.frames, torch.get_num_threads()))
+        return original(run, batch)
+
+    monkeypatch.setattr(training, "ppo_update", recording)
+    cfg = make_cfg("+experiment=residual", *TINY, "train.eval_every_frames=256", "train.torch_threads=2")
+    train(cfg, tmp_path)
+    assert [n for _, n in seen] == [2] * 8 and seen[-1][0] == 1024  # 8 batches of 128, evaluations at 256, 512, ...
