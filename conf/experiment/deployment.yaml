@@ -6,7 +6,8 @@
 #   python -m bookrl.evaluate +experiment=deployment checkpoint=PATH            (deploy_xarm7_3mm)
 #   python -m bookrl.evaluate +experiment=deployment checkpoint=PATH eval.bank=deploy_xarm7_3p84mm
 # Curriculum: the paper's two stages (narrow, then broad start perturbations), with these conditions
-# from the start. Not trained yet: it waits for issue 9's contact model, on which it is to be trained.
+# from the start. Not trained yet; it is to be trained on the default contact model (issue 9 is blocked in
+# PyBullet 3.2.7: README, docs/contact_fidelity.md).
 defaults:
   - override /controller: residual
   - override /robot: xarm7
