@@ -83,20 +83,28 @@ class EpisodeStats:
         return out
 
 
+DUPLICATE_SIGNAL_S = 1.0  # a second signal this soon after the first is the same stop request
+
+
 class StopFlag:
-    """SIGINT / SIGTERM: finish the current batch, write a checkpoint, exit cleanly."""
+    """SIGINT / SIGTERM: finish the current batch, write a checkpoint, exit cleanly. A second signal more than
+    DUPLICATE_SIGNAL_S later gives up at once; one within it is the same request (GNU `timeout` signals its
+    child and then the child's process group, microseconds apart)."""
 
     def __init__(self):
         self.stop = False
+        self.first_at = None  # time.monotonic() of the first signal
         self._prev = {}
         for sig in (signal.SIGINT, signal.SIGTERM):
             self._prev[sig] = signal.signal(sig, self._handle)
 
     def _handle(self, signum, frame):
-        if self.stop:  # second signal: give up at once
-            signal.signal(signum, self._prev[signum])
+        if self.stop:
+            if time.monotonic() - self.first_at < DUPLICATE_SIGNAL_S:
+                return
+            signal.signal(signum, self._prev[signum])  # a later second signal: give up at once
             raise KeyboardInterrupt
-        self.stop = True
+        self.stop, self.first_at = True, time.monotonic()
         print(f"\nsignal {signum}: checkpointing after this batch", file=sys.stderr)
 
     def restore(self):

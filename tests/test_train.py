@@ -131,18 +131,21 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     assert 0 < data["frames"] < 1000000 and last.endswith("last.pt")
 
 
-def test_a_second_signal_stops_at_once_in_one_line(capsys, monkeypatch):
-    """`timeout` signals its child and then its process group, and users press Ctrl-C twice: the first
-    signal asks for a checkpoint after the batch, the second gives up at once, as one line and exit 130."""
+def test_a_second_signal_stops_at_once_in_one_line_and_a_duplicate_does_not(capsys, monkeypatch):
+    """The first signal asks for a checkpoint after the batch. `timeout` signals its child and then its process
+    group at once: that duplicate is the same request. A user's second Ctrl-C, later, gives up at once, as one
+    line and exit 130."""
     import signal
 
     from bookrl.cli import EXIT_INTERRUPTED, run_main
-    from bookrl.training import StopFlag
+    from bookrl.training import DUPLICATE_SIGNAL_S, StopFlag
 
     stop = StopFlag()
     try:
         stop._handle(signal.SIGINT, None)
         assert stop.stop
+        stop._handle(signal.SIGINT, None)  # the duplicate: still a clean stop after the batch
+        stop.first_at -= 2 * DUPLICATE_SIGNAL_S
         with pytest.raises(KeyboardInterrupt):
             stop._handle(signal.SIGINT, None)
     finally:
