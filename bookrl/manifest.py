@@ -14,6 +14,7 @@ from pathlib import Path
 from bookrl.errors import BookRLError, require
 
 MANIFEST = "manifest.json"
+MAX_FILE_BYTES = 2 * 1024 * 1024  # every file git holds for a policy (shipped or parked between chunks) stays below this
 
 
 def sha256(path) -> str:

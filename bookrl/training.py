@@ -510,7 +510,7 @@ def checkpoint_and_evaluate(run: Run, progress: Progress) -> None:
         progress.next_eval += int(t.eval_every_frames)
 
 
-def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str = "unknown") -> Path:
+def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str) -> Path:
     """Final evaluation (unless stopped by a signal or just evaluated), train_summary.json, the dynamics figure."""
     if not stopped and int(run.cfg.train.eval_n) > 0 and progress.evaluated_at != run.frames:
         evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)

@@ -20,22 +20,13 @@ import csv
 import datetime
 import json
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 from bookrl import checkpoint as ckpt
 from bookrl.errors import BookRLError, require
-
-MAX_CHECKPOINT_BYTES = 2 * 1024 * 1024  # what git holds per file (policies and parked checkpoints alike)
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+from bookrl.manifest import MAX_FILE_BYTES
+from bookrl.training import source_commit
 
 
 def _copy_scalars(src: Path, dst: Path, max_step: int) -> int:
@@ -70,7 +61,7 @@ def chunk_record(run_dir: Path, frames: int, previous: list[dict]) -> dict:
         "wall_s": float(s["wall_s"]),
         "transitions_per_s": float(s["transitions_per_s"]),
         "success_trailing": s.get("rollout/success_trailing"),
-        "commit": s.get("commit", f"{_commit()}?"),  # '?': a summary from before the field; HEAD when parked
+        "commit": s.get("commit", f"{source_commit()}?"),  # '?': a summary from before the field; HEAD when parked
         "parked": datetime.date.today().isoformat(),
     }
 
@@ -80,7 +71,7 @@ def park(run_dir: Path, dest: Path) -> dict:
     data = ckpt.load(last)
     frames = int(data["frames"])
     size = last.stat().st_size
-    require(size < MAX_CHECKPOINT_BYTES, f"{last}: {size} bytes; a parked checkpoint must stay under {MAX_CHECKPOINT_BYTES}")
+    require(size < MAX_FILE_BYTES, f"{last}: {size} bytes; a parked checkpoint must stay under {MAX_FILE_BYTES}")
     chunks_path = dest / "chunks.json"
     chunks = json.loads(chunks_path.read_text())["chunks"] if chunks_path.is_file() else []
     require(

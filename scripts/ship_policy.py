@@ -25,14 +25,13 @@ from bookrl import manifest
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
-MAX_BYTES = 2 * 1024 * 1024
 EVAL_KEYS = ("bank", "n", "success_rate", "failures", "overlap_mm", "peak_force_n")
 
 
 def _file_entry(path: Path) -> dict:
     size = path.stat().st_size
-    if size >= MAX_BYTES:
-        raise SystemExit(f"{path}: {size} bytes, shipped files must stay under {MAX_BYTES}")
+    if size >= manifest.MAX_FILE_BYTES:
+        raise SystemExit(f"{path}: {size} bytes, shipped files must stay under {manifest.MAX_FILE_BYTES}")
     return {"file": str(path.relative_to(POLICIES)), "sha256": manifest.sha256(path), "bytes": size}
 
 
