@@ -130,14 +130,19 @@ def check_compatible(
 def restore_training(data: dict, actor, critic, optim, obs_norm, task) -> int:
     """Put a run back where `training_payload` left it (RNG streams included); returns its frame count.
     The curriculum stage is not restored: it follows from the frame count."""
-    actor.load_state_dict(data["actor"])
-    critic.load_state_dict(data["critic"])
+    restore_networks(data, actor, critic, obs_norm)
     optim.load_state_dict(data["optim"])
-    obs_norm.load_state_dict(data["obs_norm"])
     task.stream.counter = int(data["sample_counter"])
     torch.set_rng_state(data["rng"]["torch"])
     np.random.set_state(data["rng"]["numpy"])
     return int(data["frames"])
+
+
+def restore_networks(data: dict, actor, critic, obs_norm) -> None:
+    """The actor, critic and observation statistics of a checkpoint (to resume, or to start a fine-tuning run)."""
+    actor.load_state_dict(data["actor"])
+    critic.load_state_dict(data["critic"])
+    obs_norm.load_state_dict(data["obs_norm"])
 
 
 def restore_policy(data: dict, action_spec):

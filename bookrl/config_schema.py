@@ -430,6 +430,7 @@ class BookRLConfig:
     seed: int = MISSING
     checkpoint: Optional[str] = None
     resume: Optional[str] = None
+    init_from: Optional[str] = None
 
 
 def register() -> None:
@@ -555,7 +556,7 @@ def validate(cfg, explicit: set[str] | None = None, frozen_bank: bool = True) ->
     c = _Checker(data)
     _check_unknown_keys(data)
     c.number("seed", 0, SEED_MAX, hi_open=True, what=f"seeds are integers in [0, 2^32) = [0, {SEED_MAX - 1}]")
-    for key in ("checkpoint", "resume"):
+    for key in ("checkpoint", "resume", "init_from"):
         v = data.get(key)
         if v is not None and not str(v).strip():
             _fail(key, v, "must be a path to a checkpoint file (or null)")

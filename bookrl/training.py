@@ -275,6 +275,15 @@ def resume_state(cfg, last_path: Path, mode: str):
     return resume, state
 
 
+def init_state(cfg, mode: str) -> dict:
+    """The checkpoint cfg.init_from names, checked for this controller, observation and action sizes and
+    train.hidden. Its book pose may differ from env.observation.book_pose: fine-tuning onto the pose the
+    hardware sees is one use (conf/experiment/deployment.yaml)."""
+    state = ckpt.load(cfg.init_from)
+    ckpt.check_compatible(state, cfg.init_from, mode, hidden=list(cfg.train.hidden))
+    return state
+
+
 def make_ppo(t, actor, critic):
     """(ClipPPOLoss, GAE, Adam over the loss's parameters, that parameter list) with every coefficient from t."""
     from torchrl.objectives import ClipPPOLoss
@@ -296,8 +305,9 @@ def make_ppo(t, actor, critic):
     return loss_module, gae, optim, params
 
 
-def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume) -> Run:
-    """Normalised env, networks and PPO pieces on `base`, restored from `state` (a checkpoint) if given."""
+def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, source=None) -> Run:
+    """Normalised env, networks and PPO pieces on `base`, restored from `state` (a checkpoint) if given, else
+    with the networks and observation statistics of `source` (cfg.init_from's checkpoint) if given."""
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
     from torchrl.envs import TransformedEnv
@@ -322,6 +332,9 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume) 
     if state is not None:
         frames = ckpt.restore_training(state, actor, critic, optim, env.transform, base.task)
         print(f"resumed from {resume} at {frames} frames", flush=True)
+    elif source is not None:
+        ckpt.restore_networks(source, actor, critic, env.transform)
+        print(f"initialised from {cfg.init_from} ({int(source['frames'])} frames); training starts at 0", flush=True)
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(sizes.frames_per_batch), sampler=SamplerWithoutReplacement(), batch_size=sizes.minibatch
     )
@@ -353,6 +366,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
     mode, sizes = train_sizes(cfg)
     commit = source_commit()
     resume, state = resume_state(cfg, checkpoint_path(run_dir), mode)
+    source = init_state(cfg, mode) if state is None and cfg.init_from is not None else None
     print(f"run dir: {run_dir}\ncheckpoints: {checkpoint_path(run_dir).parent}", flush=True)
     torch.manual_seed(int(cfg.seed))
     np.random.seed(int(cfg.seed))
@@ -360,7 +374,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
     # physics step); the periodic evaluation measures them.
     base = make_env(cfg, num_envs=sizes.num_envs, contact_metrics=False)
     try:  # anything failing before the training loop's own try/finally must still close the workers
-        run = build_run(cfg, run_dir, base, mode, sizes, state, resume)
+        run = build_run(cfg, run_dir, base, mode, sizes, state, resume, source)
         remaining = sizes.total_frames - run.frames
         if remaining <= 0:
             path = run.save(run.last_path)

@@ -14,6 +14,8 @@ defaults:
 seed: 0
 checkpoint: null     # path to a training checkpoint (residual / ppo_only evaluation, rollout, export)
 resume: null         # path to a checkpoint to continue training from
+init_from: null      # path to a trained checkpoint whose networks and observation statistics start a new run
+                     # (fine-tuning: frames, optimiser and random streams start fresh; resume wins over it)
 
 hydra:
   job:

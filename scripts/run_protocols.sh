@@ -1,20 +1,27 @@
 #!/usr/bin/env bash
 # Every protocol at full size, as docs/results were made. Usage:
-#   scripts/run_protocols.sh RESIDUAL_CKPT [PPO_ONLY_CKPT] [OUT_DIR]
+#   scripts/run_protocols.sh RESIDUAL_CKPTS [PPO_ONLY_CKPTS] [OUT_DIR]
+# RESIDUAL_CKPTS / PPO_ONLY_CKPTS: one checkpoint, or several separated by commas (one per training
+# seed: the paper's protocols then report mean +- sample SD over them).
 # Each command's last stdout line is its JSON summary (wall_s included); logs go to OUT_DIR/*.log, and
-# each protocol's outputs to OUT_DIR/<protocol name>.
+# each protocol's outputs to OUT_DIR/<protocol name>. NUM_ENVS (default 64) sets env.num_envs.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
 cd "$(dirname "$0")/.."
-R=${1:?residual checkpoint}
+R=${1:?residual checkpoint(s), comma-separated}
 P=${2:-}
 OUT=${3:-outputs/protocols_full}
 N=${NUM_ENVS:-64}
+IFS=, read -ra RS <<< "$R"
+for ck in "${RS[@]}" ${P//,/ }; do
+    [ -f "$ck" ] || { echo "error: checkpoint not found: $ck" >&2; exit 2; }
+done
 mkdir -p "$OUT"
 run() {   # name, then the command's arguments
     local name=$1; shift
     local t0=$SECONDS
-    python -m "$@" env.num_envs="$N" hydra.run.dir="$OUT/$name" eval.progress=false > "$OUT/$name.log" 2>&1
+    python -m "$@" env.num_envs="$N" hydra.run.dir="$OUT/$name" eval.progress=false > "$OUT/$name.log" 2>&1 \
+        || { echo "error: $name failed, see $OUT/$name.log:" >&2; tail -n 3 "$OUT/$name.log" >&2; exit 1; }
     echo "$name: $((SECONDS - t0)) s  $(tail -n 1 "$OUT/$name.log" | cut -c1-160)"
 }
 PPO=${P:+protocol.ppo_only=[$P]}   # used by the protocols whose runs include ppo_only (controller_comparison)
@@ -23,11 +30,16 @@ PROTOCOLS=$(python -c 'from bookrl.analysis.labels import PROTOCOLS; print(*PROT
 for name in $PROTOCOLS; do
     run "$name"       bookrl.protocol +protocol="$name" protocol.residual="[$R]" $PPO
 done
-# Beyond the paper: book variation, movable neighbours, the xArm7 (first 500 / 200 conditions).
-for c in nominal residual; do
-    ck=$([ "$c" = residual ] && echo "checkpoint=$R" || true)
-    run "books_$c"        bookrl.evaluate +experiment=$c $ck eval.bank=books_3mm
-    run "dynamic_$c"      bookrl.evaluate +experiment=$c $ck eval.bank=controller_3mm eval.n=200 env.neighbours=dynamic
-    run "static200_$c"    bookrl.evaluate +experiment=$c $ck eval.bank=controller_3mm eval.n=200
-    run "xarm7_$c"        bookrl.evaluate +experiment=$c $ck eval.bank=controller_3mm eval.n=200 robot=xarm7
+# Beyond the paper: book variation, movable neighbours, the xArm7 (first 500 / 200 conditions); the
+# nominal once, each residual seed in its own run dir (the report aggregates them over seeds).
+extras() {   # tag, then the controller's arguments
+    local tag=$1; shift
+    run "books_$tag"        bookrl.evaluate "$@" eval.bank=books_3mm
+    run "dynamic_$tag"      bookrl.evaluate "$@" eval.bank=controller_3mm eval.n=200 env.neighbours=dynamic
+    run "static200_$tag"    bookrl.evaluate "$@" eval.bank=controller_3mm eval.n=200
+    run "xarm7_$tag"        bookrl.evaluate "$@" eval.bank=controller_3mm eval.n=200 robot=xarm7
+}
+extras nominal +experiment=nominal
+for ck in "${RS[@]}"; do
+    extras "residual_$(basename "$ck" .pt)" +experiment=residual checkpoint="$ck"
 done

@@ -93,3 +93,16 @@ def test_a_changed_shipped_export_is_refused_by_the_runtime(tmp_path):
     meta.write_text(meta.read_text().replace('"seat_depth_m": ', '"seat_depth_m": 1'))
     with pytest.raises(BookRLError, match="sha256"):
         ResidualRuntime.load(tmp_path / name / "policy.pt", meta)
+
+
+def test_the_reproduce_command_refuses_a_policy_not_shipped_in_one_line(tmp_path):
+    import os
+    import subprocess
+
+    env = {**os.environ, "RESIDUAL": "residual_quick_s0,no_such_policy", "PPO_ONLY": ""}
+    out = subprocess.run(
+        ["bash", str(ROOT / "scripts" / "reproduce.sh"), str(tmp_path / "out")], env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "policies/no_such_policy.pt not found" in out.stderr
+    assert not (tmp_path / "out").exists()  # nothing ran

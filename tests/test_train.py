@@ -46,6 +46,32 @@ def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
     assert ckpt.load(out)["frames"] == 2048
 
 
+def test_init_from_starts_a_new_run_with_the_source_networks(trained, tmp_path):
+    """Fine-tuning: frames count from 0, the actor starts as the source's (a near-zero learning rate keeps it
+    there; a fresh actor's residual head is exactly zero), and the source's book pose need not match."""
+    cfg, run, path = trained
+    source = ckpt.load(path)
+    cfg2 = make_cfg("+experiment=residual", *TINY, "train.lr=1e-12", "env.observation.book_pose=from_tcp", f"init_from={path}")
+    tuned = ckpt.load(train(cfg2, tmp_path))
+    assert tuned["frames"] == 1024
+    assert tuned["config"]["init_from"] == str(path)
+    head = "module.0.module.0.4.weight"
+    assert torch.any(source["actor"][head] != 0)
+    for k, v in source["actor"].items():
+        assert torch.allclose(tuned["actor"][k], v, atol=1e-6), k
+
+
+def test_init_from_another_controller_is_refused_before_any_scene_is_built(trained, tmp_path, monkeypatch):
+    cfg, run, path = trained
+    from bookrl import training
+    from bookrl.errors import BookRLError
+
+    monkeypatch.setattr(training, "make_env", lambda *a, **k: pytest.fail("make_env reached"))
+    cfg2 = make_cfg("+experiment=ppo_only", *TINY, f"init_from={path}")
+    with pytest.raises(BookRLError, match="trained as controller 'residual'"):
+        train(cfg2, tmp_path)
+
+
 def test_checkpoint_from_other_controller_is_refused(trained):
     cfg, run, path = trained
     from bookrl.errors import BookRLError

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The README's results from the policies shipped in policies/: every protocol at full size
+# (scripts/run_protocols.sh), the training-dynamics figure over the seeds' logs (runs/NAME/logs) and
+# `python -m bookrl.report` of it all beside the paper's numbers. Usage:
+#   scripts/reproduce.sh [OUT_DIR]                     (default outputs/reproduce)
+# RESIDUAL / PPO_ONLY (comma-separated names in policies/manifest.json) replace the default set, e.g.
+#   RESIDUAL=residual_ppo30M_s0 scripts/reproduce.sh outputs/s0
+# The last line is the wall time; the committed tables were made with it (README, "Measured results").
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-outputs/reproduce}
+RESIDUAL=${RESIDUAL:-residual_ppo30M_s0,residual_ppo30M_s1,residual_ppo30M_s2}
+PPO_ONLY=${PPO_ONLY-ppo_only_ppo30M_s0}
+ckpts() {   # names -> policies/NAME.pt, comma-separated; a name missing from policies/ is an error
+    local out=() name
+    IFS=, read -ra names <<< "$1"
+    for name in "${names[@]}"; do
+        [ -f "policies/$name.pt" ] || { echo "error: policies/$name.pt not found (shipped: $(cd policies && ls *.pt | tr '\n' ' '))" >&2; exit 2; }
+        out+=("policies/$name.pt")
+    done
+    (IFS=,; echo "${out[*]}")
+}
+R=$(ckpts "$RESIDUAL")
+P=$([ -n "$PPO_ONLY" ] && ckpts "$PPO_ONLY" || true)
+t0=$SECONDS
+scripts/run_protocols.sh "$R" "$P" "$OUT"
+logs=()
+IFS=, read -ra names <<< "$RESIDUAL"
+for name in "${names[@]}"; do [ -d "runs/$name/logs" ] && logs+=("runs/$name"); done
+if [ ${#logs[@]} -gt 0 ]; then
+    python -m bookrl.analysis.figures "${logs[@]}" --out "$OUT/training_dynamics"
+else
+    echo "note: no training logs under runs/ for $RESIDUAL: no training-dynamics figure" >&2
+fi
+python -m bookrl.report "$OUT" --out "$OUT/report.md"
+echo "reproduce: $((SECONDS - t0)) s"
