@@ -1,6 +1,6 @@
 """Ship a trained policy: copy a run's last checkpoint into policies/, export it, record it in the manifest.
 
-    python scripts/ship_policy.py RUN_DIR NAME --commit SHA [--eval EVAL_DIR] [--note TEXT]
+    python scripts/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--note TEXT]
 
 RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
 chunks (runs/NAME: last.pt, chunks.json; scripts/park_run.py). Writes
@@ -49,6 +49,7 @@ def _trained(run_dir: Path) -> tuple[Path, dict]:
         "transitions_per_s": round(parked["frames"] / parked["total_wall_s"], 1),
         "rollout/success_trailing": last["success_trailing"],
         "chunks": parked["chunks"],
+        "commit": ",".join(dict.fromkeys(c["commit"] for c in parked["chunks"])),  # every chunk's code, in order
     }
     return run_dir / "last.pt", summary
 
@@ -57,11 +58,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("name")
-    ap.add_argument("--commit", required=True, help="the commit whose code trained the run")
+    ap.add_argument(
+        "--commit", default=None, help="the commit whose code trained the run (default: the one its training summary records)"
+    )
     ap.add_argument("--eval", type=Path, default=None, help="an evaluation run dir of this policy (summary.json)")
     ap.add_argument("--note", default="")
     args = ap.parse_args()
     src, summary = _trained(args.run_dir)
+    commit = args.commit or summary.get("commit")
+    if not commit:
+        raise SystemExit(f"{args.run_dir}: its training summary records no commit; pass --commit SHA")
     data = ckpt.load(src)
     POLICIES.mkdir(exist_ok=True)
     dst = POLICIES / f"{args.name}.pt"
@@ -82,7 +88,7 @@ def main():
         "train": {k: config["train"][k] for k in ("total_frames", "num_envs", "rollout_steps", "epochs", "precision")},
         "env": {k: config["env"][k] for k in ("physics_hz", "control_hz", "neighbours")},
         "contact": config["env"]["contact"],
-        "commit": args.commit,
+        "commit": commit,
         "training_summary": summary,
         "note": args.note,
     }
