@@ -64,8 +64,11 @@ class BookInsertionEnv(EnvBase):
     def set_scenarios(self, rows: dict | None) -> None:
         """Run these scenario rows (a batch dict, bookrl.scenario) from the next reset on: each reset
         scene takes the next row; past the last, scenes rerun row 0 with condition -1 (keeps the
-        batch full; ignore their outcomes). None: back to the seeded stream."""
+        batch full; ignore their outcomes) and are idle: their physics is not stepped. None: back to the
+        seeded stream, every scene stepped."""
         self._rows, self._cursor = rows, 0
+        if rows is None:
+            self.task.set_idle(None)
 
     def _next_rows(self, k: int):
         total = len(self._rows["index"])
@@ -108,6 +111,7 @@ class BookInsertionEnv(EnvBase):
         if mask.any():
             if self._rows is not None:
                 rows, self.condition[mask] = self._next_rows(int(mask.sum()))
+                self.task.set_idle(self.condition < 0)
             else:
                 self.condition[mask] = -1
         obs = self.task.reset(mask, rows)

@@ -195,6 +195,11 @@ class InsertionTask:
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 
+    def set_idle(self, idle: np.ndarray | None) -> None:
+        """Scenes with nothing left to run (idle, N bools; None = none): their physics is not stepped, their
+        state stays as it is (an evaluation's last episodes then cost only their own scenes' physics)."""
+        self.pool.set_active(True if idle is None else ~np.asarray(idle, bool))
+
     # ------------------------------------------------------------------ state
     def _kinematics(self, reset_idx=None):
         t0 = time.perf_counter()

@@ -72,6 +72,40 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
         np.testing.assert_array_equal(err[k][3], ref_err[k][0])
 
 
+def test_scenes_past_the_last_row_are_not_stepped_and_the_rows_outcomes_do_not_change():
+    """Three rows on four scenes (two workers): scene 3 has no row from the start and the scene that ends first
+    has none after; idle scenes keep their physics state while the others run, and every row's outcome is
+    the one it has on a pool of its own."""
+    from bookrl.episodes import run_episodes
+
+    cfg = make_cfg("env.num_envs=4", "env.num_workers=2")
+    rows = rows_for(cfg, 3)
+    env = make_env(cfg)
+    idle_states = []
+
+    def watch(td, env):
+        c = td["condition"].reshape(-1).numpy()
+        idle_states.append({i: env.task.state[i].copy() for i in np.flatnonzero(c < 0)})
+
+    try:
+        got = run_episodes(env, lambda td: td.set("action", torch.zeros(4, 6)), rows, on_step=watch)
+    finally:
+        env.close()
+    frozen = 0
+    for before, after in zip(idle_states, idle_states[1:]):
+        for i in before.keys() & after.keys():
+            np.testing.assert_array_equal(before[i], after[i])
+            frozen += 1
+    assert frozen > 100  # scene 3 idle through every step, others after their episode
+    for k in range(3):
+        alone = make_env(make_cfg("env.num_envs=1", "env.num_workers=0"))
+        try:
+            want = run_episodes(alone, lambda td: td.set("action", torch.zeros(1, 6)), take(rows, [k]))[0]
+        finally:
+            alone.close()
+        assert (got[k]["failure_mode"], got[k]["steps"]) == (want["failure_mode"], want["steps"]), k
+
+
 def test_nominal_inserts_easy_books_and_random_ppo_only_inserts_none():
     cfg = make_cfg("env.num_envs=4", "env.num_workers=0")
     easy = sample_scenarios(cfg.env, 11, 4, 0.005, 0.0, "broad", 7)  # centred, unperturbed, 5 mm

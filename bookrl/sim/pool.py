@@ -32,6 +32,7 @@ def _fields(dof):
         "grip_cmd": ((), np.int64),
         "state": ((StateLayout(dof).size,), np.float64),
         "reset_mask": ((), np.bool_),
+        "active": ((), np.bool_),  # scenes stepped by step(); an idle scene keeps its state (nothing left to run)
         **setup_fields(dof),  # what the masked scenes are reset to (bookrl.sim.setup.SceneSetup)
     }
 
@@ -76,6 +77,8 @@ class _SceneGroup:
         a = self.a
         for k, scene in enumerate(self.scenes):
             i = self.lo + k
+            if not a["active"][i]:
+                continue
             scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps, a["tau_max"][i] if self.capped else None)
             scene.read(a["state"][i])
 
@@ -222,6 +225,7 @@ class ScenePool:
         # and numpy, never torch. BOOKRL_MP_START=spawn where fork is unavailable or unwanted.
         ctx = mp.get_context(os.environ.get("BOOKRL_MP_START", "fork" if os.name == "posix" else "spawn"))
         raws, self.a = _alloc(ctx, self.n, fields)
+        self.a["active"][:] = True
         bounds = np.linspace(0, self.n, max(w, 1) + 1).astype(int)
         self.bounds = [(int(bounds[k]), int(bounds[k + 1])) for k in range(max(w, 1))]
         self.conns, self.procs, self.local = [], [], None
@@ -287,6 +291,10 @@ class ScenePool:
         else:
             self._broadcast("reset")
         return a["state"].copy()
+
+    def set_active(self, active) -> None:
+        """Which scenes step() simulates (N bools); the others keep their state until made active again."""
+        self.a["active"][:] = active
 
     def step(self, q_cmd, grip_cmd, n_substeps: int, tau_max=None) -> np.ndarray:
         self.a["q_cmd"][:] = q_cmd
