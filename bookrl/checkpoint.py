@@ -87,6 +87,13 @@ def load(path) -> dict:
     return data
 
 
+def origin(data: dict) -> dict:
+    """Where a policy comes from, for results rows: its training seed (None if unrecorded) and the transitions
+    it was trained for (train_frames; a fine-tuned run counts its own)."""
+    seed = (data.get("config") or {}).get("seed")
+    return {"seed": int(seed) if seed is not None else None, "train_frames": int(data["frames"])}
+
+
 def trained_book_pose(data: dict) -> str:
     """env.observation.book_pose the checkpoint was trained with ('true' for checkpoints from before the key)."""
     return book_pose_of((data.get("config") or {}).get("env") or {})

@@ -151,7 +151,7 @@ def controller_actor(cfg, env, data: dict | None = None):
     return policy_from(data if data is not None else checked_policy(str(cfg.checkpoint), cfg), env)
 
 
-def _policy_checkpoint(cfg) -> dict | None:
+def policy_checkpoint(cfg) -> dict | None:
     """The checkpoint controller_actor restores, read and checked (controller, sizes, env.observation.book_pose);
     None where the controller loads none (or controller_actor reports a missing one in its own line)."""
     if str(cfg.controller.mode) == "nominal" or str(cfg.eval.policy) != "checkpoint" or cfg.checkpoint is None:
@@ -161,14 +161,17 @@ def _policy_checkpoint(cfg) -> dict | None:
     return checked_policy(str(cfg.checkpoint), cfg)
 
 
-def run_controller(cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None) -> list[dict]:
+def run_controller(
+    cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None, data=None
+) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
-    the checkpoint's normaliser), run every row once, close."""
+    the checkpoint's normaliser), run every row once, close. data: policy_checkpoint(cfg) if already read."""
     from torchrl.envs import TransformedEnv
 
     from bookrl.cli import make_env
 
-    data = _policy_checkpoint(cfg)  # read once; a wrong checkpoint fails before any scene is built
+    if data is None:
+        data = policy_checkpoint(cfg)  # read once; a wrong checkpoint fails before any scene is built
     env = make_env(cfg, num_envs=num_envs, mode=mode)
     try:
         act, transform = controller_actor(cfg, env, data)

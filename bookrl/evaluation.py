@@ -16,8 +16,9 @@ import numpy as np
 from omegaconf import DictConfig
 
 from bookrl import banks
+from bookrl import checkpoint as ckpt
 from bookrl.cli import positive_int
-from bookrl.episodes import RESULT_FIELDS, run_controller
+from bookrl.episodes import RESULT_FIELDS, policy_checkpoint, run_controller
 from bookrl.errors import require
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES
@@ -40,7 +41,12 @@ def scenario_rows(cfg, dof: int):
     return rows, name, recipe["clearance_mm"], recipe["perturbation_scale"]
 
 
-def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, results_path) -> dict:
+def setting(cfg) -> dict:
+    """What else a results row depends on besides the bank and robot (the report keeps rows that differ apart)."""
+    return {"neighbours": str(cfg.env.neighbours), "control_hz": int(cfg.env.control_hz)}
+
+
+def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, results_path, env_setting=None) -> dict:
     modes = [r["failure_mode"] for r in results]
     failures = {m: modes.count(m) for m in FAILURE_MODES[1:] if modes.count(m)}
     n = len(results)
@@ -51,6 +57,7 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "n": n,
         "clearance_mm": float(clearance_mm),
         "perturbation_scale": float(scale),
+        **(env_setting or {}),
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
         # the paper's criteria against the original slot (bookrl.task.verdict): the same rate with fixed neighbours
         "success_rate_paper": sum(r["success_paper"] for r in results) / max(n, 1),
@@ -116,12 +123,17 @@ def evaluate(cfg: DictConfig, out_dir) -> dict:
     rows, bank, clearance_mm, scale = scenario_rows(cfg, robot.dof)
     total = len(rows["index"])
     num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), total)
+    data = policy_checkpoint(cfg)  # read and checked before any scene is built
     t0 = time.time()
-    results = run_controller(cfg, rows, num_envs, progress=bool(cfg.eval.progress))
+    results = run_controller(cfg, rows, num_envs, progress=bool(cfg.eval.progress), data=data)
     wall = time.time() - t0
     out_dir.mkdir(parents=True, exist_ok=True)
     results_path = out_dir / "results.csv"
     write_results(results_path, results)
-    summary = summarise(results, str(cfg.controller.mode), robot.name, bank, clearance_mm, scale, wall, results_path)
+    summary = summarise(
+        results, str(cfg.controller.mode), robot.name, bank, clearance_mm, scale, wall, results_path, setting(cfg)
+    )
+    if data is not None:
+        summary.update(checkpoint=str(cfg.checkpoint), **ckpt.origin(data))
     (out_dir / "summary.json").write_text(json.dumps({"protocol": "evaluate", **summary}, indent=1))
     return summary

@@ -50,19 +50,18 @@ def note(msg: str) -> None:
 # ------------------------------------------------------------------ runs and checkpoints
 
 
-def checkpoint_seed(path: str, controller: str, book_pose: str | None = None):
-    """The training seed recorded in a checkpoint (None if absent); fails early on a wrong checkpoint
+def checkpoint_origin(path: str, controller: str, book_pose: str | None = None) -> dict:
+    """{seed, train_frames} of a checkpoint (bookrl.checkpoint.origin); fails early on a wrong checkpoint
     (or, given book_pose, one trained with another env.observation.book_pose)."""
     from bookrl import checkpoint as ckpt
 
     data = ckpt.load(path)
     ckpt.check_compatible(data, path, controller, book_pose=book_pose)
-    seed = (data.get("config") or {}).get("seed")
-    return int(seed) if seed is not None else None
+    return ckpt.origin(data)
 
 
 def plan_runs(runs_cfg, book_pose: str | None = None) -> list[dict]:
-    """[{controller, checkpoint, seed, tag}] in config order; controllers without checkpoints are skipped.
+    """[{controller, checkpoint, seed, train_frames, tag}] in config order; controllers without checkpoints are skipped.
     book_pose: the run's env.observation.book_pose, which every checkpoint must have been trained with."""
     plan = []
     for entry in runs_cfg:
@@ -70,7 +69,7 @@ def plan_runs(runs_cfg, book_pose: str | None = None) -> list[dict]:
         ckpts = entry.get("checkpoints", None)
         ckpts = [] if ckpts is None else ([str(ckpts)] if isinstance(ckpts, str) else [str(c) for c in ckpts])
         if controller in NEEDS_NO_CHECKPOINT:
-            plan.append({"controller": controller, "checkpoint": None, "seed": None, "tag": controller})
+            plan.append({"controller": controller, "checkpoint": None, "seed": None, "train_frames": None, "tag": controller})
             continue
         if not ckpts:
             note(f"controller '{controller}' skipped: no checkpoints (protocol.{controller}=[a.pt,b.pt,...])")
@@ -80,17 +79,17 @@ def plan_runs(runs_cfg, book_pose: str | None = None) -> list[dict]:
                 {
                     "controller": controller,
                     "checkpoint": path,
-                    "seed": checkpoint_seed(path, controller, book_pose),
+                    **checkpoint_origin(path, controller, book_pose),
                     "tag": f"{controller}_{k}",
                 }
             )
     return plan
 
 
-def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, path, x=None) -> dict:
+def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, path, x=None, env_setting=None) -> dict:
     from bookrl.evaluation import summarise
 
-    s = summarise(results, run["controller"], robot, bank, clearance_mm, scale, wall, path)
+    s = summarise(results, run["controller"], robot, bank, clearance_mm, scale, wall, path, env_setting)
     k = sum(r["success"] for r in results)
     lo, hi = wilson_interval(k, s["n"])
     out = {
@@ -100,6 +99,7 @@ def run_summary(protocol, run, results, robot, bank, clearance_mm, scale, wall, 
         "ci_low": lo,
         "ci_high": hi,
         "seed": run["seed"],
+        "train_frames": run["train_frames"],
         "checkpoint": run["checkpoint"],
         "run": run["tag"],
     }
@@ -193,7 +193,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
 
 def run_bank_protocol(cfg, out_dir: Path) -> dict:
     from bookrl.episodes import evaluate_rows
-    from bookrl.evaluation import write_results
+    from bookrl.evaluation import setting, write_results
     from bookrl.robot import robot_from_cfg
 
     p = cfg.protocol
@@ -225,6 +225,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
                 wall,
                 path,
                 x=pt["x"],
+                env_setting=setting(cfg),
             )
             summaries.append(s)
             print(
@@ -566,6 +567,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
             **base_meta,
             "checkpoint": run["checkpoint"],
             "seed": run["seed"],
+            "train_frames": run["train_frames"],
             "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)},
         }
         t = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)["table"]

@@ -14,9 +14,10 @@ Each DIR is searched recursively for
   "marginal": {level: {controller: rate}}}, optional "controller_a" /
   "controller_b" naming the table's A and B).
 
-Rows are grouped by (protocol, controller, clearance_mm, perturbation_scale);
-several seeds in a group are shown as mean +- sample SD, a single result as its
-rate with the Wilson 95 % interval. The report (default ``DIR/report.md`` of the
+Rows are grouped by protocol, controller, training budget (``train_frames``, shown
+beside the controller: residual (10M)), clearance, perturbation scale, bank, robot,
+neighbours and control rate; several seeds in a group are shown as mean +- sample SD,
+a single result as its rate with the Wilson 95 % interval. The report (default ``DIR/report.md`` of the
 first DIR) also links every ``*.png`` found under the DIRs.
 """
 
@@ -29,6 +30,7 @@ import os
 import sys
 from collections import defaultdict
 from pathlib import Path
+from typing import NamedTuple
 
 from bookrl.analysis import paper
 from bookrl.analysis.labels import CONTROLLERS, PROTOCOLS
@@ -153,22 +155,69 @@ def _pct(x: float, digits: int = 2) -> str:
     return f"{100.0 * x:.{digits}f}"
 
 
-def _sort_key(key):
-    protocol, controller, clearance, scale = key
-    p = PROTOCOLS.index(protocol) if protocol in PROTOCOLS else len(PROTOCOLS)
-    c = CONTROLLERS.index(controller) if controller in CONTROLLERS else len(CONTROLLERS)
-    return (p, protocol, clearance, scale, c, controller)
+class Group(NamedTuple):
+    """What the rows of one line of the results table share (seeds of one controller differ only in seed)."""
+
+    protocol: str
+    controller: str
+    budget_m: float | None  # training transitions in millions (0.1M steps); None: nominal, or not recorded
+    clearance_mm: float
+    perturbation_scale: float
+    bank: str
+    robot: str
+    neighbours: str
+    control_hz: int | None
+
+    @classmethod
+    def of(cls, r: dict) -> Group:
+        frames = r.get("train_frames")
+        hz = r.get("control_hz")
+        return cls(
+            r["protocol"],
+            r["controller"],
+            None if frames is None else round(float(frames) / 1e6, 1),
+            r["clearance_mm"],
+            r["perturbation_scale"],
+            str(r.get("bank") or ""),
+            str(r.get("robot") or ""),
+            str(r.get("neighbours") or ""),
+            None if hz is None else int(hz),
+        )
+
+    def controller_label(self) -> str:
+        return self.controller if self.budget_m is None else f"{self.controller} ({self.budget_m:g}M)"
+
+    def paper_quote(self) -> str:
+        if self.protocol not in PROTOCOLS:
+            return ""
+        return paper.summary_quote(self.protocol, self.controller, self.clearance_mm, self.perturbation_scale)
 
 
-def _condition(rows: list[dict]) -> str:
-    r = rows[0]
-    robots = sorted({str(x.get("robot", "")) for x in rows if x.get("robot")})
-    banks = sorted({str(x.get("bank", "")) for x in rows if x.get("bank")})
-    parts = [f"{r['clearance_mm']:g} mm", f"{r['perturbation_scale']:g}× pert."]
-    if robots:
-        parts.append("/".join(robots))
-    if len(banks) > 1:
-        parts.append("banks " + "/".join(banks))
+def _sort_key(key: Group):
+    p = PROTOCOLS.index(key.protocol) if key.protocol in PROTOCOLS else len(PROTOCOLS)
+    c = CONTROLLERS.index(key.controller) if key.controller in CONTROLLERS else len(CONTROLLERS)
+    return (
+        p,
+        key.protocol,
+        key.clearance_mm,
+        key.perturbation_scale,
+        key.bank,
+        key.robot,
+        key.neighbours,
+        key.control_hz or 0,
+        c,
+        key.controller,
+        key.budget_m or 0.0,
+    )
+
+
+def _condition(key: Group) -> str:
+    parts = [f"{key.clearance_mm:g} mm", f"{key.perturbation_scale:g}× pert."]
+    parts += [x for x in (key.robot, key.bank and f"`{key.bank}`") if x]
+    if key.neighbours == "dynamic":
+        parts.append("movable neighbours")
+    if key.control_hz is not None and key.control_hz != 60:
+        parts.append(f"{key.control_hz} Hz")
     return ", ".join(parts)
 
 
@@ -191,35 +240,37 @@ def _md_link(target: str) -> str:
     return f"<{target}>" if any(ch in target for ch in " ()<>") else target
 
 
-def _group_rows(rows: list[dict]) -> dict[tuple, list[dict]]:
-    groups: dict[tuple, list[dict]] = defaultdict(list)
+def _group_rows(rows: list[dict]) -> dict[Group, list[dict]]:
+    groups: dict[Group, list[dict]] = defaultdict(list)
     for r in rows:
-        groups[(r["protocol"], r["controller"], r["clearance_mm"], r["perturbation_scale"])].append(r)
+        groups[Group.of(r)].append(r)
     return groups
 
 
-def _duplicate_seeds(key: tuple, g: list[dict]) -> str | None:
+def _duplicate_seeds(key: Group, g: list[dict]) -> str | None:
     seeds = [r.get("seed") for r in g if r.get("seed") is not None]
     dup = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
     if not dup:
         return None
     return (
-        f"{key[0]}/{key[1]} at {key[2]:g} mm, {key[3]:g}×: seed(s) {', '.join(map(str, dup))} appear more than once (all counted)"
+        f"{key.protocol}/{key.controller_label()} at {_condition(key)}: seed(s) {', '.join(map(str, dup))} "
+        "appear more than once (all counted)"
     )
 
 
-def _results_table(groups: dict[tuple, list[dict]], warnings: list[str]) -> list[str]:
+def _results_table(groups: dict[Group, list[dict]], warnings: list[str]) -> list[str]:
     lines = ["| protocol | condition | controller | ours (%) | n | paper (%) |", "|---|---|---|---|---|---|"]
     for key in sorted(groups, key=_sort_key):
         g = groups[key]
         dup = _duplicate_seeds(key, g)
         if dup:
             warnings.append(dup)
-        lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {_ours(g)} | {_n(g)} | {paper.summary_quote(*key) or '—'} |")
+        quote = key.paper_quote() or "—"
+        lines.append(f"| {key.protocol} | {_condition(key)} | {key.controller_label()} | {_ours(g)} | {_n(g)} | {quote} |")
     return lines + [""]
 
 
-def _failure_table(groups: dict[tuple, list[dict]]) -> list[str]:
+def _failure_table(groups: dict[Group, list[dict]]) -> list[str]:
     failure_groups = [(k, g) for k, g in groups.items() if any(r.get("failures") for r in g)]
     if not failure_groups:
         return []
@@ -235,7 +286,7 @@ def _failure_table(groups: dict[tuple, list[dict]]) -> list[str]:
             for mode, cnt in (r.get("failures") or {}).items():
                 tot[str(mode)] += int(cnt)
         txt = ", ".join(f"{m}: {c}" for m, c in sorted(tot.items(), key=lambda mc: -mc[1]))
-        lines.append(f"| {key[0]} | {_condition(g)} | {key[1]} | {txt} |")
+        lines.append(f"| {key.protocol} | {_condition(key)} | {key.controller_label()} | {txt} |")
     return lines + [""]
 
 

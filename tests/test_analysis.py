@@ -320,6 +320,26 @@ def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(t
     assert res.stdout.strip().splitlines()[-1] == str(out) and out.exists()
 
 
+def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_within_one(tmp_path):
+    rows = [
+        {**_summary("residual", 0.91, seed=0), "train_frames": 10_002_432},
+        {**_summary("residual", 0.95, seed=1), "train_frames": 10_002_432},
+        {**_summary("residual", 0.96, seed=0), "train_frames": 30_007_296},
+    ]
+    for neighbours, rate in (("static", 0.9), ("dynamic", 0.5)):
+        rows.append({**_summary("residual", rate, seed=0, n=200), "protocol": "evaluate", "neighbours": neighbours})
+    rows.append({**_summary("residual", 0.7, seed=0, n=500), "protocol": "evaluate", "bank": "books_3mm"})
+    (tmp_path / "protocol_summary.json").write_text(json.dumps(rows))
+    res = _run_report(tmp_path)
+    assert res.returncode == 0, res.stderr
+    table = [ln for ln in (tmp_path / "report.md").read_text().splitlines() if ln.startswith("| ")]
+    assert any("| residual (10M) | 93.00 ± 2.83 (2 seeds) |" in ln for ln in table), table
+    assert any("| residual (30M) | 96.00 [94.0, 98.0] |" in ln for ln in table), table
+    assert len([ln for ln in table if ln.startswith("| evaluate |")]) == 2 * 3  # results and failure tables
+    assert any("movable neighbours" in ln and "50.00" in ln for ln in table)
+    assert any("`books_3mm`" in ln and "70.00" in ln for ln in table), table
+
+
 def test_report_tabulates_the_paired_study_overall_and_per_level(tmp_path):
     paired = {
         "protocol": "paired",
