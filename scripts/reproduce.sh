@@ -1,18 +1,21 @@
 #!/usr/bin/env bash
-# The README's results from the policies shipped in policies/: every protocol at full size
-# (scripts/run_protocols.sh), the training-dynamics figure over the seeds' logs (runs/NAME/logs) and
+# The README's results from the policies shipped in policies/: every protocol at full size for the three
+# residual seeds and ppo_only at one budget (scripts/run_protocols.sh), the paper's two headline protocols for
+# the 30M-transition policy, the training-dynamics figure over the seeds' logs (runs/NAME/logs) and
 # `python -m bookrl.report` of it all beside the paper's numbers. Usage:
 #   scripts/reproduce.sh [OUT_DIR]                     (default outputs/reproduce)
-# RESIDUAL / PPO_ONLY (comma-separated names in policies/manifest.json) replace the default set, e.g.
-#   RESIDUAL=residual_ppo30M_s0 scripts/reproduce.sh outputs/s0
+# RESIDUAL / PPO_ONLY / RESIDUAL_30M (comma-separated names in policies/manifest.json; empty = skip) replace
+# the default set, e.g.  RESIDUAL=residual_ppo10M_s0 PPO_ONLY= RESIDUAL_30M= scripts/reproduce.sh outputs/s0
 # The last line is the wall time; the committed tables were made with it (README, "Measured results").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-outputs/reproduce}
-RESIDUAL=${RESIDUAL:-residual_ppo30M_s0,residual_ppo30M_s1,residual_ppo30M_s2}
-PPO_ONLY=${PPO_ONLY-ppo_only_ppo30M_s0}
+RESIDUAL=${RESIDUAL-residual_ppo10M_s0,residual_ppo10M_s1,residual_ppo10M_s2}
+PPO_ONLY=${PPO_ONLY-ppo_only_ppo10M_s0}
+RESIDUAL_30M=${RESIDUAL_30M-residual_ppo30M_s0}
 ckpts() {   # names -> policies/NAME.pt, comma-separated; a name missing from policies/ is an error
-    local out=() name
+    local out=() name names
+    [ -n "$1" ] || return 0
     IFS=, read -ra names <<< "$1"
     for name in "${names[@]}"; do
         [ -f "policies/$name.pt" ] || { echo "error: policies/$name.pt not found (shipped: $(cd policies && ls *.pt | tr '\n' ' '))" >&2; exit 2; }
@@ -21,9 +24,21 @@ ckpts() {   # names -> policies/NAME.pt, comma-separated; a name missing from po
     (IFS=,; echo "${out[*]}")
 }
 R=$(ckpts "$RESIDUAL")
-P=$([ -n "$PPO_ONLY" ] && ckpts "$PPO_ONLY" || true)
+P=$(ckpts "$PPO_ONLY")
+R30=$(ckpts "$RESIDUAL_30M")
+[ -n "$R" ] || { echo "error: RESIDUAL names no policy" >&2; exit 2; }
 t0=$SECONDS
 scripts/run_protocols.sh "$R" "$P" "$OUT"
+if [ -n "$R30" ]; then   # the policy at the paper's full budget, without nominal again (the report labels budgets)
+    for name in controller_comparison deployment_matched; do
+        t1=$SECONDS
+        python -m bookrl.protocol +protocol="$name" "protocol.runs=[{controller:residual,checkpoints:[$R30]}]" \
+            env.num_envs="${NUM_ENVS:-64}" \
+            eval.progress=false hydra.run.dir="$OUT/30M/$name" > "$OUT/30M_$name.log" 2>&1 \
+            || { echo "error: 30M $name failed, see $OUT/30M_$name.log" >&2; exit 1; }
+        echo "30M $name: $((SECONDS - t1)) s"
+    done
+fi
 logs=()
 IFS=, read -ra names <<< "$RESIDUAL"
 for name in "${names[@]}"; do [ -d "runs/$name/logs" ] && logs+=("runs/$name"); done
