@@ -227,6 +227,7 @@ class RewardConfig:
     success_bonus: float = MISSING
     drop_penalty: float = MISSING
     action_l2: float = MISSING
+    slip_per_mm: float = MISSING
 
 
 @dataclass

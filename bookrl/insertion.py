@@ -34,7 +34,7 @@ from bookrl.task.reward import reward_terms
 from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
 from bookrl.task.start_pose import StartPosePlanner
 from bookrl.task.success import SuccessThresholds, classify, evaluate_success
-from bookrl.task.terminations import FaultThresholds, terminations
+from bookrl.task.terminations import FaultThresholds, in_hand_slip, terminations
 from bookrl.task.verdict import Verdicts
 
 # Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
@@ -154,6 +154,7 @@ class InsertionTask:
         self.slot_index = np.zeros(n, int)
         self.ready = False  # a first reset has placed every scene
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
+        self.prev_slip = z()  # in-hand displacement of the book at the previous control step (slip reward)
 
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
@@ -192,6 +193,8 @@ class InsertionTask:
         self.tgt_rot[idx] = self.tcp_rot[idx]
         self.prev_depth = self.true_state.lead_depth.copy()
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
+        slip = in_hand_slip(self.true_state, self.tcp_rot, self.grasp_offset, self.phase == PHASE_GRASPED)
+        self.prev_slip[idx] = slip[idx]
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 
@@ -279,8 +282,19 @@ class InsertionTask:
             self.verdicts.freeze(v.newly, self._live_metrics(), self.steps)
         success, check = v.success, v.check
         terms = reward_terms(
-            self.reward_w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase, v.newly, failed, residual
+            self.reward_w,
+            self.prev_depth,
+            s.lead_depth,
+            self.seat_depth,
+            s,
+            self.phase,
+            v.newly,
+            failed,
+            residual,
+            self.prev_slip,
+            ends.slip_m,
         )
+        self.prev_slip = ends.slip_m
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
         terminated = v.decided | fault | failed

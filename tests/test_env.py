@@ -143,7 +143,7 @@ def test_physics_fault_is_classified_and_env_keeps_running():
 
 
 def test_reward_is_the_sum_of_its_named_terms_and_progress_grows_while_inserting():
-    cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
+    cfg = make_cfg("env.num_envs=1", "env.num_workers=0", "env.reward.slip_per_mm=1.0")
     task = make_task(cfg, mode="nominal")
     try:
         task.reset(None, rows_for(cfg, 1, scale=0.0, clearance_mm=5.0))
@@ -153,8 +153,9 @@ def test_reward_is_the_sum_of_its_named_terms_and_progress_grows_while_inserting
             assert np.isclose(reward[0], sum(v[0] for v in terms.values()))
             for k, v in terms.items():
                 total[k] = total.get(k, 0.0) + v[0]
-        assert set(total) == {"progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2"}
+        assert set(total) == {"progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2", "slip"}
         assert total["progress"] > 10.0  # tens of mm inserted at 1 per mm
+        assert total["slip"] <= 0.0  # a penalty only (bookrl/task/reward.py; tests/test_reward.py)
     finally:
         task.close()
 

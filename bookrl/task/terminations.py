@@ -37,6 +37,14 @@ class Terminations(NamedTuple):
     dropped: np.ndarray  # (N,) bool, never with a fault
     grasp_lost: np.ndarray  # (N,) bool, never with a fault or a drop
     speed_mps: np.ndarray  # (N,) book speed over the last control step
+    slip_m: np.ndarray  # (N,) book centre's displacement in the hand since the start (0 once released)
+
+
+def in_hand_slip(s: TaskState, tcp_rot: np.ndarray, grasp_offset: np.ndarray, grasped: np.ndarray) -> np.ndarray:
+    """(N,) how far the book centre has moved in the TCP frame from where it sat at the start (m); 0 where
+    the book is no longer grasped. What grasp-lost thresholds, and what env.reward.slip_per_mm penalises."""
+    in_hand = np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)  # book centre in the TCP frame
+    return np.where(grasped, np.linalg.norm(in_hand - grasp_offset, axis=1), 0.0)
 
 
 def terminations(
@@ -55,7 +63,7 @@ def terminations(
     speed = np.linalg.norm(s.book_pos - prev_book_pos, axis=1) * control_hz
     dist = np.linalg.norm(s.book_pos, axis=1)
     fault = ~state_finite | (speed > th.max_book_speed_mps) | (dist > th.max_book_distance_m)
-    in_hand = np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)  # book centre in the TCP frame
-    slipped = grasped & (np.linalg.norm(in_hand - grasp_offset, axis=1) > th.drop_slip_m)
+    slip = in_hand_slip(s, tcp_rot, grasp_offset, grasped)
+    slipped = grasped & (slip > th.drop_slip_m)
     fell = (s.vertical < -th.drop_below_m) | (s.upright < th.topple_upright_max_dot)
-    return Terminations(fault, fell & ~fault, slipped & ~fell & ~fault, speed)
+    return Terminations(fault, fell & ~fault, slipped & ~fell & ~fault, speed, slip)

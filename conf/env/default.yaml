@@ -172,3 +172,4 @@ reward:                    # weights of the named terms in bookrl/task/reward.py
   success_bonus: 100.0
   drop_penalty: 50.0
   action_l2: 0.01          # SPEC: residual L2 coefficient
+  slip_per_mm: 0.0         # beyond the paper: per mm the book slides further in the hand while grasped (0: the paper's reward)

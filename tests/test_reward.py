@@ -1,0 +1,60 @@
+"""Facts about the in-hand slip (bookrl.task.terminations.in_hand_slip) and its reward term (bookrl.task.reward):
+the slip is the book centre's displacement in the TCP frame, the grasp is lost past env.fault.drop_slip_m, and
+env.reward.slip_per_mm penalises each mm the slip grows (0 by default: the paper's reward, unchanged)."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from bookrl.task.reward import TERMS, reward_terms
+from bookrl.task.slot_frame import task_state
+from bookrl.task.terminations import FaultThresholds, in_hand_slip, terminations
+
+from .conftest import make_cfg
+
+BOOK = np.array([[0.2, 0.03, 0.24]])
+
+
+def _state(book_pos, tcp_pos, tcp_rot):
+    """One scene's task state, the slot at the world origin and the book upright (identity rotation)."""
+    quat = np.array([[0.0, 0.0, 0.0, 1.0]])
+    return task_state(np.asarray([book_pos], float), quat, np.asarray([tcp_pos], float), tcp_rot[None], np.zeros((1, 3)), BOOK)
+
+
+def test_slip_is_the_book_displacement_in_the_tcp_frame_and_zero_once_released():
+    rot = Rotation.from_euler("z", 90, degrees=True).as_matrix()  # the TCP turned: a world offset reads rotated
+    offset = np.array([[0.0, -0.05, 0.0]])  # book centre in the TCP frame at the start: 5 cm along world +x
+    s = _state([0.05 + 0.004, 0.003, 0.0], [0.0, 0.0, 0.0], rot)
+    assert in_hand_slip(s, s.tcp_rot, offset, np.array([True]))[0] == pytest.approx(0.005, abs=1e-12)
+    assert in_hand_slip(s, s.tcp_rot, offset, np.array([False]))[0] == 0.0
+    # The TCP and the book moving together is no slip.
+    moved = _state([0.25, 0.1, 0.02], [0.2, 0.1, 0.02], rot)
+    assert in_hand_slip(moved, moved.tcp_rot, offset, np.array([True]))[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_grasp_is_lost_just_past_drop_slip_m():
+    cfg = make_cfg()
+    th = FaultThresholds.from_cfg(cfg.env.fault)
+    eye, offset = np.eye(3), np.array([[0.05, 0.0, 0.0]])
+    for slip, lost in ((th.drop_slip_m - 1e-4, False), (th.drop_slip_m + 1e-4, True)):
+        s = _state([0.05 + slip, 0.0, 0.12], [0.0, 0.0, 0.12], eye)  # the book resting on the board: not fallen
+        assert abs(s.vertical[0]) < th.drop_below_m
+        ends = terminations(s, np.array([True]), s.book_pos, 20.0, s.tcp_rot, offset, np.array([True]), th)
+        assert bool(ends.grasp_lost[0]) is lost
+        assert ends.slip_m[0] == pytest.approx(slip, abs=1e-12)
+
+
+def _terms(slip_per_mm, prev_slip, slip):
+    w = dict(make_cfg().env.reward)
+    w["slip_per_mm"] = slip_per_mm
+    s = _state([0.0, 0.0, 0.0], [-0.1, 0.0, 0.0], np.eye(3))
+    z, one = np.zeros(1), np.ones(1, bool)
+    return reward_terms(w, z, z, 0.1 * np.ones(1), s, z, ~one, ~one, np.zeros((1, 6)), np.array([prev_slip]), np.array([slip]))
+
+
+def test_slip_term_is_minus_its_weight_per_mm_of_growth_and_never_rewards_a_shrinking_slip():
+    assert set(_terms(0.5, 0.0, 0.0)) == set(TERMS)
+    assert _terms(0.5, 0.002, 0.006)["slip"][0] == pytest.approx(-0.5 * 4.0)
+    assert _terms(0.5, 0.006, 0.002)["slip"][0] == 0.0  # sliding back (or release: slip 0) earns nothing
+    assert _terms(0.0, 0.002, 0.006)["slip"][0] == 0.0  # the default weight: the paper's reward
+    assert make_cfg().env.reward.slip_per_mm == 0.0
