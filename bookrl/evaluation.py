@@ -65,7 +65,8 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
         "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
-        **{key: distribution([r[field] for r in results]) for key, field in CONTACT_SUMMARY.items()},
+        # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
+        **{key: distribution([r.get(field, float("nan")) for r in results]) for key, field in CONTACT_SUMMARY.items()},
         "wall_s": round(float(wall_s), 2),
         "results_path": _display_path(results_path),
     }
@@ -81,11 +82,12 @@ def _within_overlap(results, n):
     return sum(r["success"] and o <= FIDELITY_MAX_OVERLAP_MM for r, o in zip(results, overlaps)) / n
 
 
-# summary key -> results field: per-episode contact maxima, summarised over the run
+# summary key -> results field: per-episode contact and in-hand slip maxima, summarised over the run
 CONTACT_SUMMARY = {
     "overlap_mm": "lateral_overlap_mm",
     "vertical_overlap_mm": "vertical_overlap_mm",
     "peak_force_n": "peak_force_n",
+    "max_slip_mm": "max_slip_mm",
 }
 
 

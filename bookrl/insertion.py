@@ -40,8 +40,9 @@ from bookrl.task.verdict import Verdicts
 # Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
 # release depth, what the movable neighbours went through (bookrl.task.verdict.Verdicts.metrics: largest
 # displacement mm and tilt deg, most knocked off the board at once; all 0 with fixed neighbours), the
-# lateral margins in the original slot and in the final gap (mm, >= 0 inside) and the contact-fidelity
-# maxima (bookrl.sim.contacts).
+# lateral margins in the original slot and in the final gap (mm, >= 0 inside), the contact-fidelity
+# maxima (bookrl.sim.contacts) and the largest in-hand slip while grasped (bookrl.task.terminations.in_hand_slip;
+# the grasp is lost past env.fault.drop_slip_m).
 METRICS = (
     "lead_depth_mm",
     "rear_depth_mm",
@@ -58,6 +59,7 @@ METRICS = (
     "lateral_overlap_mm",
     "vertical_overlap_mm",
     "peak_force_n",
+    "max_slip_mm",
 )
 
 
@@ -77,10 +79,10 @@ def _check_sizes(env_cfg, mode: str):
     return n, w, phys, ctrl
 
 
-def episode_metrics(s, release_depth, verdicts: dict, contact) -> dict:
+def episode_metrics(s, release_depth, verdicts: dict, contact, max_slip) -> dict:
     """METRICS per scene from the true-frame task state, the release depth (m, NaN before release),
-    Verdicts.metrics (the neighbours, the lateral margins) and the contact maxima (N, 3: lateral / vertical
-    overlap m, shelf force N; None when env.contact.metrics is off: NaN)."""
+    Verdicts.metrics (the neighbours, the lateral margins), the contact maxima (N, 3: lateral / vertical
+    overlap m, shelf force N; None when env.contact.metrics is off: NaN) and the largest in-hand slip (m)."""
     if contact is None:
         contact = np.full((len(release_depth), 3), np.nan)
     return {
@@ -95,6 +97,7 @@ def episode_metrics(s, release_depth, verdicts: dict, contact) -> dict:
         "lateral_overlap_mm": contact[:, 0] * 1000,
         "vertical_overlap_mm": contact[:, 1] * 1000,
         "peak_force_n": contact[:, 2],
+        "max_slip_mm": max_slip * 1000,
     }
 
 
@@ -155,6 +158,7 @@ class InsertionTask:
         self.ready = False  # a first reset has placed every scene
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
         self.prev_slip = z()  # in-hand displacement of the book at the previous control step (slip reward)
+        self.max_slip = z()  # the episode's largest in-hand displacement while grasped (max_slip_mm)
 
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
@@ -195,6 +199,7 @@ class InsertionTask:
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
         slip = in_hand_slip(self.true_state, self.tcp_rot, self.grasp_offset, self.phase == PHASE_GRASPED)
         self.prev_slip[idx] = slip[idx]
+        self.max_slip[idx] = slip[idx]
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 
@@ -271,6 +276,7 @@ class InsertionTask:
         finite, grasped = np.all(np.isfinite(self.state), axis=1), self.phase == PHASE_GRASPED
         ends = terminations(s, finite, self.prev_book_pos, self.control_hz, self.tcp_rot, self.grasp_offset, grasped, self.faults)
         self.prev_book_pos = s.book_pos.copy()
+        self.max_slip = np.fmax(self.max_slip, ends.slip_m)  # a blown-up (NaN) scene keeps its last slip
         fault, failed = ends.fault, ends.dropped | ends.grasp_lost
         released = self.phase >= PHASE_POST
         st, L = self.state, self.L
@@ -310,7 +316,7 @@ class InsertionTask:
 
     def _live_metrics(self) -> dict:
         contact = self.state[:, self.L.contact] if self.cfg.contact.metrics else None
-        return episode_metrics(self.true_state, self.release_depth, self.verdicts.metrics(), contact)
+        return episode_metrics(self.true_state, self.release_depth, self.verdicts.metrics(), contact, self.max_slip)
 
     def metrics(self) -> dict:
         """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones:

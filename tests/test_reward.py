@@ -58,3 +58,23 @@ def test_slip_term_is_minus_its_weight_per_mm_of_growth_and_never_rewards_a_shri
     assert _terms(0.5, 0.006, 0.002)["slip"][0] == 0.0  # sliding back (or release: slip 0) earns nothing
     assert _terms(0.0, 0.002, 0.006)["slip"][0] == 0.0  # the default weight: the paper's reward
     assert make_cfg().env.reward.slip_per_mm == 0.0
+
+
+def test_results_keep_the_largest_in_hand_slip_of_the_episode():
+    from bookrl.cli import make_task
+    from bookrl.task.phase import PHASE_GRASPED
+    from tests.test_env import rows_for
+
+    cfg = make_cfg("env.num_envs=2", "env.num_workers=0")
+    task = make_task(cfg, mode="nominal")
+    try:
+        task.reset(None, rows_for(cfg, 2))
+        seen = np.zeros(2)
+        for _ in range(60):
+            task.step(np.zeros((2, 6)))
+            slip = in_hand_slip(task.true_state, task.tcp_rot, task.grasp_offset, task.phase == PHASE_GRASPED)
+            seen = np.maximum(seen, slip)
+        assert np.all(seen > 0.0)  # a grasped book always moves a little in the hand
+        np.testing.assert_allclose(task.metrics()["max_slip_mm"], seen * 1000.0, rtol=0, atol=1e-9)
+    finally:
+        task.close()
