@@ -78,3 +78,28 @@ def test_results_keep_the_largest_in_hand_slip_of_the_episode():
         np.testing.assert_allclose(task.metrics()["max_slip_mm"], seen * 1000.0, rtol=0, atol=1e-9)
     finally:
         task.close()
+
+
+def test_slip_trace_script_prints_each_condition_with_its_largest_slip_and_refuses_bad_ids_in_one_line():
+    import subprocess
+    import sys
+
+    from bookrl.banks import REPO_ROOT
+
+    def run(*args):
+        cmd = [sys.executable, str(REPO_ROOT / "scripts" / "slip_trace.py"), *args]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
+
+    # the nominal Panda with fixed neighbours: the cheapest scene
+    out = run("--bank", "controller_3mm", "--ids", "0,1", "+experiment=nominal", "env.num_workers=0")
+    assert out.returncode == 0, out.stderr[-500:]
+    heads = [line for line in out.stdout.splitlines() if line.startswith("controller_3mm #")]
+    assert [h.split(":")[0] for h in heads] == ["controller_3mm #0", "controller_3mm #1"]
+    for line in out.stdout.splitlines():
+        if line.startswith("  slip mm"):
+            slips = [float(x) for x in line.split(":")[1].split()]
+            assert slips[0] == 0.0 and max(slips) < 30.0  # no slip at the start; the nominal holds the book
+    bad = run("--bank", "controller_3mm", "--ids", "0,5000", "+experiment=nominal")
+    last = bad.stderr.strip().splitlines()[-1]  # (after pybullet's build banner)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert last == "error: --ids [5000] not in bank 'controller_3mm' (conditions 0-1999)"

@@ -1,0 +1,73 @@
+"""When does the book slide in the hand? Per-step in-hand slip and insertion depth of chosen conditions of a bank.
+
+    python scripts/slip_trace.py --bank deploy_xarm7_3mm --ids 11,44,88 [--checkpoint PATH] [--every 5] [overrides...]
+
+Runs the conditions once (nominal, or the residual of --checkpoint) and prints, per condition, its outcome and
+every --every-th control step's in-hand slip (mm, bookrl.task.terminations.in_hand_slip: the book centre's
+displacement in the TCP frame since the start; 0 after release) and leading-face depth (mm, negative before the
+slot's mouth). Default overrides: +experiment=deployment. The grasp is lost past env.fault.drop_slip_m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+from hydra import compose, initialize_config_dir
+
+from bookrl import banks
+from bookrl.cli import CONF_DIR
+from bookrl.episodes import run_config, run_controller
+from bookrl.errors import cli_guard, require
+from bookrl.scenario import take
+from bookrl.task.phase import PHASE_GRASPED
+from bookrl.task.terminations import in_hand_slip
+
+
+def trace(cfg, bank: str, ids: list[int], checkpoint: str | None):
+    """(results, per condition an array (steps, 2) of slip mm and lead depth mm after each step)."""
+    from bookrl.robot import robot_from_cfg
+
+    rows, recipe = banks.load(bank, cfg.env, robot_from_cfg(cfg.robot).dof)
+    bad = [i for i in ids if not 0 <= i < recipe["n"]]
+    require(not bad, f"--ids {bad} not in bank '{bank}' (conditions 0-{recipe['n'] - 1})")
+    steps: list[list] = [[] for _ in ids]
+
+    def record(td, env):
+        task = env.base_env.task if hasattr(env, "base_env") else env.task
+        s = task.true_state
+        slip = in_hand_slip(s, task.tcp_rot, task.grasp_offset, task.phase == PHASE_GRASPED)
+        for k in range(len(ids)):
+            steps[k].append((slip[k] * 1000.0, s.lead_depth[k] * 1000.0))
+
+    run_cfg = run_config(cfg, "residual" if checkpoint else "nominal", checkpoint)
+    results = run_controller(run_cfg, take(rows, np.asarray(ids)), len(ids), on_step=record)
+    return results, [np.asarray(s[: r["steps"] + 1]) for s, r in zip(steps, results)]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bank", default="deploy_xarm7_3mm")
+    ap.add_argument("--ids", required=True, help="comma-separated condition indices of the bank")
+    ap.add_argument("--checkpoint", default=None, help="a residual checkpoint (default: the nominal controller)")
+    ap.add_argument("--every", type=int, default=5)
+    ap.add_argument("overrides", nargs="*")
+    a = ap.parse_args(argv)
+    try:
+        ids = [int(x) for x in a.ids.split(",")]
+    except ValueError:
+        require(False, f"--ids={a.ids!r} not allowed; give comma-separated integers, e.g. 11,44")
+    require(a.every > 0, f"--every={a.every} not allowed; must be a positive integer")
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=a.overrides or ["+experiment=deployment"])
+    results, traces = trace(cfg, a.bank, ids, a.checkpoint)
+    for i, r, t in zip(ids, results, traces):
+        print(f"{a.bank} #{i}: {r['failure_mode']} after {r['steps']} steps; largest slip {r['max_slip_mm']:.1f} mm")
+        print("  slip mm : " + " ".join(f"{x:.1f}" for x in t[:: a.every, 0]))
+        print("  depth mm: " + " ".join(f"{x:.0f}" for x in t[:: a.every, 1]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli_guard(main)())  # a BookRLError (an unknown bank, bad --ids): one line on stderr, exit code 2
