@@ -17,8 +17,9 @@ Each DIR is searched recursively for
 Rows are grouped by protocol, controller, training budget (``train_frames``, shown
 beside the controller: residual (10M)), clearance, perturbation scale, bank, robot,
 neighbours and control rate; several seeds in a group are shown as mean +- sample SD,
-a single result as its rate with the Wilson 95 % interval. The report (default ``DIR/report.md`` of the
-first DIR) also links every ``*.png`` found under the DIRs.
+a single result as its rate with the Wilson 95 % interval. Beside them: failure modes, and the physical
+quantities behind each rate (overlap, shelf force, in-hand slip: median / p90 of the per-episode maxima).
+The report (default ``DIR/report.md`` of the first DIR) also links every ``*.png`` found under the DIRs.
 """
 
 from __future__ import annotations
@@ -297,6 +298,43 @@ def _failure_table(groups: dict[Group, list[dict]]) -> list[str]:
     return lines + [""]
 
 
+# summary key (bookrl.evaluation.CONTACT_SUMMARY: per-episode maxima, median / p90 / max over the run) -> column
+PHYSICS_COLUMNS = {
+    "overlap_mm": "lateral overlap (mm)",
+    "vertical_overlap_mm": "vertical overlap (mm)",
+    "peak_force_n": "peak shelf force (N)",
+    "max_slip_mm": "in-hand slip (mm)",
+}
+
+
+def _median_p90(g: list[dict], key: str) -> str:
+    """'median / p90' of a per-episode maximum (the mean over seeds of each); '—' where a run did not measure it."""
+    dists = [r.get(key) for r in g]
+    if not dists or any(not isinstance(d, dict) for d in dists):
+        return "—"
+    med = sum(float(d["median"]) for d in dists) / len(dists)
+    p90 = sum(float(d["p90"]) for d in dists) / len(dists)
+    return f"{med:.2f} / {p90:.2f}"
+
+
+def _physics_table(groups: dict[Group, list[dict]]) -> list[str]:
+    """The physical quantities behind each success rate: how deep the book sank into the shelf, how hard it
+    pushed, how far it slid in the hand (bookrl.evaluation: every results row has its episode's maxima)."""
+    measured = [(k, g) for k, g in groups.items() if any(isinstance(r.get(c), dict) for r in g for c in PHYSICS_COLUMNS)]
+    if not measured:
+        return []
+    lines = [
+        "## Physical quantities (per-episode maxima: median / p90 over conditions; several seeds: their mean)",
+        "",
+        "| protocol | condition | controller | " + " | ".join(PHYSICS_COLUMNS.values()) + " |",
+        "|---|---|---|" + "---|" * len(PHYSICS_COLUMNS),
+    ]
+    for key, g in sorted(measured, key=lambda kg: _sort_key(kg[0])):
+        cells = " | ".join(_median_p90(g, c) for c in PHYSICS_COLUMNS)
+        lines.append(f"| {key.protocol} | {_condition(key)} | {key.controller_label()} | {cells} |")
+    return lines + [""]
+
+
 def _paired_section(pr: dict, out_path: Path) -> list[str]:
     t, a, b = pr["table"], pr["a"], pr["b"]
     n = int(t["n"])
@@ -354,6 +392,7 @@ def render(rows: list[dict], paired: list[dict], pngs: list[Path], out_path: Pat
     if groups:
         lines += _results_table(groups, warnings)
         lines += _failure_table(groups)
+        lines += _physics_table(groups)
     for pr in paired:
         lines += _paired_section(pr, out_path)
     lines += _figure_links(pngs, out_path)

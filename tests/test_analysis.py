@@ -342,6 +342,25 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
     assert any("`books_3mm`" in ln and "70.00" in ln for ln in table), table
 
 
+def test_report_puts_the_physical_quantities_beside_each_rate_as_the_mean_over_seeds(tmp_path):
+    dist = lambda med, p90: {"median": med, "p90": p90, "max": 2 * p90}  # noqa: E731
+    rows = [
+        {**_summary("residual", 0.9, seed=0), "overlap_mm": dist(0.4, 1.0), "max_slip_mm": dist(1.0, 3.0)},
+        {**_summary("residual", 0.9, seed=1), "overlap_mm": dist(0.6, 2.0), "max_slip_mm": dist(2.0, 5.0)},
+        _summary("nominal", 0.4),  # a summary from before the measurements: dashes, not zeros
+    ]
+    (tmp_path / "protocol_summary.json").write_text(json.dumps(rows))
+    res = _run_report(tmp_path)
+    assert res.returncode == 0, res.stderr
+    text = (tmp_path / "report.md").read_text()
+    section = text.split("## Physical quantities")[1].split("\n## ")[0]
+    head = next(ln for ln in section.splitlines() if ln.startswith("| protocol"))
+    assert "lateral overlap (mm)" in head and "in-hand slip (mm)" in head
+    row = next(ln for ln in section.splitlines() if "| residual |" in ln)
+    assert "| 0.50 / 1.50 |" in row and "| 1.50 / 4.00 |" in row and "| — |" in row  # no vertical overlap, force
+    assert not any("| nominal |" in ln for ln in section.splitlines())  # measured nothing: no row
+
+
 def test_report_tabulates_the_paired_study_overall_and_per_level(tmp_path):
     paired = {
         "protocol": "paired",
