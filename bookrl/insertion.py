@@ -31,18 +31,18 @@ from bookrl.task.disturbance import NeighboursNow, slot_frame_faces
 from bookrl.task.observation import observation
 from bookrl.task.phase import PHASE_GRASPED, PHASE_POST
 from bookrl.task.reward import reward_terms
+from bookrl.task.slip import InHandSlip
 from bookrl.task.slot_frame import rot_to_quat, seated_lead_depth, task_state
 from bookrl.task.start_pose import StartPosePlanner
 from bookrl.task.success import SuccessThresholds, classify, evaluate_success
-from bookrl.task.terminations import FaultThresholds, in_hand_slip, terminations
+from bookrl.task.terminations import FaultThresholds, terminations
 from bookrl.task.verdict import Verdicts
 
 # Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
 # release depth, what the movable neighbours went through (bookrl.task.verdict.Verdicts.metrics: largest
 # displacement mm and tilt deg, most knocked off the board at once; all 0 with fixed neighbours), the
 # lateral margins in the original slot and in the final gap (mm, >= 0 inside), the contact-fidelity
-# maxima (bookrl.sim.contacts) and the largest in-hand slip while grasped (bookrl.task.terminations.in_hand_slip;
-# the grasp is lost past env.fault.drop_slip_m).
+# maxima (bookrl.sim.contacts) and the largest in-hand slip while grasped (bookrl.task.slip).
 METRICS = (
     "lead_depth_mm",
     "rear_depth_mm",
@@ -151,14 +151,12 @@ class InsertionTask:
         # Perceived slot frame (controller + observation): origin and axes in the world.
         self.est_origin, self.est_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
         self.seat_depth, self.book_size = z(), z(3)
-        self.grasp_offset = z(3)  # book centre in the TCP frame at the start (drop detection)
+        self.slip = InHandSlip(n)  # the book in the hand: where it sat at the start, how far it has moved
         self.tgt_pos, self.tgt_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
         self.state = np.zeros((n, self.L.size))
         self.slot_index = np.zeros(n, int)
         self.ready = False  # a first reset has placed every scene
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
-        self.prev_slip = z()  # in-hand displacement of the book at the previous control step (slip reward)
-        self.max_slip = z()  # the episode's largest in-hand displacement while grasped (max_slip_mm)
 
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
@@ -169,8 +167,7 @@ class InsertionTask:
         if len(idx) == 0:
             return self.observe()
         rows = self.stream.next(len(idx)) if rows is None else rows
-        k = len(idx)
-        env = self.cfg
+        k, env = len(idx), self.cfg
         sh = env.shelf
         layouts = [shelf_layout(take(rows, i), sh) for i in range(k)]
         origin, est_origin, est_rot = slot_frames(layouts, rows, sh)
@@ -179,13 +176,11 @@ class InsertionTask:
         state = self.pool.reset(mask, _scene_setups(rows, layouts, start, sh))
         self.state[idx] = state[idx]
         self.slot_origin[idx] = origin
-        self.est_origin[idx] = est_origin
-        self.est_rot[idx] = est_rot
+        self.est_origin[idx], self.est_rot[idx] = est_origin, est_rot
         self.slot_width[idx] = np.array([lay.slot_width_m for lay in layouts])
         self.slot_depth[idx] = float(sh.slot_depth_m)
         self.seat_depth[idx] = seated_lead_depth(size[:, 0], float(env.seat_depth_m), float(env.book.depth_m))
         self.book_size[idx] = size
-        self.grasp_offset[idx] = start.book_in_tcp
         self.slot_index[idx] = rows["slot_index"]
         self.ctrl.reset(idx)
         self.steps[idx] = 0
@@ -193,13 +188,10 @@ class InsertionTask:
         self.release_depth[idx] = np.nan
         self.ready = True
         self._kinematics(reset_idx=idx)
-        self.tgt_pos[idx] = self.tcp_pos[idx]
-        self.tgt_rot[idx] = self.tcp_rot[idx]
+        self.tgt_pos[idx], self.tgt_rot[idx] = self.tcp_pos[idx], self.tcp_rot[idx]
         self.prev_depth = self.true_state.lead_depth.copy()
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
-        slip = in_hand_slip(self.true_state, self.tcp_rot, self.grasp_offset, self.phase == PHASE_GRASPED)
-        self.prev_slip[idx] = slip[idx]
-        self.max_slip[idx] = slip[idx]
+        self.slip.reset(idx, start.book_in_tcp, self.true_state, self.tcp_rot, self.phase == PHASE_GRASPED)
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 
@@ -274,9 +266,9 @@ class InsertionTask:
         self._kinematics()
         s, th = self.true_state, self.thresholds
         finite, grasped = np.all(np.isfinite(self.state), axis=1), self.phase == PHASE_GRASPED
-        ends = terminations(s, finite, self.prev_book_pos, self.control_hz, self.tcp_rot, self.grasp_offset, grasped, self.faults)
+        slip = self.slip.update(s, self.tcp_rot, grasped)
+        ends = terminations(s, finite, self.prev_book_pos, self.control_hz, slip, grasped, self.faults)
         self.prev_book_pos = s.book_pos.copy()
-        self.max_slip = np.fmax(self.max_slip, ends.slip_m)  # a blown-up (NaN) scene keeps its last slip
         fault, failed = ends.fault, ends.dropped | ends.grasp_lost
         released = self.phase >= PHASE_POST
         st, L = self.state, self.L
@@ -287,20 +279,10 @@ class InsertionTask:
         if self.verdicts.dynamic and v.newly.any():  # fixed neighbours freeze nothing: no metrics to compute
             self.verdicts.freeze(v.newly, self._live_metrics(), self.steps)
         success, check = v.success, v.check
+        w, slip_growth = self.reward_w, self.slip.now - self.slip.prev
         terms = reward_terms(
-            self.reward_w,
-            self.prev_depth,
-            s.lead_depth,
-            self.seat_depth,
-            s,
-            self.phase,
-            v.newly,
-            failed,
-            residual,
-            self.prev_slip,
-            ends.slip_m,
+            w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase, v.newly, failed, residual, slip_growth
         )
-        self.prev_slip = ends.slip_m
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
         terminated = v.decided | fault | failed
@@ -316,7 +298,7 @@ class InsertionTask:
 
     def _live_metrics(self) -> dict:
         contact = self.state[:, self.L.contact] if self.cfg.contact.metrics else None
-        return episode_metrics(self.true_state, self.release_depth, self.verdicts.metrics(), contact, self.max_slip)
+        return episode_metrics(self.true_state, self.release_depth, self.verdicts.metrics(), contact, self.slip.max)
 
     def metrics(self) -> dict:
         """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones:

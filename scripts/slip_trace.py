@@ -3,7 +3,7 @@
     python scripts/slip_trace.py --bank deploy_xarm7_3mm --ids 11,44,88 [--checkpoint PATH] [--every 5] [overrides...]
 
 Runs the conditions once (nominal, or the residual of --checkpoint) and prints, per condition, its outcome and
-every --every-th control step's in-hand slip (mm, bookrl.task.terminations.in_hand_slip: the book centre's
+every --every-th control step's in-hand slip (mm, bookrl.task.slip: the book centre's
 displacement in the TCP frame since the start; 0 after release) and leading-face depth (mm, negative before the
 slot's mouth). Default overrides: +experiment=deployment. The grasp is lost past env.fault.drop_slip_m.
 """
@@ -21,8 +21,6 @@ from bookrl.cli import CONF_DIR
 from bookrl.episodes import run_config, run_controller
 from bookrl.errors import cli_guard, require
 from bookrl.scenario import take
-from bookrl.task.phase import PHASE_GRASPED
-from bookrl.task.terminations import in_hand_slip
 
 
 def trace(cfg, bank: str, ids: list[int], checkpoint: str | None):
@@ -36,10 +34,8 @@ def trace(cfg, bank: str, ids: list[int], checkpoint: str | None):
 
     def record(td, env):
         task = env.base_env.task if hasattr(env, "base_env") else env.task
-        s = task.true_state
-        slip = in_hand_slip(s, task.tcp_rot, task.grasp_offset, task.phase == PHASE_GRASPED)
         for k in range(len(ids)):
-            steps[k].append((slip[k] * 1000.0, s.lead_depth[k] * 1000.0))
+            steps[k].append((task.slip.now[k] * 1000.0, task.true_state.lead_depth[k] * 1000.0))
 
     run_cfg = run_config(cfg, "residual" if checkpoint else "nominal", checkpoint)
     results = run_controller(run_cfg, take(rows, np.asarray(ids)), len(ids), on_step=record)

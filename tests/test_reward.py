@@ -1,4 +1,4 @@
-"""Facts about the in-hand slip (bookrl.task.terminations.in_hand_slip) and its reward term (bookrl.task.reward):
+"""Facts about the in-hand slip (bookrl.task.slip) and its reward term (bookrl.task.reward):
 the slip is the book centre's displacement in the TCP frame, the grasp is lost past env.fault.drop_slip_m, and
 env.reward.slip_per_mm penalises each mm the slip grows (0 by default: the paper's reward, unchanged)."""
 
@@ -7,8 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from bookrl.task.reward import TERMS, reward_terms
+from bookrl.task.slip import in_hand_slip
 from bookrl.task.slot_frame import task_state
-from bookrl.task.terminations import FaultThresholds, in_hand_slip, terminations
+from bookrl.task.terminations import FaultThresholds, terminations
 
 from .conftest import make_cfg
 
@@ -39,9 +40,10 @@ def test_the_grasp_is_lost_just_past_drop_slip_m():
     for slip, lost in ((th.drop_slip_m - 1e-4, False), (th.drop_slip_m + 1e-4, True)):
         s = _state([0.05 + slip, 0.0, 0.12], [0.0, 0.0, 0.12], eye)  # the book resting on the board: not fallen
         assert abs(s.vertical[0]) < th.drop_below_m
-        ends = terminations(s, np.array([True]), s.book_pos, 20.0, s.tcp_rot, offset, np.array([True]), th)
+        measured = in_hand_slip(s, s.tcp_rot, offset, np.array([True]))
+        assert measured[0] == pytest.approx(slip, abs=1e-12)
+        ends = terminations(s, np.array([True]), s.book_pos, 20.0, measured, np.array([True]), th)
         assert bool(ends.grasp_lost[0]) is lost
-        assert ends.slip_m[0] == pytest.approx(slip, abs=1e-12)
 
 
 def _terms(slip_per_mm, prev_slip, slip):
@@ -49,7 +51,7 @@ def _terms(slip_per_mm, prev_slip, slip):
     w["slip_per_mm"] = slip_per_mm
     s = _state([0.0, 0.0, 0.0], [-0.1, 0.0, 0.0], np.eye(3))
     z, one = np.zeros(1), np.ones(1, bool)
-    return reward_terms(w, z, z, 0.1 * np.ones(1), s, z, ~one, ~one, np.zeros((1, 6)), np.array([prev_slip]), np.array([slip]))
+    return reward_terms(w, z, z, 0.1 * np.ones(1), s, z, ~one, ~one, np.zeros((1, 6)), np.array([slip - prev_slip]))
 
 
 def test_slip_term_is_minus_its_weight_per_mm_of_growth_and_never_rewards_a_shrinking_slip():
@@ -72,8 +74,8 @@ def test_results_keep_the_largest_in_hand_slip_of_the_episode():
         seen = np.zeros(2)
         for _ in range(60):
             task.step(np.zeros((2, 6)))
-            slip = in_hand_slip(task.true_state, task.tcp_rot, task.grasp_offset, task.phase == PHASE_GRASPED)
-            seen = np.maximum(seen, slip)
+            grasped = task.phase == PHASE_GRASPED
+            seen = np.maximum(seen, in_hand_slip(task.true_state, task.tcp_rot, task.slip.offset, grasped))
         assert np.all(seen > 0.0)  # a grasped book always moves a little in the hand
         np.testing.assert_allclose(task.metrics()["max_slip_mm"], seen * 1000.0, rtol=0, atol=1e-9)
     finally:

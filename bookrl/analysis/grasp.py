@@ -24,7 +24,7 @@ def hold_slip(cfg, rows: dict, seconds: float) -> tuple[np.ndarray, np.ndarray]:
         task.reset(rows=rows)
         L = task.L
         start = task.state.copy()
-        lever = np.linalg.norm(task.grasp_offset[:, [0, 2]], axis=1)
+        lever = np.linalg.norm(task.slip.offset[:, [0, 2]], axis=1)
         slip = np.zeros(n)
         for _ in range(int(round(seconds * task.control_hz))):
             state = task.pool.step(start[:, L.q], np.full(n, GRIP_HOLD), task.n_sub)

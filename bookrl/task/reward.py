@@ -12,11 +12,11 @@ from bookrl.task.phase import PHASE_POST
 TERMS = ("progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2", "slip")
 
 
-def reward_terms(w, prev_depth, depth, seat_depth, s, phase, success, dropped, residual, prev_slip, slip) -> dict:
+def reward_terms(w, prev_depth, depth, seat_depth, s, phase, success, dropped, residual, slip_growth) -> dict:
     """w: weights. prev_depth/depth: leading-face depth before/after the step (m), capped at the seat
     target so pushing beyond it is not rewarded. residual: the learned action (N,6), L2 over motion dims.
-    prev_slip/slip: the book's in-hand displacement before/after the step (m, bookrl.task.terminations.in_hand_slip);
-    its growth is penalised (slip_per_mm; 0 in the paper's reward: only the lost grasp, `drop`, is)."""
+    slip_growth: how much the book's in-hand slip grew over the step (m, bookrl.task.slip); growth is penalised
+    (slip_per_mm; 0 in the paper's reward, where only the lost grasp, `drop`, is)."""
     progress_mm = (np.minimum(depth, seat_depth) - np.minimum(prev_depth, seat_depth)) * 1000.0
     lateral_w = np.where(phase >= PHASE_POST, w["lateral_post_per_mm"], w["lateral_per_mm"])
     return {
@@ -27,5 +27,5 @@ def reward_terms(w, prev_depth, depth, seat_depth, s, phase, success, dropped, r
         "success": w["success_bonus"] * success.astype(np.float64),
         "drop": -w["drop_penalty"] * dropped.astype(np.float64),
         "action_l2": -w["action_l2"] * np.sum(np.square(residual[:, :5]), axis=1),
-        "slip": -w["slip_per_mm"] * np.maximum(slip - prev_slip, 0.0) * 1000.0,
+        "slip": -w["slip_per_mm"] * np.maximum(slip_growth, 0.0) * 1000.0,
     }

@@ -5,7 +5,7 @@ physics fault: non-finite state, a book faster than `max_book_speed_mps` (penetr
 dropped: the book fell below its seated height by `drop_below_m`, or toppled (upright-axis dot
     product under `topple_upright_max_dot`);
 grasp lost: while grasped, the book centre moved more than `drop_slip_m` from where it sat in the
-    hand at the start (it slid or turned out of the fingers).
+    hand at the start (it slid or turned out of the fingers: bookrl.task.slip).
 All thresholds are `env.fault` (conf/env/default.yaml).
 """
 
@@ -37,14 +37,6 @@ class Terminations(NamedTuple):
     dropped: np.ndarray  # (N,) bool, never with a fault
     grasp_lost: np.ndarray  # (N,) bool, never with a fault or a drop
     speed_mps: np.ndarray  # (N,) book speed over the last control step
-    slip_m: np.ndarray  # (N,) book centre's displacement in the hand since the start (0 once released)
-
-
-def in_hand_slip(s: TaskState, tcp_rot: np.ndarray, grasp_offset: np.ndarray, grasped: np.ndarray) -> np.ndarray:
-    """(N,) how far the book centre has moved in the TCP frame from where it sat at the start (m); 0 where
-    the book is no longer grasped. What grasp-lost thresholds, and what env.reward.slip_per_mm penalises."""
-    in_hand = np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)  # book centre in the TCP frame
-    return np.where(grasped, np.linalg.norm(in_hand - grasp_offset, axis=1), 0.0)
 
 
 def terminations(
@@ -52,18 +44,16 @@ def terminations(
     state_finite: np.ndarray,
     prev_book_pos: np.ndarray,
     control_hz: float,
-    tcp_rot: np.ndarray,
-    grasp_offset: np.ndarray,
+    slip: np.ndarray,
     grasped: np.ndarray,
     th: FaultThresholds,
 ) -> Terminations:
     """s: true-frame task state after the step; prev_book_pos: book centre before it (the speed comes
-    from the displacement over the control step: no velocity query in the workers); grasp_offset:
-    the book centre in the TCP frame at the start of the episode."""
+    from the displacement over the control step: no velocity query in the workers); slip: the book's
+    in-hand slip after the step (m, bookrl.task.slip)."""
     speed = np.linalg.norm(s.book_pos - prev_book_pos, axis=1) * control_hz
     dist = np.linalg.norm(s.book_pos, axis=1)
     fault = ~state_finite | (speed > th.max_book_speed_mps) | (dist > th.max_book_distance_m)
-    slip = in_hand_slip(s, tcp_rot, grasp_offset, grasped)
     slipped = grasped & (slip > th.drop_slip_m)
     fell = (s.vertical < -th.drop_below_m) | (s.upright < th.topple_upright_max_dot)
-    return Terminations(fault, fell & ~fault, slipped & ~fell & ~fault, speed, slip)
+    return Terminations(fault, fell & ~fault, slipped & ~fell & ~fault, speed)
