@@ -91,6 +91,7 @@ class ShelfConfig:
     neighbour_recess_m: List[float] = MISSING
     other_gap_m: List[float] = MISSING
     neighbour_mass_kg: float = MISSING
+    movable_per_side: Optional[int] = None
     wall_gap_m: float = MISSING
     spine_radius_m: float = MISSING
     board_width_m: float = MISSING
@@ -669,6 +670,8 @@ def _check_env_book_shelf(c: _Checker, e: str) -> None:
     ):
         c.positive(s + k)
     c.count(s + "num_locations", 1)
+    if c.get(s + "movable_per_side") is not None:
+        c.count(s + "movable_per_side", 1)
     for k in ("lateral_friction", "wall_gap_m", "spine_radius_m", "base_board_overhang_m"):
         c.nonneg(s + k)
     for k in ("mouth_x_m", "board_top_z_m"):

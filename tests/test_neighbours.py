@@ -93,3 +93,32 @@ def test_dynamic_scene_rebuilt_after_many_resets_gives_the_same_episode(monkeypa
         np.testing.assert_array_equal(finals[1], finals[2])
     finally:
         task.close()
+
+
+def test_a_movable_window_moves_only_the_books_next_to_the_slot_and_rejects_a_zero_window():
+    from bookrl.config_schema import validate
+    from bookrl.errors import BookRLError
+
+    cfg = make_cfg("+experiment=nominal", "env.num_envs=2", "env.num_workers=0", "env.neighbours=dynamic")
+    cfg.env.shelf.movable_per_side = 2
+    task = make_task(cfg)
+    try:
+        rows = pushing_rows(cfg)
+        task.reset(None, rows)
+        mass = float(cfg.env.shelf.neighbour_mass_kg)
+        for scene in task.pool.local.scenes:
+            shelf = scene.shelf
+            left, right = shelf.gap_pair
+            masses = [scene.c.getDynamicsInfo(b, -1)[0] for b in shelf.dynamic]
+            movable = [j for j, m in enumerate(masses) if m > 0]
+            window = [j for j in (left - 1, left, right, right + 1) if 0 <= j < len(masses)]
+            assert movable == window  # two each side of the slot (where the row has them) ...
+            assert all(masses[j] == pytest.approx(mass) for j in movable)
+            assert all(m == 0.0 for j, m in enumerate(masses) if j not in movable)  # ... the rest fixed
+        modes, _, err = run_to_end(task, rows)
+        assert not np.any(modes == FAILURE_MODES.index("physics_fault")), modes
+        assert np.all(err["neighbour_disp_mm"] > 0.5), err["neighbour_disp_mm"]  # the slot's neighbours still yield
+    finally:
+        task.close()
+    with pytest.raises(BookRLError, match=r"env\.shelf\.movable_per_side=0"):
+        validate(make_cfg("env.shelf.movable_per_side=0"), frozen_bank=False)

@@ -161,17 +161,19 @@ class ShelfBodies:
 
     def _place_dynamic(self, neighbours):
         back = self.sh["mouth_x_m"] + self.sh["slot_depth_m"]
-        mass = self.sh["neighbour_mass_kg"]
-        for rec in neighbours:
+        mass, window = self.sh["neighbour_mass_kg"], self.sh.get("movable_per_side")
+        sides = [float(rec["side"]) for rec in neighbours]  # the row in order of y: side -1 books, the slot, side +1
+        self.gap_pair = (len(sides) - 1 - sides[::-1].index(-1.0), sides.index(1.0))
+        for j, rec in enumerate(neighbours):
             x_front, y_face, side = rec["x_front_m"], rec["y_face_m"], rec["side"]
             t, h = rec["thickness_m"], rec["height_m"]
             # Front face at x_front (recessed up to 15 mm), rear face off the back board: no initial contact.
             half = ((back - x_front) / 2 - DYNAMIC_REAR_GAP_M / 2, t / 2, h / 2)
             pos = (x_front + half[0], y_face + side * t / 2, rec["z_bottom_m"] + h / 2)
-            self.dynamic.append(self._neighbour(half, side, pos, mass=mass, visual=self.visuals))
+            rank = self.gap_pair[0] - j if side < 0 else j - self.gap_pair[1]  # 0: adjacent to the slot
+            movable = window is None or rank < int(window)  # beyond the window: a fixed book (mass 0)
+            self.dynamic.append(self._neighbour(half, side, pos, mass=mass if movable else 0.0, visual=self.visuals))
             self.dynamic_face.append((float(side), float(t) / 2))
-        sides = [side for side, _ in self.dynamic_face]
-        self.gap_pair = (len(sides) - 1 - sides[::-1].index(-1.0), sides.index(1.0))
 
     def _place_static(self, neighbours):
         # A fixed-size box whose slot-side face and front face sit exactly where the book's would; the

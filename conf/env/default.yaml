@@ -57,6 +57,8 @@ shelf:
   neighbour_recess_m: [0.0, 0.015]   # neighbour front face behind the mouth
   other_gap_m: [0.0, 0.010]          # gaps between neighbours that are not the target
   neighbour_mass_kg: 0.6             # dynamic neighbours only
+  movable_per_side: null             # dynamic neighbours: only this many books each side of the slot move, the rest are
+                                     # fixed (null: every book of the row moves; docs/results/deployment/movable_window.md)
   wall_gap_m: 0.002                  # row end to side wall
   spine_radius_m: 0.004              # rounded spine edge of the neighbours at the slot side (hardcover spines)
   # Boards and side walls (bookrl/sim/shelf_bodies.py); their depth along x is the slot depth.
