@@ -396,3 +396,50 @@ def test_report_rejects_a_missing_empty_or_corrupt_input_in_one_line(tmp_path):
     res = _run_report(empty)
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1 and "summary.json" in res.stderr
+
+
+def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_physical_quantities(tmp_path):
+    from bookrl.episodes import RESULT_FIELDS
+    from bookrl.evaluation import write_results
+
+    def rows(successes, slip):
+        base = {k: 0.0 for k in RESULT_FIELDS}
+        return [
+            {
+                **base,
+                "id": i,
+                "slot": 0,
+                "steps": 10,
+                "success": s,
+                "success_paper": s,
+                "max_slip_mm": slip,
+                "failure_mode": "success" if s else "grasp_lost",
+            }
+            for i, s in enumerate(successes)
+        ]
+
+    a_ok = [True] * 18 + [False] * 2
+    b_ok = [True] * 8 + [False] * 10 + [True] * 2  # A alone seats 10 (8-17), B alone 2 (18, 19)
+    write_results(tmp_path / "a.csv", rows(a_ok, 1.0))
+    write_results(tmp_path / "b.csv", rows(b_ok, 3.0)[::-1])  # another row order: paired by id
+    out = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "b.csv", "--names", "x,y"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    assert "x: 90.0 %" in text and "y: 50.0 %" in text
+    p = mcnemar_exact(10, 2)
+    assert f"both succeed 8, both fail 0, only x 10, only y 2; exact McNemar p = {p:.3g}" in text
+    assert "max_slip_mm median / p90: x 1.00 / 1.00 (max 1.00); y 3.00 / 3.00 (max 3.00)" in text
+    bad = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "none.csv"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
+    assert bad.returncode == 2 and "none.csv: not found" in bad.stderr and "Traceback" not in bad.stderr
