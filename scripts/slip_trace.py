@@ -1,8 +1,10 @@
 """When does the book slide in the hand? Per-step in-hand slip and insertion depth of chosen conditions of a bank.
 
     python scripts/slip_trace.py --bank deploy_xarm7_3mm --ids 11,44,88 [--checkpoint PATH] [--every 5] [overrides...]
+    python scripts/slip_trace.py --ids 11,44 --push 1,0,0,0,0,0 --push-steps 10      # a scripted residual
 
-Runs the conditions once (nominal, or the residual of --checkpoint) and prints, per condition, its outcome and
+Runs the conditions once (nominal, the residual of --checkpoint, or the nominal plus the constant residual --push,
+in action units, for the first --push-steps control steps and zero after) and prints, per condition, its outcome and
 every --every-th control step's in-hand slip (mm, bookrl.task.slip: the book centre's
 displacement in the TCP frame since the start; 0 after release) and leading-face depth (mm, negative before the
 slot's mouth). Default overrides: +experiment=deployment. The grasp is lost past env.fault.drop_slip_m.
@@ -23,8 +25,21 @@ from bookrl.errors import cli_guard, require
 from bookrl.scenario import take
 
 
-def trace(cfg, bank: str, ids: list[int], checkpoint: str | None):
+def scripted_residual(push, steps: int):
+    """act for EpisodeRunner: the residual `push` (6 action units) during each episode's first `steps` steps."""
+    import torch
+
+    def act(td, env):
+        early = env.task.steps < steps
+        return td.set("action", torch.as_tensor(np.where(early[:, None], push[None, :], 0.0), dtype=torch.float32))
+
+    return act
+
+
+def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, push_steps: int = 0):
     """(results, per condition an array (steps, 2) of slip mm and lead depth mm after each step)."""
+    from bookrl.cli import make_env
+    from bookrl.episodes import run_episodes
     from bookrl.robot import robot_from_cfg
 
     rows, recipe = banks.load(bank, cfg.env, robot_from_cfg(cfg.robot).dof)
@@ -37,8 +52,17 @@ def trace(cfg, bank: str, ids: list[int], checkpoint: str | None):
         for k in range(len(ids)):
             steps[k].append((task.slip.now[k] * 1000.0, task.true_state.lead_depth[k] * 1000.0))
 
-    run_cfg = run_config(cfg, "residual" if checkpoint else "nominal", checkpoint)
-    results = run_controller(run_cfg, take(rows, np.asarray(ids)), len(ids), on_step=record)
+    rows = take(rows, np.asarray(ids))
+    if push is None:
+        run_cfg = run_config(cfg, "residual" if checkpoint else "nominal", checkpoint)
+        results = run_controller(run_cfg, rows, len(ids), on_step=record)
+    else:
+        env = make_env(run_config(cfg, "residual", None), num_envs=len(ids), mode="residual")
+        try:
+            act = scripted_residual(push, push_steps)
+            results = run_episodes(env, lambda td: act(td, env), rows, on_step=record)
+        finally:
+            env.close()
     return results, [np.asarray(s[: r["steps"] + 1]) for s, r in zip(steps, results)]
 
 
@@ -48,6 +72,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ids", required=True, help="comma-separated condition indices of the bank")
     ap.add_argument("--checkpoint", default=None, help="a residual checkpoint (default: the nominal controller)")
     ap.add_argument("--every", type=int, default=5)
+    ap.add_argument("--push", default=None, help="a scripted residual: 6 comma-separated action units (x,y,z,yaw,pitch,a_g)")
+    ap.add_argument("--push-steps", type=int, default=10, help="control steps the --push residual lasts")
     ap.add_argument("overrides", nargs="*")
     a = ap.parse_args(argv)
     try:
@@ -55,9 +81,17 @@ def main(argv=None) -> int:
     except ValueError:
         require(False, f"--ids={a.ids!r} not allowed; give comma-separated integers, e.g. 11,44")
     require(a.every > 0, f"--every={a.every} not allowed; must be a positive integer")
+    push = None
+    if a.push is not None:
+        require(a.checkpoint is None, "--push and --checkpoint: give one (a scripted residual or a trained one)")
+        try:
+            push = np.array([float(x) for x in a.push.split(",")])
+        except ValueError:
+            push = np.zeros(0)
+        require(push.shape == (6,), f"--push={a.push!r} not allowed; give 6 comma-separated numbers, e.g. 1,0,0,0,0,0")
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=a.overrides or ["+experiment=deployment"])
-    results, traces = trace(cfg, a.bank, ids, a.checkpoint)
+    results, traces = trace(cfg, a.bank, ids, a.checkpoint, push, a.push_steps)
     for i, r, t in zip(ids, results, traces):
         print(f"{a.bank} #{i}: {r['failure_mode']} after {r['steps']} steps; largest slip {r['max_slip_mm']:.1f} mm")
         print("  slip mm : " + " ".join(f"{x:.1f}" for x in t[:: a.every, 0]))

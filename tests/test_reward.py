@@ -105,3 +105,6 @@ def test_slip_trace_script_prints_each_condition_with_its_largest_slip_and_refus
     last = bad.stderr.strip().splitlines()[-1]  # (after pybullet's build banner)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     assert last == "error: --ids [5000] not in bank 'controller_3mm' (conditions 0-1999)"
+    bad = run("--bank", "controller_3mm", "--ids", "0", "--push", "1,0", "+experiment=nominal")
+    last = bad.stderr.strip().splitlines()[-1]
+    assert bad.returncode == 2 and last == "error: --push='1,0' not allowed; give 6 comma-separated numbers, e.g. 1,0,0,0,0,0"
