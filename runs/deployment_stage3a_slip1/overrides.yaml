@@ -1,0 +1,7 @@
+- +experiment=deployment
+- train=finetune
+- init_from=runs/deployment_stage2_0p5M/last.pt
+- env.reward.slip_per_mm=1.0
+- env.shelf.movable_per_side=3
+- seed=2
+- train.total_frames=2_000_000
