@@ -1,0 +1,7 @@
+- +experiment=deployment
+- train=finetune
+- init_from=outputs/deploy_slip/checkpoints/last.pt
+- env.reward.slip_per_mm=5.0
+- env.shelf.movable_per_side=3
+- seed=3
+- train.total_frames=2_000_000
