@@ -1,0 +1,4 @@
+- +experiment=residual
+- train=ppo
+- train.total_frames=10_000_000
+- seed=2
