@@ -23,6 +23,10 @@ from bookrl.evaluation import distribution, read_results
 QUANTITIES = ("neighbour_disp_mm", "lateral_overlap_mm", "peak_force_n", "max_slip_mm")
 
 
+def _show(d: dict | None) -> str:
+    return "not measured" if d is None else f"{d['median']:.2f} / {d['p90']:.2f} (max {d['max']:.2f})"
+
+
 def _rows(path: Path) -> dict[int, dict]:
     require(path.is_file(), f"{path}: not found (a results.csv of bookrl.evaluate)")
     return {r["id"]: r for r in read_results(path)}
@@ -46,8 +50,7 @@ def compare(a: dict[int, dict], b: dict[int, dict], names: tuple[str, str], n: i
     out.append(f"same outcome (failure mode or success) in {same} of {len(ids)}")
     for q in QUANTITIES:
         da, db = (distribution([rows[i].get(q, float("nan")) for i in ids]) for rows in (a, b))
-        show = lambda d: "not measured" if d is None else f"{d['median']:.2f} / {d['p90']:.2f} (max {d['max']:.2f})"  # noqa: E731
-        out.append(f"{q} median / p90: {names[0]} {show(da)}; {names[1]} {show(db)}")
+        out.append(f"{q} median / p90: {names[0]} {_show(da)}; {names[1]} {_show(db)}")
     return out
 
 

@@ -19,17 +19,18 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 
 from bookrl import banks
-from bookrl.cli import CONF_DIR
-from bookrl.episodes import run_config, run_controller
+from bookrl.cli import CONF_DIR, make_env
+from bookrl.episodes import run_config, run_controller, run_episodes
 from bookrl.errors import cli_guard, require
+from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
 
 
-def scripted_residual(push, steps: int):
-    """act for EpisodeRunner: the residual `push` (6 action units) during each episode's first `steps` steps."""
+def scripted_residual(env, push, steps: int):
+    """act for run_episodes on env: the residual `push` (6 action units) during each episode's first `steps` steps."""
     import torch
 
-    def act(td, env):
+    def act(td):
         early = env.task.steps < steps
         return td.set("action", torch.as_tensor(np.where(early[:, None], push[None, :], 0.0), dtype=torch.float32))
 
@@ -38,10 +39,6 @@ def scripted_residual(push, steps: int):
 
 def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, push_steps: int = 0):
     """(results, per condition an array (steps, 2) of slip mm and lead depth mm after each step)."""
-    from bookrl.cli import make_env
-    from bookrl.episodes import run_episodes
-    from bookrl.robot import robot_from_cfg
-
     rows, recipe = banks.load(bank, cfg.env, robot_from_cfg(cfg.robot).dof)
     bad = [i for i in ids if not 0 <= i < recipe["n"]]
     require(not bad, f"--ids {bad} not in bank '{bank}' (conditions 0-{recipe['n'] - 1})")
@@ -59,8 +56,7 @@ def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, pus
     else:
         env = make_env(run_config(cfg, "residual", None), num_envs=len(ids), mode="residual")
         try:
-            act = scripted_residual(push, push_steps)
-            results = run_episodes(env, lambda td: act(td, env), rows, on_step=record)
+            results = run_episodes(env, scripted_residual(env, push, push_steps), rows, on_step=record)
         finally:
             env.close()
     return results, [np.asarray(s[: r["steps"] + 1]) for s, r in zip(steps, results)]
