@@ -169,6 +169,7 @@ class ControlConfig:
     ik_damping: float = MISSING
     start_ik_damping: float = MISSING
     position_gain: float = MISSING
+    forward_gate: bool = MISSING
     release: ReleaseConfig = field(default_factory=ReleaseConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)
 

@@ -14,6 +14,7 @@ MOTION_DIM = 5  # columns 0..4: motion; column RELEASE_COLUMN: the release signa
 RELEASE_COLUMN = 5
 RELEASE_THRESHOLD = 0.5  # release is requested while grasped where a_g exceeds this (SPEC)
 FUSION_RULES = {"nominal": "nominal", "residual": "clip(nominal + policy, -1, 1)", "ppo_only": "clip(policy, -1, 1)"}
+FORWARD_GATE_RULE = "x <= nominal x while grasped, short of the mouth and outside the nominal's alignment gates"
 
 
 def fuse(mode: str, nominal: np.ndarray, policy: np.ndarray) -> np.ndarray:
@@ -31,4 +32,13 @@ def fuse(mode: str, nominal: np.ndarray, policy: np.ndarray) -> np.ndarray:
     else:  # validated at config time; this is a programming error
         raise ValueError(f"controller mode '{mode}'; allowed: {', '.join(MODES)}")
     out[:, :MOTION_DIM] = np.clip(out[:, :MOTION_DIM], -1.0, 1.0)
+    return out
+
+
+def gate_forward(action: np.ndarray, nominal: np.ndarray, closed: np.ndarray) -> np.ndarray:
+    """The forward gate (env.control.forward_gate, beyond the paper): where `closed` (N bools), the fused
+    forward step (column 0) may not exceed the nominal's, which is 0 until the book is aligned. The policy
+    keeps every other column, and backward motion. A copy of `action`."""
+    out = action.copy()
+    out[closed, 0] = np.minimum(out[closed, 0], nominal[closed, 0])
     return out

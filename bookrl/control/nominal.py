@@ -45,26 +45,31 @@ class NominalGains:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
+def aligned(s: TaskState, g: NominalGains) -> np.ndarray:
+    """(N,) bool: the book is within every alignment gate (lateral, height above the hover, yaw, pitch)."""
+    return (
+        (np.abs(s.lateral) < g.gate_lateral_m)
+        & (np.abs(s.vertical - g.hover_m) < g.gate_vertical_m)
+        & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg))
+        & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg))
+    )
+
+
 def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains):
     """Return (N,6) action in units: [x, y, z, yaw, pitch, a_g]; a_g = 1 requests release."""
     n = phase.shape[0]
     a = np.zeros((n, ACTION_DIM))
     e_y, e_z = s.lateral, s.vertical - g.hover_m
-    aligned = (
-        (np.abs(e_y) < g.gate_lateral_m)
-        & (np.abs(e_z) < g.gate_vertical_m)
-        & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg))
-        & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg))
-    )
+    aligned_now = aligned(s, g)
     frac = np.clip(s.lead_depth / g.release_depth_m, 0.0, 1.0)
-    forward = np.where(aligned, g.forward_max + (g.forward_min - g.forward_max) * frac, 0.0)
+    forward = np.where(aligned_now, g.forward_max + (g.forward_min - g.forward_max) * frac, 0.0)
     grasped = phase == PHASE_GRASPED
     a[:, 0] = np.where(grasped, forward, 0.0)
     a[:, 1] = -g.gain * e_y / unit[1]
     a[:, 2] = -g.gain * e_z / unit[2]
     a[:, 3] = -g.gain * s.yaw / unit[3]
     a[:, 4] = -g.gain * s.pitch / unit[4]
-    a[:, RELEASE_COLUMN] = (grasped & aligned & (s.lead_depth >= g.release_depth_m)).astype(np.float64)
+    a[:, RELEASE_COLUMN] = (grasped & aligned_now & (s.lead_depth >= g.release_depth_m)).astype(np.float64)
     # Post-release push: tool centred on the book (y, z), approach axis square to the slot.
     post = phase >= PHASE_POST
     tool_yaw, tool_pitch = tool_yaw_pitch(s.tcp_rot)

@@ -24,14 +24,16 @@ import numpy as np
 from bookrl.control.fusion import (
     ACTION_DIM,
     ACTION_NAMES,
+    FORWARD_GATE_RULE,
     FUSION_RULES,
     MODES,
     MOTION_DIM,
     RELEASE_COLUMN,
     RELEASE_THRESHOLD,
     fuse,
+    gate_forward,
 )
-from bookrl.control.nominal import NominalGains, nominal_action
+from bookrl.control.nominal import NominalGains, aligned, nominal_action
 from bookrl.control.release import ReleaseScript
 from bookrl.errors import require
 from bookrl.task.phase import PHASE_GRASPED, PHASE_RELEASE
@@ -47,6 +49,7 @@ class ControllerSpec:
     release_s: dict  # scripted release: open_s, retreat_s, close_s (s), retreat_m (m)
     control_hz: float
     release_threshold: float = RELEASE_THRESHOLD
+    forward_gate: bool = False  # env.control.forward_gate: gate_forward (bookrl.control.fusion); False = the paper
 
     def __post_init__(self):
         require(self.mode in MODES, f"controller mode '{self.mode}' unknown; allowed: {', '.join(MODES)}")
@@ -73,6 +76,7 @@ class ControllerSpec:
             gains,
             _release_s(c["release"]),
             float(env_cfg["control_hz"]),
+            forward_gate=bool(c.get("forward_gate", False)),
         )
 
     @classmethod
@@ -88,6 +92,7 @@ class ControllerSpec:
             _release_s(meta["release"]),
             hz,
             float(a.get("release_threshold", RELEASE_THRESHOLD)),
+            bool(a.get("forward_gate", False)),  # metas written before the gate existed: the paper's fusion
         )
 
     def to_meta(self) -> dict:
@@ -104,7 +109,8 @@ class ControllerSpec:
                 "unit_m": list(self.unit_m),
                 "unit_deg": list(self.unit_deg),
                 "release_threshold": float(self.release_threshold),
-                "fusion": FUSION_RULES[self.mode],
+                "fusion": FUSION_RULES[self.mode] + (f"; {FORWARD_GATE_RULE}" if self.forward_gate else ""),
+                "forward_gate": bool(self.forward_gate),
             },
             "release": {
                 **self.release_s,
@@ -150,7 +156,11 @@ class Controller:
         (ignored by the nominal mode). Starts the release where it is requested; call `advance` after
         the step has been carried out."""
         spec = self.spec
-        act = fuse(spec.mode, self.nominal(s, seat_depth), policy_action)
+        nominal = self.nominal(s, seat_depth)
+        act = fuse(spec.mode, nominal, policy_action)
+        if spec.forward_gate:
+            closed = (self.phase == PHASE_GRASPED) & (s.lead_depth < 0.0) & ~aligned(s, spec.gains)
+            act = gate_forward(act, nominal, closed)
         delta = act[:, :MOTION_DIM] * spec.unit
         released = (self.phase == PHASE_GRASPED) & (act[:, RELEASE_COLUMN] > spec.release_threshold)
         self.phase[released] = PHASE_RELEASE

@@ -125,6 +125,8 @@ control:
   ik_damping: 0.02         # damped least squares lambda of the per-step IK
   start_ik_damping: 0.01   # lambda of the start-pose IK (bookrl/task/start_pose.py)
   position_gain: 0.3       # PyBullet POSITION_CONTROL gain of the arm joints
+  forward_gate: false      # beyond the paper: while grasped and short of the mouth, the fused forward step may not
+                           # exceed the nominal's until the book is aligned (bookrl.control.fusion.gate_forward)
   drive:                   # the arm's position servo (PyBullet POSITION_CONTROL at the vendor torque limits)
     gravity_compensation: false   # add gravity torques (inverse dynamics) so a torque cap limits only the task force
     wrench_limit: null       # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits)

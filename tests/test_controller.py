@@ -1,0 +1,78 @@
+"""The controller of one control step (bookrl.control): the forward gate beside the paper's fusion."""
+
+from __future__ import annotations
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from bookrl.control.pipeline import Controller, ControllerSpec
+from bookrl.task.slot_frame import TaskState
+from tests.conftest import make_cfg
+
+HOVER_M = 0.002
+
+
+def _spec(forward_gate: bool, mode: str = "residual") -> ControllerSpec:
+    cfg = make_cfg("+experiment=residual", f"env.control.forward_gate={str(forward_gate).lower()}")
+    env = OmegaConf.to_container(cfg.env, resolve=True)
+    env["grasp"]["hover_m"] = HOVER_M
+    return ControllerSpec.from_cfg(env, cfg.nominal, mode)
+
+
+def _state(lead_depth, lateral, vertical) -> TaskState:
+    """Books square to the slot (no yaw, no pitch), the tool on the book's centre line."""
+    n = len(lead_depth)
+    z = np.zeros(n)
+    rot = np.repeat(np.eye(3)[None], n, axis=0)
+    tool_rot = np.repeat(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])[None], n, axis=0)
+    pos = np.stack([np.asarray(lead_depth) - 0.1, lateral, vertical], axis=1)
+    return TaskState(
+        np.asarray(lead_depth, float), np.asarray(lead_depth) - 0.2, np.asarray(lateral, float),
+        np.asarray(vertical, float), z, z, z + 1.0, z, z, pos, rot, pos - [0.05, 0, 0], tool_rot,
+    )  # fmt: skip
+
+
+def _commands(spec, s, policy):
+    ctrl = Controller(spec, len(s.lead_depth))
+    ctrl.reset(np.arange(len(s.lead_depth)))
+    return ctrl.command(s, np.full(len(s.lead_depth), 0.2), policy)
+
+
+# three books: misaligned in height short of the mouth, misaligned inside the slot, aligned short of the mouth
+STATE = dict(lead_depth=[-0.022, 0.030, -0.022], lateral=[0.0, 0.0, 0.0], vertical=[-0.004, -0.004, HOVER_M])
+PUSH = np.array([[1.0, 0.3, -0.2, 0.1, -0.1, 0.0]] * 3)  # full forward speed, with corrections in y, z, yaw, pitch
+
+
+def test_the_forward_gate_holds_a_misaligned_book_short_of_the_mouth_and_leaves_everything_else():
+    s = _state(**STATE)
+    paper = _commands(_spec(False), s, PUSH)
+    gated = _commands(_spec(True), s, PUSH)
+    nominal = _commands(_spec(True, mode="nominal"), s, PUSH)
+    assert nominal.action[0, 0] == 0.0 and nominal.action[2, 0] > 0.0  # the nominal waits, then moves, on its gate
+    assert paper.action[0, 0] == 1.0  # the paper's fusion lets the policy push the misaligned book
+    assert gated.action[0, 0] == nominal.action[0, 0] == 0.0  # the gate holds it at the nominal's 0
+    np.testing.assert_array_equal(gated.action[0, 1:], paper.action[0, 1:])  # every other column is the policy's
+    np.testing.assert_array_equal(gated.action[1:], paper.action[1:])  # inside the slot / aligned: the paper's
+    np.testing.assert_array_equal(gated.delta[1:], paper.delta[1:])
+
+
+def test_the_forward_gate_never_holds_back_a_backward_step():
+    s = _state(**STATE)
+    back = PUSH * [-1.0, 1, 1, 1, 1, 1]
+    np.testing.assert_array_equal(_commands(_spec(True), s, back).action, _commands(_spec(False), s, back).action)
+
+
+def test_the_forward_gate_is_off_by_default_and_travels_in_the_policy_meta():
+    default = ControllerSpec.from_cfg(
+        OmegaConf.to_container(make_cfg("+experiment=residual").env, resolve=True),
+        make_cfg("+experiment=residual").nominal,
+        "residual",
+    )
+    assert default.forward_gate is False
+    for gate in (False, True):
+        meta = _spec(gate).to_meta()
+        assert meta["action"]["forward_gate"] is gate
+        assert ControllerSpec.from_meta(meta, control_hz=60.0).forward_gate is gate
+    old_meta = _spec(False).to_meta()
+    del old_meta["action"]["forward_gate"]  # a policy exported before the gate existed
+    assert ControllerSpec.from_meta(old_meta, control_hz=60.0).forward_gate is False
