@@ -7,7 +7,8 @@
 # first condition of deploy_xarm7_3mm that the nominal fails and the policy seats, and the report. Usage:
 #   scripts/deployment_results.sh DEPLOY_CKPT [PANDA_CKPT] [OUT_DIR]
 # PANDA_CKPT defaults to policies/residual_ppo30M_s0.pt ('' = skip); OUT_DIR to outputs/deployment;
-# NUM_ENVS (default 64) sets env.num_envs; EVAL_N (a smoke run) the conditions per bank and per paired level.
+# NUM_ENVS (default 64) sets env.num_envs, LANES (default 2) how many commands run at once (scripts/lib.sh);
+# EVAL_N (a smoke run) the conditions per bank and per paired level.
 # The last line is the wall time.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
@@ -22,23 +23,24 @@ for ck in "$D" ${P:+"$P"}; do
     [ -f "$ck" ] || { echo "error: checkpoint not found: $ck" >&2; exit 2; }
 done
 mkdir -p "$OUT"
-source scripts/lib.sh   # run NAME MODULE ARGS...
+source scripts/lib.sh   # run / lane NAME MODULE ARGS...
 t0=$SECONDS
 for bank in deploy_xarm7_3mm deploy_xarm7_3p84mm; do
-    run "nominal_$bank"    bookrl.evaluate +experiment=deployment controller=nominal eval.bank="$bank" $EN
-    run "deployment_$bank" bookrl.evaluate +experiment=deployment checkpoint="$D" eval.bank="$bank" $EN
+    lane "nominal_$bank"    bookrl.evaluate +experiment=deployment controller=nominal eval.bank="$bank" $EN
+    lane "deployment_$bank" bookrl.evaluate +experiment=deployment checkpoint="$D" eval.bank="$bank" $EN
 done
 for c in nominal deployment; do   # the same bank with fixed neighbours: what movable ones cost each controller
     if [ "$c" = nominal ]; then args=(controller=nominal); else args=(checkpoint="$D"); fi
-    run "${c}_deploy_xarm7_3mm_static" bookrl.evaluate +experiment=deployment "${args[@]}" eval.bank=deploy_xarm7_3mm \
+    lane "${c}_deploy_xarm7_3mm_static" bookrl.evaluate +experiment=deployment "${args[@]}" eval.bank=deploy_xarm7_3mm \
         env.neighbours=static $EN
 done
 if [ -n "$P" ]; then   # trained with the simulator's book pose: evaluated with it
-    run panda_deploy_xarm7_3mm bookrl.evaluate +experiment=deployment env.observation.book_pose=true checkpoint="$P" \
+    lane panda_deploy_xarm7_3mm bookrl.evaluate +experiment=deployment env.observation.book_pose=true checkpoint="$P" \
         eval.bank=deploy_xarm7_3mm $EN
 fi
-run paired bookrl.protocol +experiment=deployment +protocol=paired protocol.slot_error=drawn protocol.shared_layout=false \
+lane paired bookrl.protocol +experiment=deployment +protocol=paired protocol.slot_error=drawn protocol.shared_layout=false \
     "protocol.residual=[$D]" $PN
+lanes_wait   # the video below picks its condition from two of these
 id=$(python - "$OUT/nominal_deploy_xarm7_3mm/results.csv" "$OUT/deployment_deploy_xarm7_3mm/results.csv" <<'PY'
 import csv, sys
 nominal, policy = ({r["id"]: r["success"] == "True" for r in csv.DictReader(open(p))} for p in sys.argv[1:3])

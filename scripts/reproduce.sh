@@ -28,14 +28,7 @@ P=$(ckpts "$PPO_ONLY")
 R30=$(ckpts "$RESIDUAL_30M")
 [ -n "$R" ] || { echo "error: RESIDUAL names no policy" >&2; exit 2; }
 t0=$SECONDS
-scripts/run_protocols.sh "$R" "$P" "$OUT"
-if [ -n "$R30" ]; then   # the policy at the paper's full budget, without nominal again (the report labels budgets)
-    N=${NUM_ENVS:-64}
-    source scripts/lib.sh   # run NAME MODULE ARGS...
-    for name in controller_comparison deployment_matched; do
-        run "30M/$name" bookrl.protocol +protocol="$name" "protocol.runs=[{controller:residual,checkpoints:[$R30]}]"
-    done
-fi
+HEADLINE="$R30" scripts/run_protocols.sh "$R" "$P" "$OUT"   # the 30M policy: the two headline protocols
 logs=()
 IFS=, read -ra names <<< "$RESIDUAL"
 for name in "${names[@]}"; do [ -d "runs/$name/logs" ] && logs+=("runs/$name"); done

@@ -4,7 +4,11 @@
 # RESIDUAL_CKPTS / PPO_ONLY_CKPTS: one checkpoint, or several separated by commas (one per training
 # seed: the paper's protocols then report mean +- sample SD over them).
 # Each command's last stdout line is its JSON summary (wall_s included); logs go to OUT_DIR/*.log, and
-# each protocol's outputs to OUT_DIR/<protocol name>. NUM_ENVS (default 64) sets env.num_envs.
+# each protocol's outputs to OUT_DIR/<protocol name>. NUM_ENVS (default 64) sets env.num_envs. The commands run
+# LANES (default 2) at a time, longest first (scripts/lib.sh). HEADLINE: checkpoint(s), comma-separated, run
+# on the paper's two headline protocols only (comparison, deployment-matched), without nominal again, in
+# OUT_DIR/30M/ (scripts/reproduce.sh: the policy at the paper's full budget). EVAL_N (a smoke run): the first
+# EVAL_N conditions of every bank (of every paired level) instead of the full sizes.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
 cd "$(dirname "$0")/.."
@@ -12,30 +16,38 @@ R=${1:?residual checkpoint(s), comma-separated}
 P=${2:-}
 OUT=${3:-outputs/protocols_full}
 N=${NUM_ENVS:-64}
+PN=${EVAL_N:+protocol.n=$EVAL_N}   # protocols: whole banks unless a smoke run
+BN=${EVAL_N:+eval.n=$EVAL_N}       # books_3mm: the whole bank (500)
+N200=${EVAL_N:-200}                # movable neighbours, the xArm7: the first 200 conditions
 IFS=, read -ra RS <<< "$R"
 for ck in "${RS[@]}" ${P//,/ }; do
     [ -f "$ck" ] || { echo "error: checkpoint not found: $ck" >&2; exit 2; }
 done
 mkdir -p "$OUT"
-source scripts/lib.sh   # run NAME MODULE ARGS...
+source scripts/lib.sh   # run / lane NAME MODULE ARGS...
 PPO=${P:+protocol.ppo_only=[$P]}   # used by the protocols whose runs include ppo_only (controller_comparison)
 # The paper's protocols (bookrl/analysis/labels.py), one run dir OUT_DIR/NAME each.
 PROTOCOLS=$(python -c 'from bookrl.analysis.labels import PROTOCOLS; print(*PROTOCOLS)')
 for name in $PROTOCOLS; do
-    run "$name"       bookrl.protocol +protocol="$name" protocol.residual="[$R]" $PPO
+    lane "$name"      bookrl.protocol +protocol="$name" protocol.residual="[$R]" $PPO $PN
 done
 # Beyond the paper: book variation, movable neighbours, the xArm7 (first 500 / 200 conditions); the
 # nominal once, each residual seed in its own run dir (the report aggregates them over seeds). Their
 # reference, the Panda with fixed neighbours on the same 200 conditions, is the first 200 rows of the
-# comparison above (static200_TAG), not a second run of them.
-python scripts/first_rows.py "$OUT/controller_comparison" 200 "$OUT" --prefix static200 --controllers nominal,residual
-extras() {   # tag, then the controller's arguments
-    local tag=$1; shift
-    run "books_$tag"        bookrl.evaluate "$@" eval.bank=books_3mm
-    run "dynamic_$tag"      bookrl.evaluate "$@" eval.bank=controller_3mm eval.n=200 env.neighbours=dynamic
-    run "xarm7_$tag"        bookrl.evaluate "$@" eval.bank=controller_3mm eval.n=200 robot=xarm7
-}
-extras nominal +experiment=nominal
-for ck in "${RS[@]}"; do
-    extras "residual_$(basename "$ck" .pt)" +experiment=residual checkpoint="$ck"
+# comparison above (static200_TAG, once every lane has ended), not a second run of them.
+tags=(nominal) && args=("+experiment=nominal")
+for ck in "${RS[@]}"; do tags+=("residual_$(basename "$ck" .pt)") && args+=("+experiment=residual checkpoint=$ck"); done
+for k in "${!tags[@]}"; do   # movable neighbours first: the longest of these
+    lane "dynamic_${tags[k]}"  bookrl.evaluate ${args[k]} eval.bank=controller_3mm eval.n="$N200" env.neighbours=dynamic
 done
+if [ -n "${HEADLINE:-}" ]; then
+    for name in controller_comparison deployment_matched; do
+        lane "30M/$name" bookrl.protocol +protocol="$name" "protocol.runs=[{controller:residual,checkpoints:[$HEADLINE]}]" $PN
+    done
+fi
+for k in "${!tags[@]}"; do
+    lane "books_${tags[k]}"    bookrl.evaluate ${args[k]} eval.bank=books_3mm $BN
+    lane "xarm7_${tags[k]}"    bookrl.evaluate ${args[k]} eval.bank=controller_3mm eval.n="$N200" robot=xarm7
+done
+lanes_wait
+python scripts/first_rows.py "$OUT/controller_comparison" "$N200" "$OUT" --prefix static200 --controllers nominal,residual
