@@ -185,12 +185,13 @@ def test_nominal_seats_easy_books_with_from_tcp_and_the_released_book_stays_froz
 
 def test_the_deployment_experiment_trains_and_evaluates_under_the_hardware_conditions():
     """+experiment=deployment (issue 14): xArm7, 20 Hz, movable neighbours, a new book per condition, the book
-    pose from the TCP, evaluated on its own frozen bank; the residual starts as the nominal."""
+    pose from the TCP, the forward gate, evaluated on its own frozen bank; the residual starts as the nominal."""
     from bookrl import banks
 
     cfg = make_cfg("+experiment=deployment")
     assert (cfg.robot.name, cfg.env.control_hz, cfg.env.neighbours) == ("xarm7", 20, "dynamic")
     assert cfg.env.book.randomize and book_pose_mode(cfg.env.observation.book_pose) == "from_tcp"
     assert cfg.controller.mode == "residual" and cfg.eval.bank == cfg.train.eval_bank == "deploy_xarm7_3mm"
+    assert cfg.env.control.forward_gate and not make_cfg("+experiment=residual").env.control.forward_gate
     for name in ("deploy_xarm7_3mm", "deploy_xarm7_3p84mm"):
         assert banks.RECIPES[name]["book_random"] and name in banks.read_manifest()

@@ -24,6 +24,10 @@ env:
     max_hold_torque_per_mu_nm: 0.85  # ... among those the xArm7 gripper holds (bookrl.banks.XARM7_HOLD_LIMIT_NM)
   observation:
     book_pose: from_tcp      # what the hardware sees (bookrl/task/book_pose.py)
+  control:
+    forward_gate: true       # no forward push past the nominal's until the book is aligned, short of the mouth: the
+                             # residual's early push drives the book into the base board's edge and out of the hand
+                             # (docs/results/deployment/slip.md, forward_gate.md; false = the paper's fusion)
 
 train:
   eval_bank: deploy_xarm7_3mm
