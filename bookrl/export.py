@@ -217,8 +217,12 @@ def export(cfg, out_dir: Path) -> dict:
     want = reference_actions(data, probe)
     err = float((got - want).abs().max())
     require(err <= 1e-5, f"checkpoint '{path}': exported policy differs from the checkpoint's by {err:.2e}")
+    config = copy.deepcopy(data["config"])
+    # The forward gate is chosen where the policy runs (evaluation, too, takes it from the command line): a
+    # policy trained without it may be deployed with it (+experiment=deployment sets it).
+    config["env"]["control"]["forward_gate"] = bool(cfg.env.control.forward_gate)
     meta = build_meta(
-        data["config"],
+        config,
         str(data["meta"]["mode"]),
         frames=data.get("frames"),
         checkpoint=path,

@@ -25,7 +25,13 @@ from bookrl.task.slot_frame import quat_to_rot
 from tests.conftest import make_cfg
 
 SMALL = ["env.num_envs=2", "env.num_workers=0"]
-BOOK_POSE = {"late": [], "eager": [], "from_tcp": ["env.observation.book_pose=from_tcp"]}  # overrides per variant
+# overrides per variant; "gated": from_tcp deployed with the forward gate (env.control.forward_gate)
+BOOK_POSE = {
+    "late": [],
+    "eager": [],
+    "from_tcp": ["env.observation.book_pose=from_tcp"],
+    "gated": ["env.observation.book_pose=from_tcp", "env.control.forward_gate=true"],
+}
 
 
 def _pose(pos, rot):
@@ -101,13 +107,15 @@ def exported(tmp_path_factory):
     # "late": the policy rarely asks for release; "eager": a release bias so the policy releases early and the
     # scripted sequence and the post-release phase run within the test; "from_tcp": eager, trained (its saved
     # config says) with env.observation.book_pose=from_tcp.
-    for name, bias in (("late", -3.0), ("eager", 0.8), ("from_tcp", 0.8)):
+    # "gated": from_tcp, trained without the forward gate and exported (deployed) with it.
+    for name, bias in (("late", -3.0), ("eager", 0.8), ("from_tcp", 0.8), ("gated", 0.8)):
         sd = {k: v.clone() for k, v in actor.state_dict().items()}
         last_bias = [k for k in sd if k.endswith("bias")][-1]
         sd[last_bias][5] = bias
-        config = OmegaConf.to_container(make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[name]), resolve=True)
+        trained = BOOK_POSE[name][:1]
+        config = OmegaConf.to_container(make_cfg("+experiment=residual", *SMALL, *trained), resolve=True)
         path = ckpt.save(root / f"{name}.pt", {"actor": sd, **base, "config": config})
-        export(make_cfg("+experiment=residual", f"checkpoint={path}"), root / name)
+        export(make_cfg("+experiment=residual", f"checkpoint={path}", *BOOK_POSE[name][1:]), root / name)
         out[name] = (path, root / name)
     return cfg, out
 
@@ -123,14 +131,16 @@ def test_export_writes_the_policy_and_meta_with_mode_rates_units_release_and_nor
     assert (out["late"][1] / "policy.pt").exists()
     # The book pose of training travels with the policy.
     assert meta["observation"]["book_pose"] == "true"
+    gated = json.loads((out["gated"][1] / "policy_meta.json").read_text())["action"]
+    assert gated["forward_gate"] is True and meta["action"]["forward_gate"] is False
     assert json.loads((out["from_tcp"][1] / "policy_meta.json").read_text())["observation"]["book_pose"] == "from_tcp"
 
 
-@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp"])
+@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp", "gated"])
 def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatch):
     _, out = exported
     cfg = make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[variant])
-    from_tcp = variant == "from_tcp"
+    from_tcp = variant in ("from_tcp", "gated")
     path, folder = out[variant]
     data = ckpt.load(path)
     env = make_env(cfg)
