@@ -44,7 +44,11 @@ def scenario_rows(cfg, dof: int):
 
 def setting(cfg) -> dict:
     """What else a results row depends on besides the bank and robot (the report keeps rows that differ apart)."""
-    return {"neighbours": str(cfg.env.neighbours), "control_hz": int(cfg.env.control_hz)}
+    return {
+        "neighbours": str(cfg.env.neighbours),
+        "control_hz": int(cfg.env.control_hz),
+        "forward_gate": bool(cfg.env.control.forward_gate),
+    }
 
 
 def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, results_path, env_setting=None) -> dict:

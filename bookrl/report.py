@@ -169,6 +169,7 @@ class Group(NamedTuple):
     robot: str
     neighbours: str
     control_hz: int | None
+    forward_gate: bool = False  # env.control.forward_gate (rows written before it: the paper's fusion)
 
     @classmethod
     def of(cls, r: dict) -> Group:
@@ -185,14 +186,15 @@ class Group(NamedTuple):
             str(r.get("robot") or ""),
             str(r.get("neighbours") or ""),
             None if hz is None else int(hz),
+            bool(r.get("forward_gate", False)) and r["controller"] != "nominal",  # a no-op for the nominal
         )
 
     def controller_label(self) -> str:
+        gate = ", forward gate" if self.forward_gate else ""
         if self.budget_m is None:
-            return self.controller
-        return (
-            f"{self.controller} (fine-tuned {self.budget_m:g}M)" if self.fine_tuned else f"{self.controller} ({self.budget_m:g}M)"
-        )
+            return self.controller + (f" ({gate[2:]})" if gate else "")
+        budget = f"fine-tuned {self.budget_m:g}M" if self.fine_tuned else f"{self.budget_m:g}M"
+        return f"{self.controller} ({budget}{gate})"
 
     def paper_quote(self) -> str:
         if self.protocol not in PROTOCOLS:
@@ -216,6 +218,7 @@ def _sort_key(key: Group):
         key.controller,
         key.fine_tuned,
         key.budget_m or 0.0,
+        key.forward_gate,
     )
 
 

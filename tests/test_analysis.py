@@ -326,6 +326,10 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
         {**_summary("residual", 0.95, seed=1), "train_frames": 10_002_432},
         {**_summary("residual", 0.96, seed=0), "train_frames": 30_007_296},
         {**_summary("residual", 0.8, seed=0), "train_frames": 10_002_432, "fine_tuned": True},  # another policy
+        # the same policy with the forward gate: its own line; the gate is a no-op for the nominal (one line)
+        {**_summary("residual", 0.86, seed=0), "train_frames": 10_002_432, "fine_tuned": True, "forward_gate": True},
+        {**_summary("nominal", 0.4), "forward_gate": True},
+        {**_summary("nominal", 0.4), "forward_gate": False},
     ]
     for neighbours, rate in (("static", 0.9), ("dynamic", 0.5)):
         rows.append({**_summary("residual", rate, seed=0, n=200), "protocol": "evaluate", "neighbours": neighbours})
@@ -337,6 +341,8 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
     assert any("| residual (10M) | 93.00 ± 2.83 (2 seeds) |" in ln for ln in table), table
     assert any("| residual (30M) | 96.00 [94.0, 98.0] |" in ln for ln in table), table
     assert any("| residual (fine-tuned 10M) | 80.00 [" in ln for ln in table), table
+    assert any("| residual (fine-tuned 10M, forward gate) | 86.00 [" in ln for ln in table), table
+    assert len([ln for ln in table if "| nominal |" in ln and "40.00" in ln]) == 1, table
     assert len([ln for ln in table if ln.startswith("| evaluate |")]) == 2 * 3  # results and failure tables
     assert any("movable neighbours" in ln and "50.00" in ln for ln in table)
     assert any("`books_3mm`" in ln and "70.00" in ln for ln in table), table
