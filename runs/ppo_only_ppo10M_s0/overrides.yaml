@@ -1,0 +1,4 @@
+- +experiment=ppo_only
+- train=ppo
+- train.total_frames=10_000_000
+- seed=0
