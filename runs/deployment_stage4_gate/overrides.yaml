@@ -1,0 +1,7 @@
+- +experiment=deployment
+- train=finetune
+- init_from=runs/deployment_stage2_0p5M/last.pt
+- env.shelf.movable_per_side=3
+- train.entropy_coeff=0.0
+- seed=4
+- train.total_frames=2_000_000
