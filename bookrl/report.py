@@ -190,11 +190,12 @@ class Group(NamedTuple):
         )
 
     def controller_label(self) -> str:
-        gate = ", forward gate" if self.forward_gate else ""
-        if self.budget_m is None:
-            return self.controller + (f" ({gate[2:]})" if gate else "")
-        budget = f"fine-tuned {self.budget_m:g}M" if self.fine_tuned else f"{self.budget_m:g}M"
-        return f"{self.controller} ({budget}{gate})"
+        parts = []
+        if self.budget_m is not None:
+            parts.append(f"fine-tuned {self.budget_m:g}M" if self.fine_tuned else f"{self.budget_m:g}M")
+        if self.forward_gate:
+            parts.append("forward gate")
+        return f"{self.controller} ({', '.join(parts)})" if parts else self.controller
 
     def paper_quote(self) -> str:
         if self.protocol not in PROTOCOLS:

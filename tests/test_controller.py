@@ -63,11 +63,8 @@ def test_the_forward_gate_never_holds_back_a_backward_step():
 
 
 def test_the_forward_gate_is_off_by_default_and_travels_in_the_policy_meta():
-    default = ControllerSpec.from_cfg(
-        OmegaConf.to_container(make_cfg("+experiment=residual").env, resolve=True),
-        make_cfg("+experiment=residual").nominal,
-        "residual",
-    )
+    cfg = make_cfg("+experiment=residual")
+    default = ControllerSpec.from_cfg(OmegaConf.to_container(cfg.env, resolve=True), cfg.nominal, "residual")
     assert default.forward_gate is False
     for gate in (False, True):
         meta = _spec(gate).to_meta()
