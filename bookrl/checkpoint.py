@@ -36,9 +36,12 @@ def policy_meta(mode: str, hidden, obs_clip: float, robot: str) -> dict:
     }
 
 
-def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: dict, config: dict) -> dict:
-    """Everything a run resumes from: networks, optimiser, normaliser statistics, progress, RNG states."""
+def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: dict, config: dict, episodes=()) -> dict:
+    """Everything a run resumes from: networks, optimiser, normaliser statistics, progress, RNG states, and the
+    episodes of the trailing statistics window (episodes: (frame, success, mode, slot, length) tuples), so a
+    resumed run's rollout/* scalars continue over the same window instead of restarting from an empty one."""
     return {
+        "episode_window": [tuple(e) for e in episodes],
         "actor": actor.state_dict(),
         "critic": critic.state_dict(),
         "optim": optim.state_dict(),
@@ -105,11 +108,26 @@ def trained_book_pose(data: dict) -> str:
     return book_pose_of((data.get("config") or {}).get("env") or {})
 
 
+def trained_forward_gate(data: dict) -> bool:
+    """env.control.forward_gate the checkpoint was trained with (False for checkpoints from before the key)."""
+    control = ((data.get("config") or {}).get("env") or {}).get("control") or {}
+    return bool(control.get("forward_gate", False))
+
+
 def check_compatible(
-    data: dict, path, mode: str, obs_dim: int = OBS_DIM, act_dim: int = ACTION_DIM, hidden=None, book_pose: str | None = None
+    data: dict,
+    path,
+    mode: str,
+    obs_dim: int = OBS_DIM,
+    act_dim: int = ACTION_DIM,
+    hidden=None,
+    book_pose: str | None = None,
+    forward_gate: bool | None = None,
 ) -> None:
     """The checkpoint fits this controller and env (and, to resume training, train.hidden; given book_pose,
-    the book pose of the observation: a policy is evaluated with the book pose it was trained with)."""
+    the book pose of the observation: a policy is evaluated with the book pose it was trained with; given
+    forward_gate, env.control.forward_gate: a policy trained with the gate runs with it. The other direction is
+    allowed: a policy trained with the paper's fusion may be deployed with the gate, +experiment=deployment)."""
     saved = data.get("meta")
     require(
         isinstance(saved, dict) and all(k in saved for k in META_KEYS),
@@ -130,6 +148,12 @@ def check_compatible(
             trained == book_pose,
             f"checkpoint '{path}' was trained with env.observation.book_pose={trained}, not {book_pose}; "
             f"use env.observation.book_pose={trained}",
+        )
+    if forward_gate is not None and not forward_gate:
+        require(
+            not trained_forward_gate(data),
+            f"checkpoint '{path}' was trained with env.control.forward_gate=true, not false; "
+            "use env.control.forward_gate=true (+experiment=deployment sets it)",
         )
     if hidden is not None:
         have = [int(h) for h in saved["hidden"]]
@@ -172,10 +196,12 @@ def restore_policy(data: dict, action_spec):
 
 
 def checked_policy(path, cfg) -> dict:
-    """The checkpoint at path, checked against cfg's controller and env.observation.book_pose (no env needed:
-    evaluation checks before it builds any scene)."""
+    """The checkpoint at path, checked against cfg's controller, env.observation.book_pose and
+    env.control.forward_gate (no env needed: evaluation checks before it builds any scene)."""
     data = load(path)
-    check_compatible(data, path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env))
+    check_compatible(
+        data, path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env), forward_gate=bool(cfg.env.control.forward_gate)
+    )
     return data
 
 

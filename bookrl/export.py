@@ -205,6 +205,12 @@ def export(cfg, out_dir: Path) -> dict:
         isinstance(data.get("config"), dict) and "env" in data["config"],
         f"checkpoint '{path}' has no saved config; it was not written by bookrl.train",
     )
+    gate = bool(cfg.env.control.forward_gate)
+    require(
+        gate or not ckpt.trained_forward_gate(data),
+        f"checkpoint '{path}' was trained with env.control.forward_gate=true, not false; "
+        "use env.control.forward_gate=true (+experiment=deployment sets it)",
+    )
     policy = frozen_policy(data, path)
     # Check the scripted module against the library path before writing anything.
     gen = torch.Generator().manual_seed(0)
@@ -219,8 +225,9 @@ def export(cfg, out_dir: Path) -> dict:
     require(err <= 1e-5, f"checkpoint '{path}': exported policy differs from the checkpoint's by {err:.2e}")
     config = copy.deepcopy(data["config"])
     # The forward gate is chosen where the policy runs (evaluation, too, takes it from the command line): a
-    # policy trained without it may be deployed with it (+experiment=deployment sets it).
-    config["env"]["control"]["forward_gate"] = bool(cfg.env.control.forward_gate)
+    # policy trained without it may be deployed with it (+experiment=deployment sets it); one trained with it
+    # is refused without it (above).
+    config["env"]["control"]["forward_gate"] = gate
     meta = build_meta(
         config,
         str(data["meta"]["mode"]),

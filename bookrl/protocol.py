@@ -50,19 +50,20 @@ def note(msg: str) -> None:
 # ------------------------------------------------------------------ runs and checkpoints
 
 
-def checkpoint_origin(path: str, controller: str, book_pose: str | None = None) -> dict:
+def checkpoint_origin(path: str, controller: str, book_pose: str | None = None, forward_gate: bool | None = None) -> dict:
     """{seed, train_frames} of a checkpoint (bookrl.checkpoint.origin); fails early on a wrong checkpoint
-    (or, given book_pose, one trained with another env.observation.book_pose)."""
+    (or, given book_pose / forward_gate, one the env cannot run: bookrl.checkpoint.check_compatible)."""
     from bookrl import checkpoint as ckpt
 
     data = ckpt.load(path)
-    ckpt.check_compatible(data, path, controller, book_pose=book_pose)
+    ckpt.check_compatible(data, path, controller, book_pose=book_pose, forward_gate=forward_gate)
     return ckpt.origin(data)
 
 
-def plan_runs(runs_cfg, book_pose: str | None = None) -> list[dict]:
+def plan_runs(runs_cfg, book_pose: str | None = None, forward_gate: bool | None = None) -> list[dict]:
     """[{controller, checkpoint, seed, train_frames, tag}] in config order; controllers without checkpoints are skipped.
-    book_pose: the run's env.observation.book_pose, which every checkpoint must have been trained with."""
+    book_pose: the run's env.observation.book_pose, which every checkpoint must have been trained with;
+    forward_gate: the run's env.control.forward_gate (a checkpoint trained with the gate needs it)."""
     plan = []
     for entry in runs_cfg:
         controller = str(entry["controller"])
@@ -88,7 +89,7 @@ def plan_runs(runs_cfg, book_pose: str | None = None) -> list[dict]:
                 {
                     "controller": controller,
                     "checkpoint": path,
-                    **checkpoint_origin(path, controller, book_pose),
+                    **checkpoint_origin(path, controller, book_pose, forward_gate),
                     "tag": f"{controller}_{k}",
                 }
             )
@@ -209,7 +210,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
     points = select_points(p)
-    runs = plan_runs(p.runs, book_pose_of(cfg.env))
+    runs = plan_runs(p.runs, book_pose_of(cfg.env), bool(cfg.env.control.forward_gate))
     n = None if p.get("n", None) is None else positive_int(p.n, "protocol.n")
     progress = bool(cfg.eval.progress)
     res_dir = out_dir / "results"
@@ -514,11 +515,12 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
     return paired
 
 
-def _paired_runs(p, book_pose: str) -> tuple[str, str, dict, list[dict]]:
-    """(a, b, A's one run, B's runs: one per checkpoint, none when B has no checkpoint)."""
+def _paired_runs(p, env) -> tuple[str, str, dict, list[dict]]:
+    """(a, b, A's one run, B's runs: one per checkpoint, none when B has no checkpoint), checked against env."""
     a, b = str(p.controller_a), str(p.controller_b)
-    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], book_pose)
-    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], book_pose)
+    need = (book_pose_of(env), bool(env.control.forward_gate))
+    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], *need)
+    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], *need)
     require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
     return a, b, runs_a[0], runs_b
 
@@ -551,7 +553,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
     rows = paired_conditions(cfg.env, p, robot.dof)
     if p.get("n", None) is not None:  # smoke runs: the first n perturbations of every level
         rows = take(rows, np.flatnonzero(rows["perturbation"] < positive_int(p.n, "protocol.n")))
-    a, b, run_a, runs_b = _paired_runs(p, book_pose_of(cfg.env))
+    a, b, run_a, runs_b = _paired_runs(p, cfg.env)
     progress = bool(cfg.eval.progress)
     res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress)
     base_meta = _paired_setup(cfg, robot.name, dict(zip(levels, clearances)))

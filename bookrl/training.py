@@ -189,6 +189,7 @@ class Run:
                 self.frames,
                 self.meta,
                 OmegaConf.to_container(self.cfg, resolve=True),
+                episodes=self.stats.episodes,
             ),
         )
 
@@ -271,7 +272,14 @@ def resume_state(cfg, last_path: Path, mode: str):
     if resume is None:
         return None, None
     state = ckpt.load(resume)
-    ckpt.check_compatible(state, resume, mode, hidden=list(cfg.train.hidden), book_pose=book_pose_of(cfg.env))
+    ckpt.check_compatible(
+        state,
+        resume,
+        mode,
+        hidden=list(cfg.train.hidden),
+        book_pose=book_pose_of(cfg.env),
+        forward_gate=bool(cfg.env.control.forward_gate),
+    )
     return resume, state
 
 
@@ -355,6 +363,8 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
         meta=ckpt.policy_meta(mode, t.hidden, float(t.obs_clip), str(cfg.robot.name)),
         frames=frames,
     )
+    if state is not None:  # checkpoints from before the key: the window starts empty
+        run.stats.episodes.extend(tuple(e) for e in state.get("episode_window", ()))
     run.task.stream.set_curriculum(stage="broad" if frames >= run.switch_frame else "narrow")
     return run
 

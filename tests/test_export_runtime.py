@@ -339,6 +339,41 @@ def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, 
     assert last.startswith("error: checkpoint") and "was trained with env.observation.book_pose=from_tcp, not true" in last
 
 
+def test_a_policy_trained_with_the_forward_gate_is_refused_without_it_and_the_reverse_is_allowed(exported, tmp_path):
+    from bookrl.protocol import plan_runs
+    from bookrl.training import resume_state
+
+    _, out = exported
+    data = ckpt.load(out["from_tcp"][0])  # trained with the paper's fusion
+    data["config"]["env"]["control"]["forward_gate"] = True
+    gated = str(ckpt.save(tmp_path / "trained_gated.pt", data))
+    pose = "env.observation.book_pose=from_tcp"
+    want = (
+        f"checkpoint '{gated}' was trained with env.control.forward_gate=true, not false; "
+        "use env.control.forward_gate=true (+experiment=deployment sets it)"
+    )
+    off = make_cfg("+experiment=residual", pose, f"checkpoint={gated}", f"resume={gated}")
+    for refuse in (
+        lambda: ckpt.checked_policy(gated, off),
+        lambda: plan_runs([{"controller": "residual", "checkpoints": [gated]}], "from_tcp", False),
+        lambda: export(off, tmp_path / "off"),
+        lambda: resume_state(off, tmp_path / "last.pt", "residual"),
+    ):
+        with pytest.raises(BookRLError) as err:
+            refuse()
+        assert str(err.value) == want
+    assert not (tmp_path / "off").exists()
+    on = make_cfg("+experiment=residual", pose, f"checkpoint={gated}", "env.control.forward_gate=true")
+    assert ckpt.checked_policy(gated, on)["frames"] == 60
+    assert plan_runs([{"controller": "residual", "checkpoints": [gated]}], "from_tcp", True)[0]["checkpoint"] == gated
+    export(on, tmp_path / "on")
+    assert json.loads((tmp_path / "on" / "policy_meta.json").read_text())["action"]["forward_gate"] is True
+    # The reverse: a policy trained with the paper's fusion runs gated (the "gated" export above) or not.
+    ungated = str(out["from_tcp"][0])
+    assert ckpt.checked_policy(ungated, make_cfg("+experiment=residual", pose, "env.control.forward_gate=true"))
+    assert plan_runs([{"controller": "residual", "checkpoints": [ungated]}], "from_tcp", False)[0]["checkpoint"] == ungated
+
+
 def test_evaluation_refuses_a_mismatched_checkpoint_before_building_any_scene(exported, monkeypatch):
     import bookrl.cli as cli
     from bookrl.episodes import run_controller

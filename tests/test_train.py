@@ -46,6 +46,20 @@ def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
     assert ckpt.load(out)["frames"] == 2048
 
 
+def test_a_resumed_run_keeps_its_trailing_episode_window(tmp_path):
+    """Resume: the trailing statistics continue over the episodes before the checkpoint (not an empty window)."""
+    short = [*TINY, "env.episode_s=0.5"]  # 30-step episodes: every scene finishes several in 128 steps
+    first = ckpt.load(train(make_cfg("+experiment=residual", *short), tmp_path / "a"))
+    window = first["episode_window"]
+    assert len(window) >= 8 and all(len(e) == 5 for e in window)
+    cfg2 = make_cfg(
+        "+experiment=residual", *short, "train.total_frames=2048", f"resume={tmp_path / 'a' / 'checkpoints' / 'last.pt'}"
+    )
+    resumed = ckpt.load(train(cfg2, tmp_path / "b"))["episode_window"]
+    assert resumed[: len(window)] == window and len(resumed) > len(window)
+    assert min(e[0] for e in resumed[len(window) :]) > 1024  # the new episodes were finished after the resume
+
+
 def test_init_from_starts_a_new_run_with_the_source_networks(trained, tmp_path):
     """Fine-tuning: frames count from 0, the actor starts as the source's (a near-zero learning rate keeps it
     there; a fresh actor's residual head is exactly zero), and the source's book pose need not match."""
