@@ -227,6 +227,23 @@ def test_training_dynamics_is_drawn_for_one_or_several_seeds_and_without_data(tm
     _assert_written(figures.training_dynamics({}, tmp_path, "td_empty"))
 
 
+def test_a_trailing_window_restarted_by_a_resume_is_not_drawn_and_bands_stay_within_percent():
+    frames = np.arange(1, 11) * 100_000
+    episodes = np.array([50, 100, 150, 200, 200, 20, 60, 120, 200, 200.0])  # a resume after the 5th point
+    success = np.array([0.9, 0.9, 0.9, 0.9, 0.9, 0.1, 0.5, 0.9, 0.9, 0.9])
+    run = {"rollout/success_trailing": (frames, success), "rollout/episodes_trailing": (frames, episodes)}
+    x, y = figures._full_window(run, "rollout/success_trailing")
+    # the window filling up at the start is drawn; the restarted one until it holds half the episodes is not
+    assert list(x) == [f for f in frames if f not in (600_000, 700_000)] and np.all(y == 0.9)
+    assert figures._full_window({"rollout/success_trailing": (frames, success)}, "rollout/success_trailing")[1] is success
+    fig = figures.Figure()
+    ax = fig.add_subplot()
+    spread = [{"rollout/success_trailing": (frames, np.full(10, v))} for v in (0.2, 1.0, 1.0)]
+    assert figures._draw_curve(ax, spread, "rollout/success_trailing", scale=100.0, bounds=figures.PERCENT_BOUNDS)
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    assert band.max() <= 100.0 and band.min() >= 0.0
+
+
 def test_qualitative_sequence_is_written_as_the_matched_sequence_figure(tmp_path):
     rng = np.random.default_rng(0)
     frames_a = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(4)]

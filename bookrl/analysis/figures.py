@@ -46,6 +46,9 @@ BAR_YMAX_PCT = 112  # room above 100 % for the labels
 _FALLBACK_COLORS = ["#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 
 Scalars = Mapping[str, tuple[np.ndarray, np.ndarray]]
+TRAILING_EPISODES = "rollout/episodes_trailing"  # episodes in the trailing window at each logged step
+RESTARTED_WINDOW_FRAC = 0.5  # see _full_window
+PERCENT_BOUNDS = (0.0, 100.0)
 
 
 def _color(name: str, i: int) -> str:
@@ -339,15 +342,34 @@ def _loc_index(key: str) -> tuple[int, str]:
     return (int(tail), tail) if re.fullmatch(r"\d+", tail) else (10**9, tail)
 
 
-def _draw_curve(ax, runs: list, key: str, label=None, color=None, scale: float = 1.0) -> bool:
-    """Mean (and sample-SD band over several runs) of one scalar; False when no run logs it."""
-    res = _aggregate_runs([r[key] for r in runs if key in r])
+def _full_window(run: Scalars, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """A trailing-window scalar (rollout/*) without the points of a window restarted by a resume: runs resumed
+    from checkpoints written before the window was saved in them (bookrl.checkpoint.training_payload) start an
+    empty window, and its first points average a handful of episodes. A point whose window holds fewer than
+    RESTARTED_WINDOW_FRAC of the most episodes any earlier point's held is such a one."""
+    x, y = run[key]
+    counts = run.get(TRAILING_EPISODES)
+    if not key.startswith("rollout/") or counts is None or len(x) == 0 or len(counts[0]) == 0:
+        return x, y
+    n = np.interp(np.asarray(x, float), np.asarray(counts[0], float), np.asarray(counts[1], float))
+    before = np.maximum.accumulate(np.concatenate([[0.0], n[:-1]]))
+    keep = n >= RESTARTED_WINDOW_FRAC * before
+    return x[keep], y[keep]
+
+
+def _draw_curve(ax, runs: list, key: str, label=None, color=None, scale: float = 1.0, bounds=None) -> bool:
+    """Mean (and sample-SD band over several runs, clipped to bounds where the quantity has them, e.g. a
+    fraction) of one scalar; False when no run logs it."""
+    res = _aggregate_runs([_full_window(r, key) for r in runs if key in r])
     if res is None:
         return False
     x, m, s = res
     (line,) = ax.plot(x, m * scale, label=label, color=color, lw=1.4)
     if s is not None:
-        ax.fill_between(x, (m - s) * scale, (m + s) * scale, color=line.get_color(), alpha=0.18, linewidth=0)
+        lo, hi = (m - s) * scale, (m + s) * scale
+        if bounds is not None:
+            lo, hi = np.clip(lo, *bounds), np.clip(hi, *bounds)
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.18, linewidth=0)
     return True
 
 
@@ -366,12 +388,14 @@ def _panels(axes, runs: list, keys: list[str]) -> None:
     (ax_a, ax_b), (ax_c, ax_d) = axes
     _finish_panel(
         ax_a,
-        _draw_curve(ax_a, runs, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0),
+        _draw_curve(ax_a, runs, "rollout/success_trailing", color=_COLORS["residual"], scale=100.0, bounds=PERCENT_BOUNDS),
         "(a) Rollout success (trailing window)",
         "Success (%)",
     )
     fail_keys = [k for k in keys if k.startswith("rollout/failure_frac/")]
-    drawn = [_draw_curve(ax_b, runs, k, label=k[len("rollout/failure_frac/") :], scale=100.0) for k in fail_keys]
+    drawn = [
+        _draw_curve(ax_b, runs, k, label=k[len("rollout/failure_frac/") :], scale=100.0, bounds=PERCENT_BOUNDS) for k in fail_keys
+    ]
     _finish_panel(
         ax_b,
         any(drawn),
@@ -381,7 +405,8 @@ def _panels(axes, runs: list, keys: list[str]) -> None:
     )
     loc_keys = sorted((k for k in keys if k.startswith("rollout/success_loc/")), key=_loc_index)
     drawn = [
-        _draw_curve(ax_c, runs, k, label=k.rsplit("/", 1)[-1], color=f"C{i % 10}", scale=100.0) for i, k in enumerate(loc_keys)
+        _draw_curve(ax_c, runs, k, label=k.rsplit("/", 1)[-1], color=f"C{i % 10}", scale=100.0, bounds=PERCENT_BOUNDS)
+        for i, k in enumerate(loc_keys)
     ]
     _finish_panel(
         ax_c,
