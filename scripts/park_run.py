@@ -1,6 +1,7 @@
 """Park a training run in git between working sessions, and take it up again from a clean clone.
 
     python scripts/park_run.py park RUN_DIR runs/NAME      # after stopping training with Ctrl-C / SIGINT
+    python scripts/park_run.py park RUN_DIR runs/NAME --keep 507904 753664   # and periodic checkpoints to evaluate
     python scripts/park_run.py unpark runs/NAME RUN_DIR    # in a fresh clone; prints the command that resumes
 
 A paper-scale run (30M transitions, ~3 h here) does not fit in one session, and nothing may depend on
@@ -10,7 +11,8 @@ of the next chunk append without duplicate steps, and the dynamics figure covers
 run's Hydra overrides, and one record per chunk in chunks.json (frames, wall time, transitions/s, the
 commit that ran it). `unpark` puts them back into a run dir; `bookrl.train` with that `hydra.run.dir`
 then continues from the checkpoint and appends to the logs. The whole run's wall time is the sum of
-its chunks' (`total_wall_s`).
+its chunks' (`total_wall_s`). `--keep FRAMES...` also copies the run's periodic checkpoints at those frame
+counts (checkpoints/frames_<FRAMES>.pt) into runs/NAME/kept/, the only other checkpoints git keeps of a run.
 """
 
 from __future__ import annotations
@@ -66,9 +68,15 @@ def chunk_record(run_dir: Path, frames: int, previous: list[dict]) -> dict:
     }
 
 
-def park(run_dir: Path, dest: Path) -> dict:
+def park(run_dir: Path, dest: Path, keep=()) -> dict:
+    from bookrl.training import checkpoint_path
+
     last = run_dir / "checkpoints" / "last.pt"
     data = ckpt.load(last)
+    kept = [checkpoint_path(run_dir, int(f)) for f in keep]
+    for path in kept:  # all checked before anything is copied
+        ckpt.load(path)
+        require(path.stat().st_size < MAX_FILE_BYTES, f"{path}: {path.stat().st_size} bytes; over {MAX_FILE_BYTES}")
     frames = int(data["frames"])
     size = last.stat().st_size
     require(size < MAX_FILE_BYTES, f"{last}: {size} bytes; a parked checkpoint must stay under {MAX_FILE_BYTES}")
@@ -81,6 +89,9 @@ def park(run_dir: Path, dest: Path) -> dict:
     record = chunk_record(run_dir, frames, chunks)
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(last, dest / "last.pt")
+    for path in kept:
+        (dest / "kept").mkdir(exist_ok=True)
+        shutil.copyfile(path, dest / "kept" / path.name)
     if (dest / "logs").exists():
         shutil.rmtree(dest / "logs")
     n = _copy_scalars(run_dir / "logs" / "scalars", dest / "logs" / "scalars", frames)
@@ -118,12 +129,13 @@ def main(argv=None) -> int:
     p = sub.add_parser("park", help="run dir -> runs/NAME")
     p.add_argument("run_dir", type=Path)
     p.add_argument("dest", type=Path)
+    p.add_argument("--keep", nargs="*", default=[], type=int, metavar="FRAMES", help="periodic checkpoints to keep too")
     u = sub.add_parser("unpark", help="runs/NAME -> run dir")
     u.add_argument("src", type=Path)
     u.add_argument("run_dir", type=Path)
     args = ap.parse_args(argv)
     if args.what == "park":
-        park(args.run_dir, args.dest)
+        park(args.run_dir, args.dest, args.keep)
     else:
         unpark(args.src, args.run_dir)
     return 0

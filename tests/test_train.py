@@ -1,5 +1,7 @@
 """Facts about training: the loop trains, checkpoints, resumes; normalisation and the untrained residual."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -258,6 +260,26 @@ def test_a_parked_run_resumes_from_a_clean_dir_with_continuous_logs(trained, tmp
     with (parked / "logs" / "scalars" / "ppo" / "loss_objective.csv").open() as fh:
         steps = [int(float(r[0])) for r in csv.reader(fh) if r]
     assert steps == sorted(set(steps)) and steps[0] <= 1024 < steps[-1] == 2048
+
+
+def test_parking_keeps_the_periodic_checkpoints_asked_for_where_git_keeps_them(trained, tmp_path):
+    import subprocess
+
+    from bookrl.errors import BookRLError
+    from scripts.park_run import park
+
+    cfg, run, path = trained
+    parked = tmp_path / "runs" / "tiny"
+    with pytest.raises(BookRLError, match="frames_000000999.pt"):  # a frame count with no checkpoint: nothing parked
+        park(run, parked, keep=[512, 999])
+    assert not parked.exists()
+    park(run, parked, keep=[512])
+    kept = parked / "kept" / "frames_000000512.pt"
+    assert ckpt.load(kept)["frames"] == 512
+    root = Path(__file__).resolve().parents[1]
+    ignored = lambda rel: subprocess.run(["git", "check-ignore", "-q", "--no-index", rel], cwd=root).returncode == 0  # noqa: E731
+    assert not ignored("runs/tiny/kept/frames_000000512.pt") and not ignored("runs/tiny/last.pt")
+    assert ignored("runs/tiny/checkpoints/frames_000000512.pt")
 
 
 def test_parking_refuses_a_checkpoint_without_its_summary(trained, tmp_path):
