@@ -1,6 +1,6 @@
 """Ship a trained policy: copy a run's last checkpoint into policies/, export it, record it in the manifest.
 
-    python scripts/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--note TEXT]
+    python scripts/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--experiment NAME] [--note TEXT]
 
 RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
 chunks (runs/NAME: last.pt, chunks.json; scripts/park_run.py). Writes
@@ -8,7 +8,9 @@ policies/NAME.pt (the resumable checkpoint, loadable with checkpoint=policies/NA
 (policy.pt TorchScript + policy_meta.json, for bookrl.runtime) and NAME's entry in policies/manifest.json:
 every file with its sha256 (bookrl.checkpoint.load verifies it), controller, robot, seed, frames, wall
 time, the commit whose code trained it, its training summary and, with --eval, the summary of an
-evaluation of it (`bookrl.evaluate`'s summary.json). Every file must stay under 2 MB.
+evaluation of it (`bookrl.evaluate`'s summary.json). --experiment: the `+experiment=` the policy runs under, for
+its export and in the manifest (default: its controller; `deployment` exports the forward gate with it). Every
+file must stay under 2 MB.
 """
 
 from __future__ import annotations
@@ -62,6 +64,9 @@ def main():
         "--commit", default=None, help="the commit whose code trained the run (default: the one its training summary records)"
     )
     ap.add_argument("--eval", type=Path, default=None, help="an evaluation run dir of this policy (summary.json)")
+    ap.add_argument(
+        "--experiment", default=None, help="the +experiment it runs under (export, manifest; default: its controller)"
+    )
     ap.add_argument("--note", default="")
     args = ap.parse_args()
     src, summary = _trained(args.run_dir)
@@ -73,14 +78,16 @@ def main():
     dst = POLICIES / f"{args.name}.pt"
     shutil.copyfile(src, dst)
     mode = data["meta"]["mode"]
+    experiment = args.experiment or mode
     # the export's meta records the checkpoint path: relative to the repository, nothing of this machine
-    cmd = [sys.executable, "-m", "bookrl.export", f"+experiment={mode}", f"checkpoint={dst.relative_to(ROOT)}"]
+    cmd = [sys.executable, "-m", "bookrl.export", f"+experiment={experiment}", f"checkpoint={dst.relative_to(ROOT)}"]
     subprocess.run([*cmd, f"export.out={(POLICIES / args.name).relative_to(ROOT)}"], cwd=ROOT, check=True)
     config = data["config"]
     entry = {
         **_file_entry(dst),
         "export": [_file_entry(POLICIES / args.name / f) for f in ("policy.pt", "policy_meta.json")],
         "controller": mode,
+        "experiment": experiment,
         "robot": data["meta"]["robot"],
         "seed": int(config["seed"]),
         "frames": int(data["frames"]),

@@ -65,7 +65,7 @@ def test_a_shipped_policy_evaluates_as_recorded(entry, tmp_path):
     with open(RECORDED / name / f"{ev['bank']}_{ev['n']}.csv") as f:
         want = list(csv.DictReader(f))[:16]
     cfg = make_cfg(
-        f"+experiment={entry['controller']}",
+        f"+experiment={entry.get('experiment', entry['controller'])}",
         f"checkpoint={POLICIES / entry['file']}",
         f"eval.bank={ev['bank']}",
         "eval.n=16",
