@@ -5,6 +5,7 @@ a policy of env.observation.book_pose=from_tcp, to which the runtime gives no bo
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,12 +137,25 @@ def test_export_writes_the_policy_and_meta_with_mode_rates_units_release_and_nor
     assert json.loads((out["from_tcp"][1] / "policy_meta.json").read_text())["observation"]["book_pose"] == "from_tcp"
 
 
-@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp", "gated"])
+SHIPPED_DEPLOYMENT = "deployment_xarm7_f508k"  # policies/: the deployment policy, run with +experiment=deployment
+SIM_STEPS = {"shipped": 110}  # control steps compared (default 70); at 20 Hz the shipped policy releases after ~4 s
+
+
+@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp", "gated", "shipped"])
 def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatch):
+    """ "shipped": the deployment policy as shipped (policies/, its export written by scripts/ship_policy.py), in its
+    own conditions: xArm7, 20 Hz, movable neighbours, varied books, from_tcp, the forward gate."""
     _, out = exported
-    cfg = make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[variant])
-    from_tcp = variant in ("from_tcp", "gated")
-    path, folder = out[variant]
+    if variant == "shipped":
+        cfg = make_cfg("+experiment=deployment", *SMALL)
+        policies = Path(__file__).resolve().parents[1] / "policies"
+        path, folder = policies / f"{SHIPPED_DEPLOYMENT}.pt", policies / SHIPPED_DEPLOYMENT
+        assert json.loads((folder / "policy_meta.json").read_text())["action"]["forward_gate"] is True
+    else:
+        cfg = make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[variant])
+        path, folder = out[variant]
+    from_tcp = variant in ("from_tcp", "gated", "shipped")
+    steps = SIM_STEPS.get(variant, 70)
     data = ckpt.load(path)
     env = make_env(cfg)
     task = env.task
@@ -161,7 +175,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
             assert rt.book_pose == nrt.book_pose == ("from_tcp" if from_tcp else "true")
             rt.reset(book_in_tcp=grasp)
             nrt.reset(book_in_tcp=grasp)
-        for _ in range(70):
+        for _ in range(steps):
             raw = torch.as_tensor(task.observe(), dtype=torch.float32)
             states = robot_states(task, book=not from_tcp)
             sim_nominal = task.nominal()
@@ -193,7 +207,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
             td = step_mdp(td)  # no reset: a finished scene keeps being commanded, by the sim and the runtime alike
     finally:
         tenv.close()
-    assert compared == 70
+    assert compared == steps
     if variant != "late":
         assert phases == {0.0, 0.5, 1.0}, phases
 
