@@ -114,6 +114,15 @@ def trained_forward_gate(data: dict) -> bool:
     return bool(control.get("forward_gate", False))
 
 
+def check_forward_gate(data: dict, path, forward_gate: bool) -> None:
+    """A policy trained with the forward gate runs with it; one trained with the paper's fusion may run either way."""
+    require(
+        forward_gate or not trained_forward_gate(data),
+        f"checkpoint '{path}' was trained with env.control.forward_gate=true, not false; "
+        "use env.control.forward_gate=true (+experiment=deployment sets it)",
+    )
+
+
 def check_compatible(
     data: dict,
     path,
@@ -149,12 +158,8 @@ def check_compatible(
             f"checkpoint '{path}' was trained with env.observation.book_pose={trained}, not {book_pose}; "
             f"use env.observation.book_pose={trained}",
         )
-    if forward_gate is not None and not forward_gate:
-        require(
-            not trained_forward_gate(data),
-            f"checkpoint '{path}' was trained with env.control.forward_gate=true, not false; "
-            "use env.control.forward_gate=true (+experiment=deployment sets it)",
-        )
+    if forward_gate is not None:
+        check_forward_gate(data, path, forward_gate)
     if hidden is not None:
         have = [int(h) for h in saved["hidden"]]
         require(

@@ -206,11 +206,7 @@ def export(cfg, out_dir: Path) -> dict:
         f"checkpoint '{path}' has no saved config; it was not written by bookrl.train",
     )
     gate = bool(cfg.env.control.forward_gate)
-    require(
-        gate or not ckpt.trained_forward_gate(data),
-        f"checkpoint '{path}' was trained with env.control.forward_gate=true, not false; "
-        "use env.control.forward_gate=true (+experiment=deployment sets it)",
-    )
+    ckpt.check_forward_gate(data, path, gate)
     policy = frozen_policy(data, path)
     # Check the scripted module against the library path before writing anything.
     gen = torch.Generator().manual_seed(0)
