@@ -123,6 +123,12 @@ def check_forward_gate(data: dict, path, forward_gate: bool) -> None:
     )
 
 
+def env_requirements(env) -> dict:
+    """What of an env (cfg.env) a checkpoint must fit, as check_compatible's keywords: the observation's book pose
+    and the forward gate."""
+    return {"book_pose": book_pose_of(env), "forward_gate": bool(env.control.forward_gate)}
+
+
 def check_compatible(
     data: dict,
     path,
@@ -204,9 +210,7 @@ def checked_policy(path, cfg) -> dict:
     """The checkpoint at path, checked against cfg's controller, env.observation.book_pose and
     env.control.forward_gate (no env needed: evaluation checks before it builds any scene)."""
     data = load(path)
-    check_compatible(
-        data, path, str(cfg.controller.mode), book_pose=book_pose_of(cfg.env), forward_gate=bool(cfg.env.control.forward_gate)
-    )
+    check_compatible(data, path, str(cfg.controller.mode), **env_requirements(cfg.env))
     return data
 
 

@@ -203,6 +203,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
 
 
 def run_bank_protocol(cfg, out_dir: Path) -> dict:
+    from bookrl import checkpoint as ckpt
     from bookrl.episodes import evaluate_rows
     from bookrl.evaluation import setting, write_results
     from bookrl.robot import robot_from_cfg
@@ -210,7 +211,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
     points = select_points(p)
-    runs = plan_runs(p.runs, book_pose_of(cfg.env), bool(cfg.env.control.forward_gate))
+    runs = plan_runs(p.runs, **ckpt.env_requirements(cfg.env))
     n = None if p.get("n", None) is None else positive_int(p.n, "protocol.n")
     progress = bool(cfg.eval.progress)
     res_dir = out_dir / "results"
@@ -517,10 +518,12 @@ def write_paired(out_dir: Path, rows, res_a, res_b, names: tuple[str, str], leve
 
 def _paired_runs(p, env) -> tuple[str, str, dict, list[dict]]:
     """(a, b, A's one run, B's runs: one per checkpoint, none when B has no checkpoint), checked against env."""
+    from bookrl import checkpoint as ckpt
+
     a, b = str(p.controller_a), str(p.controller_b)
-    need = (book_pose_of(env), bool(env.control.forward_gate))
-    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], *need)
-    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], *need)
+    need = ckpt.env_requirements(env)
+    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], **need)
+    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], **need)
     require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
     return a, b, runs_a[0], runs_b
 

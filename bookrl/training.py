@@ -27,7 +27,6 @@ from bookrl import checkpoint as ckpt
 from bookrl.cli import make_env, positive_int
 from bookrl.errors import require
 from bookrl.robot import robot_from_cfg
-from bookrl.task.book_pose import book_pose_of
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
 
@@ -277,8 +276,7 @@ def resume_state(cfg, last_path: Path, mode: str):
         resume,
         mode,
         hidden=list(cfg.train.hidden),
-        book_pose=book_pose_of(cfg.env),
-        forward_gate=bool(cfg.env.control.forward_gate),
+        **ckpt.env_requirements(cfg.env),
     )
     return resume, state
 
