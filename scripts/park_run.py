@@ -68,18 +68,23 @@ def chunk_record(run_dir: Path, frames: int, previous: list[dict]) -> dict:
     }
 
 
+def _parkable(path: Path) -> dict:
+    """The checkpoint at path, loaded (so checked) and small enough to commit."""
+    data = ckpt.load(path)
+    size = path.stat().st_size
+    require(size < MAX_FILE_BYTES, f"{path}: {size} bytes; a parked checkpoint must stay under {MAX_FILE_BYTES}")
+    return data
+
+
 def park(run_dir: Path, dest: Path, keep=()) -> dict:
     from bookrl.training import checkpoint_path
 
-    last = run_dir / "checkpoints" / "last.pt"
-    data = ckpt.load(last)
+    last = checkpoint_path(run_dir)
+    data = _parkable(last)
     kept = [checkpoint_path(run_dir, int(f)) for f in keep]
     for path in kept:  # all checked before anything is copied
-        ckpt.load(path)
-        require(path.stat().st_size < MAX_FILE_BYTES, f"{path}: {path.stat().st_size} bytes; over {MAX_FILE_BYTES}")
+        _parkable(path)
     frames = int(data["frames"])
-    size = last.stat().st_size
-    require(size < MAX_FILE_BYTES, f"{last}: {size} bytes; a parked checkpoint must stay under {MAX_FILE_BYTES}")
     chunks_path = dest / "chunks.json"
     chunks = json.loads(chunks_path.read_text())["chunks"] if chunks_path.is_file() else []
     require(
@@ -89,8 +94,9 @@ def park(run_dir: Path, dest: Path, keep=()) -> dict:
     record = chunk_record(run_dir, frames, chunks)
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(last, dest / "last.pt")
-    for path in kept:
+    if kept:
         (dest / "kept").mkdir(exist_ok=True)
+    for path in kept:
         shutil.copyfile(path, dest / "kept" / path.name)
     if (dest / "logs").exists():
         shutil.rmtree(dest / "logs")
