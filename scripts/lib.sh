@@ -30,9 +30,17 @@ _lanes_stop() {   # a lane failed: stop the others (their scene workers exit wit
     exit 1
 }
 
+# Not `wait -n PIDS`: a lane that ends while bash runs another command leaves bash's job table at once (its
+# status kept aside), and `wait -n` then fails on its pid with "no such job" (bash 5.2; two lanes ending
+# together ended a whole run so). `wait PID` still finds that status, so the lanes are polled.
+LANE_POLL_S=0.2
 _lane_reap() {   # wait for the next lane to end (its status checked), and drop it from the list
-    local ended pid alive=()
-    wait -n -p ended "${_LANE_PIDS[@]}" || _lanes_stop
+    local ended="" pid alive=()
+    while [ -z "$ended" ]; do
+        for pid in "${_LANE_PIDS[@]}"; do kill -0 "$pid" 2>/dev/null || { ended=$pid; break; }; done
+        [ -n "$ended" ] || sleep "$LANE_POLL_S"
+    done
+    wait "$ended" || _lanes_stop
     for pid in "${_LANE_PIDS[@]}"; do [ "$pid" = "$ended" ] || alive+=("$pid"); done
     _LANE_PIDS=("${alive[@]}")
 }
