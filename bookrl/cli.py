@@ -191,9 +191,15 @@ def hydra_output_dir() -> Path:
 
 
 def make_task(
-    cfg, num_envs: int | None = None, mode: str | None = None, seed: int | None = None, contact_metrics: bool | None = None
+    cfg,
+    num_envs: int | None = None,
+    mode: str | None = None,
+    seed: int | None = None,
+    contact_metrics: bool | None = None,
+    pools=None,
 ):
-    """contact_metrics overrides env.contact.metrics (training collects without them: they cost time)."""
+    """contact_metrics overrides env.contact.metrics (training collects without them: they cost time);
+    pools: a bookrl.sim.pool.ScenePools to take the scene pool from (None = the task builds its own)."""
     from bookrl.insertion import InsertionTask
 
     robot = robot_from_cfg(cfg.robot)
@@ -203,7 +209,12 @@ def make_task(
     if contact_metrics is not None:
         env_cfg.contact.metrics = bool(contact_metrics)
     return InsertionTask(
-        robot, env_cfg, cfg.nominal, mode or str(cfg.controller.mode), seed=int(cfg.seed if seed is None else seed)
+        robot,
+        env_cfg,
+        cfg.nominal,
+        mode or str(cfg.controller.mode),
+        seed=int(cfg.seed if seed is None else seed),
+        pools=pools,
     )
 
 

@@ -162,17 +162,18 @@ def policy_checkpoint(cfg) -> dict | None:
 
 
 def run_controller(
-    cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None, data=None
+    cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None, data=None, pools=None
 ) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
-    the checkpoint's normaliser), run every row once, close. data: policy_checkpoint(cfg) if already read."""
+    the checkpoint's normaliser), run every row once, close. data: policy_checkpoint(cfg) if already read;
+    pools: a bookrl.sim.pool.ScenePools whose scenes the env runs on (kept open for the next run)."""
     from torchrl.envs import TransformedEnv
 
     from bookrl.cli import make_env
 
     if data is None:
         data = policy_checkpoint(cfg)  # read once; a wrong checkpoint fails before any scene is built
-    env = make_env(cfg, num_envs=num_envs, mode=mode)
+    env = make_env(cfg, num_envs=num_envs, mode=mode, pools=pools)
     try:
         act, transform = controller_actor(cfg, env, data)
         run_env = TransformedEnv(env, transform) if transform is not None else env
@@ -194,12 +195,13 @@ def run_config(cfg, controller: str, checkpoint):
     return run_cfg
 
 
-def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False) -> tuple[list[dict], float]:
-    """One episode per row for one controller (and checkpoint); returns (results, wall seconds)."""
+def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False, pools=None) -> tuple[list[dict], float]:
+    """One episode per row for one controller (and checkpoint); returns (results, wall seconds, the scene
+    build included unless `pools` (bookrl.sim.pool.ScenePools) already holds the pool)."""
     from bookrl.cli import positive_int
 
     run_cfg = run_config(cfg, controller, checkpoint)
     num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), len(rows["index"]))
     t0 = time.time()
-    results = run_controller(run_cfg, rows, num_envs, mode=controller, progress=progress)
+    results = run_controller(run_cfg, rows, num_envs, mode=controller, progress=progress, pools=pools)
     return results, time.time() - t0

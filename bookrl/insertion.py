@@ -24,7 +24,7 @@ from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec
 from bookrl.scenario import ScenarioStream, take, validate
 from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
-from bookrl.sim.pool import ScenePool
+from bookrl.sim.pool import ScenePool, ScenePools
 from bookrl.sim.setup import SceneSetups
 from bookrl.task.book_pose import PerceivedBook, book_pose_of
 from bookrl.task.disturbance import NeighboursNow, slot_frame_faces
@@ -116,7 +116,7 @@ def _scene_setups(rows: dict, layouts, start, shelf_cfg) -> SceneSetups:
 
 
 class InsertionTask:
-    def __init__(self, robot: RobotSpec, env_cfg, nominal_cfg, mode: str, seed: int = 0):
+    def __init__(self, robot: RobotSpec, env_cfg, nominal_cfg, mode: str, seed: int = 0, pools: ScenePools | None = None):
         n, w, phys, ctrl = _check_sizes(env_cfg, mode)
         set_single_thread()
         # Plain read-only view: OmegaConf attribute access cost ~2.5 ms per reset row (measured), most of
@@ -135,7 +135,7 @@ class InsertionTask:
         self.kin = Kinematics(robot, float(c.ik_damping))
         self.stream = ScenarioStream(self.cfg, seed, robot.dof)  # training conditions (seeded)
         self.start_pose = StartPosePlanner(robot, self.kin, self.cfg)
-        self.pool = ScenePool(robot, self.cfg.plain(), n, w)
+        self.pool = pools.get(robot, self.cfg.plain(), n, w) if pools else ScenePool(robot, self.cfg.plain(), n, w)
         self.seen_book = PerceivedBook(book_pose_of(self.cfg), n)  # env.observation.book_pose
         self.L = self.pool.layout
         self.timers = defaultdict(float)  # seconds spent per stage (the benchmark reports them)
@@ -313,4 +313,4 @@ class InsertionTask:
         return self.pool.render(int(i), **kwargs)
 
     def close(self):
-        self.pool.close()
+        self.pool.close()  # a pool of ScenePools (bookrl.sim.pool) stays open until its `with` block ends

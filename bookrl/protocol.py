@@ -204,9 +204,8 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
 
 def run_bank_protocol(cfg, out_dir: Path) -> dict:
     from bookrl import checkpoint as ckpt
-    from bookrl.episodes import evaluate_rows
-    from bookrl.evaluation import setting, write_results
     from bookrl.robot import robot_from_cfg
+    from bookrl.sim.pool import ScenePools
 
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
@@ -217,35 +216,9 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     res_dir = out_dir / "results"
     res_dir.mkdir(parents=True, exist_ok=True)
     summaries = []
-    for pt in points:
-        rows, recipe = banks.load(str(pt["bank"]), cfg.env, robot.dof)  # one frozen bank for every controller
-        if n is not None:
-            require(n <= recipe["n"], f"protocol.n={n} exceeds bank '{pt['bank']}' size {recipe['n']}")
-            rows = take(rows, slice(0, n))
-        for run in runs:
-            results, wall = evaluate_rows(cfg, run["controller"], run["checkpoint"], rows, progress)
-            path = res_dir / f"{pt['bank']}__{run['tag']}.csv"
-            write_results(path, results)
-            s = run_summary(
-                str(p.name),
-                run,
-                results,
-                robot.name,
-                pt["bank"],
-                recipe["clearance_mm"],
-                recipe["perturbation_scale"],
-                wall,
-                path,
-                x=pt["x"],
-                env_setting=setting(cfg),
-            )
-            summaries.append(s)
-            print(
-                f"{p.name} {pt['bank']} {run['tag']}: success {s['success_rate']:.3f} "
-                f"[{s['ci_low']:.3f}, {s['ci_high']:.3f}] n={s['n']} ({wall:.1f} s)",
-                file=sys.stderr,
-                flush=True,
-            )
+    with ScenePools() as pools:  # every run on the scenes built for the first: runs differ in controllers only
+        for pt in points:
+            summaries += _bank_point(cfg, p, pt, runs, n, robot, res_dir, progress, pools)
     (out_dir / "protocol_summary.json").write_text(json.dumps(summaries, indent=1))
     agg = aggregate(summaries)
     (out_dir / "aggregate.json").write_text(json.dumps(agg, indent=1))
@@ -258,6 +231,43 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
         "aggregate": [{k: a[k] for k in AGGREGATE_SHOWN} for a in agg],
         "figures": figures,
     }
+
+
+def _bank_point(cfg, p, pt, runs, n, robot, res_dir: Path, progress: bool, pools) -> list[dict]:
+    """Every run of a bank protocol on one sweep point's frozen bank (the same bank for every controller)."""
+    from bookrl.episodes import evaluate_rows
+    from bookrl.evaluation import setting, write_results
+
+    rows, recipe = banks.load(str(pt["bank"]), cfg.env, robot.dof)
+    if n is not None:
+        require(n <= recipe["n"], f"protocol.n={n} exceeds bank '{pt['bank']}' size {recipe['n']}")
+        rows = take(rows, slice(0, n))
+    summaries = []
+    for run in runs:
+        results, wall = evaluate_rows(cfg, run["controller"], run["checkpoint"], rows, progress, pools=pools)
+        path = res_dir / f"{pt['bank']}__{run['tag']}.csv"
+        write_results(path, results)
+        s = run_summary(
+            str(p.name),
+            run,
+            results,
+            robot.name,
+            pt["bank"],
+            recipe["clearance_mm"],
+            recipe["perturbation_scale"],
+            wall,
+            path,
+            x=pt["x"],
+            env_setting=setting(cfg),
+        )
+        summaries.append(s)
+        print(
+            f"{p.name} {pt['bank']} {run['tag']}: success {s['success_rate']:.3f} "
+            f"[{s['ci_low']:.3f}, {s['ci_high']:.3f}] n={s['n']} ({wall:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+    return summaries
 
 
 class SweepCollector(Callback):
@@ -544,6 +554,7 @@ def _paired_setup(cfg, robot: str, levels_mm: dict) -> dict:
 def run_paired(cfg, out_dir: Path) -> dict:
     from bookrl.episodes import evaluate_rows
     from bookrl.robot import robot_from_cfg
+    from bookrl.sim.pool import ScenePools
 
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
@@ -558,44 +569,45 @@ def run_paired(cfg, out_dir: Path) -> dict:
         rows = take(rows, np.flatnonzero(rows["perturbation"] < positive_int(p.n, "protocol.n")))
     a, b, run_a, runs_b = _paired_runs(p, cfg.env)
     progress = bool(cfg.eval.progress)
-    res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress)
-    base_meta = _paired_setup(cfg, robot.name, dict(zip(levels, clearances)))
-    out = {
-        "protocol": "paired",
-        "robot": robot.name,
-        "out_dir": str(out_dir),
-        "n": len(res_a),
-        "rate": {a: float(np.mean([r["success"] for r in res_a]))},
-        "tables": [],
-    }
-    if not runs_b:  # nothing to pair with: keep A's outcomes
-        out_dir.mkdir(parents=True, exist_ok=True)
-        from bookrl.evaluation import write_results
-
-        write_results(out_dir / f"paired_{a}.csv", res_a)
-        return out
-    for run in runs_b:
-        res_b, wall_b = evaluate_rows(cfg, b, run["checkpoint"], rows, progress)
-        sub = out_dir if len(runs_b) == 1 else out_dir / run["tag"]
-        tables = paired_tables(rows, res_a, res_b, levels)
-        meta = {
-            **base_meta,
-            "checkpoint": run["checkpoint"],
-            "seed": run["seed"],
-            "train_frames": run["train_frames"],
-            "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)},
+    with ScenePools() as pools:  # controller B's runs on the scenes built for A's
+        res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress, pools=pools)
+        base_meta = _paired_setup(cfg, robot.name, dict(zip(levels, clearances)))
+        out = {
+            "protocol": "paired",
+            "robot": robot.name,
+            "out_dir": str(out_dir),
+            "n": len(res_a),
+            "rate": {a: float(np.mean([r["success"] for r in res_a]))},
+            "tables": [],
         }
-        t = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)["table"]
-        print(
-            f"paired {run['tag']}: {a} {tables['overall']['rate_a']:.3f}, {b} {tables['overall']['rate_b']:.3f}; "
-            f"both {t['both_succeed']}, neither {t['both_fail']}, {a} only {t['a_only']}, {b} only {t['b_only']}; "
-            f"McNemar p = {t['p_value']:.4g}",
-            file=sys.stderr,
-            flush=True,
-        )
-        out["rate"][run["tag"]] = tables["overall"]["rate_b"]
-        out["tables"].append({"checkpoint": run["checkpoint"], "dir": str(sub), **t})
-    return out
+        if not runs_b:  # nothing to pair with: keep A's outcomes
+            out_dir.mkdir(parents=True, exist_ok=True)
+            from bookrl.evaluation import write_results
+
+            write_results(out_dir / f"paired_{a}.csv", res_a)
+            return out
+        for run in runs_b:
+            res_b, wall_b = evaluate_rows(cfg, b, run["checkpoint"], rows, progress, pools=pools)
+            sub = out_dir if len(runs_b) == 1 else out_dir / run["tag"]
+            tables = paired_tables(rows, res_a, res_b, levels)
+            meta = {
+                **base_meta,
+                "checkpoint": run["checkpoint"],
+                "seed": run["seed"],
+                "train_frames": run["train_frames"],
+                "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)},
+            }
+            t = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)["table"]
+            print(
+                f"paired {run['tag']}: {a} {tables['overall']['rate_a']:.3f}, {b} {tables['overall']['rate_b']:.3f}; "
+                f"both {t['both_succeed']}, neither {t['both_fail']}, {a} only {t['a_only']}, {b} only {t['b_only']}; "
+                f"McNemar p = {t['p_value']:.4g}",
+                file=sys.stderr,
+                flush=True,
+            )
+            out["rate"][run["tag"]] = tables["overall"]["rate_b"]
+            out["tables"].append({"checkpoint": run["checkpoint"], "dir": str(sub), **t})
+        return out
 
 
 # ------------------------------------------------------------------ entry point

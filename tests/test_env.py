@@ -72,6 +72,40 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
         np.testing.assert_array_equal(err[k][3], ref_err[k][0])
 
 
+def test_a_scene_pool_shared_by_several_tasks_gives_the_outcomes_of_a_fresh_one_and_is_built_once():
+    """ScenePools (the protocols' runs): the second task runs on the first task's scenes, after its episodes,
+    with the outcome a new pool gives; the tasks' close() leaves the pool open, the block's end closes it."""
+    from bookrl.sim.pool import ScenePools
+
+    cfg = make_cfg("env.num_envs=4", "env.num_workers=2")
+    rows = rows_for(cfg, 5)
+    fresh = make_task(cfg.copy(), mode="nominal")
+    try:
+        ref_modes, ref_steps, ref_err = run_to_end(fresh, take(rows, [1, 2, 3, 0]), max_steps=250)
+    finally:
+        fresh.close()
+    assert ref_modes[3] >= 0 and 0 < ref_steps[3] <= 250, (ref_modes, ref_steps)  # the target episode ended
+    with ScenePools() as pools:
+        first = make_task(cfg.copy(), mode="residual", pools=pools)
+        try:
+            run_to_end(first, take(rows, [0, 4, 2, 1]), policy=lambda t: np.full((4, 6), 0.5), max_steps=60)
+        finally:
+            first.close()
+        second = make_task(cfg.copy(), mode="nominal", pools=pools)
+        try:
+            assert second.pool is first.pool and pools.built == 1
+            modes, steps, err = run_to_end(second, take(rows, [1, 2, 3, 0]), max_steps=250)
+        finally:
+            second.close()
+        procs = list(first.pool.procs)
+        assert procs and all(p.is_alive() for p in procs)  # the tasks' close() left it open
+    assert not any(p.is_alive() for p in procs)  # the block's end closed it
+    np.testing.assert_array_equal(modes, ref_modes)
+    np.testing.assert_array_equal(steps, ref_steps)
+    for k in ref_err:
+        np.testing.assert_array_equal(err[k], ref_err[k])
+
+
 def test_scenes_past_the_last_row_are_not_stepped_and_the_rows_outcomes_do_not_change():
     """Three rows on four scenes (two workers): scene 3 has no row from the start and the scene that ends first
     has none after; idle scenes keep their physics state while the others run, and every row's outcome is

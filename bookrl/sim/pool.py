@@ -1,5 +1,9 @@
 """N scenes spread over W worker processes, behind one batched interface.
 
+    pool = ScenePool(robot, env_cfg, N, W)             # built (~50-80 ms per scene), used, closed
+    with ScenePools() as pools:                         # a protocol's runs: one pool per setting
+        pool = pools.get(robot, env_cfg, N, W)           # built once, handed out again to the next run
+
 Why not TorchRL's ParallelEnv: each control step needs ONE batched IK call over all N scenes
 (pytorch-kinematics costs ~1 ms per call regardless of batch size), so the batch must come back to
 this process between the policy and the physics. Workers here hold PyBullet clients only; commands
@@ -9,6 +13,7 @@ W = 0 runs every scene in this process (tests, debugging).
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 import time
@@ -230,6 +235,7 @@ class ScenePool:
         self.bounds = [(int(bounds[k]), int(bounds[k + 1])) for k in range(max(w, 1))]
         self.conns, self.procs, self.local = [], [], None
         self.busy = defaultdict(float)
+        self.kept_open = False  # ScenePools: close() does nothing until the pools' block ends
         if w == 0:
             self.local = _SceneGroup(robot, env_cfg, 0, self.n, self.a)
             return
@@ -323,6 +329,8 @@ class ScenePool:
         raise IndexError(i)
 
     def close(self):
+        if self.kept_open:  # by ScenePools, for the next run
+            return
         if self.local is not None:
             self.local.close()
             self.local = None
@@ -332,3 +340,46 @@ class ScenePool:
         else:
             _shutdown(self.conns, self.procs)
         self.conns, self.procs = [], []
+
+
+class ScenePools:
+    """Scene pools kept for the length of a `with` block, one per (robot, env config, scenes, workers).
+
+    A protocol runs several controllers on the same banks with the same env; a fresh pool for each run
+    rebuilt every PyBullet client (connect alone ~20-50 ms, a scene ~50-80 ms: ~5 s for 64 scenes,
+    measured), which was ~40 builds of the reproduce command. A pool handed out again is as good as a
+    new one: every reset restores each scene's pristine snapshot, so a row's outcome does not depend on
+    what its scene ran before (tested: a shared pool gives the same results as fresh ones). A pool
+    from here ignores close() (a task's, an env's) until the block ends.
+    """
+
+    def __init__(self):
+        self._pools: dict[tuple, ScenePool] = {}
+        self.built = 0  # pools built (the rest of the get() calls were served from the cache)
+
+    @staticmethod
+    def _key(robot: RobotSpec, env_cfg: dict, num_envs: int, num_workers: int) -> tuple:
+        return (repr(robot), json.dumps(env_cfg, sort_keys=True, default=str), int(num_envs), int(num_workers))
+
+    def get(self, robot: RobotSpec, env_cfg: dict, num_envs: int, num_workers: int) -> ScenePool:
+        """The pool of this setting, built on first use; every scene active, as in a new pool."""
+        key = self._key(robot, env_cfg, num_envs, num_workers)
+        pool = self._pools.get(key)
+        if pool is None:
+            pool = self._pools[key] = ScenePool(robot, env_cfg, num_envs, num_workers)
+            pool.kept_open = True
+            self.built += 1
+        pool.set_active(True)
+        return pool
+
+    def close(self) -> None:
+        pools, self._pools = list(self._pools.values()), {}
+        for pool in pools:
+            pool.kept_open = False
+            pool.close()
+
+    def __enter__(self) -> ScenePools:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
