@@ -21,6 +21,7 @@ from bookrl import checkpoint as ckpt
 from bookrl.cli import positive_int
 from bookrl.episodes import RESULT_FIELDS, policy_checkpoint, run_controller
 from bookrl.errors import require
+from bookrl.numerics import vector_isa
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES
 
@@ -72,6 +73,7 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
         **{key: distribution([r.get(field, float("nan")) for r in results]) for key, field in CONTACT_SUMMARY.items()},
         "wall_s": round(float(wall_s), 2),
+        "cpu_isa": vector_isa(),  # per-episode results reproduce only on this vector ISA (bookrl.numerics)
         "results_path": _display_path(results_path),
     }
 

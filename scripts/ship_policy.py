@@ -27,7 +27,7 @@ from bookrl import manifest
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
-EVAL_KEYS = ("bank", "n", "success_rate", "failures", "overlap_mm", "peak_force_n")
+EVAL_KEYS = ("bank", "n", "success_rate", "failures", "overlap_mm", "peak_force_n", "cpu_isa")
 
 
 def _file_entry(path: Path) -> dict:

@@ -6,9 +6,11 @@ Two runs on the first 64 conditions of the frozen bank `controller_3mm`:
   whole training path (collector, GAE, PPO loss, normaliser, checkpoint) and the residual
   evaluation path are covered.
 
-    python tests/golden_results.py            # rewrite tests/golden/*.csv (only when physics changes on purpose)
+    python tests/golden_results.py            # (re)write tests/golden/ISA/*.csv for this machine's vector ISA
 
-`tests/test_golden.py` recomputes both and compares the results.csv text row by row.
+`tests/test_golden.py` recomputes both and compares the results.csv text row by row, against the files of
+this machine's vector ISA (bookrl.numerics: per-episode results reproduce bit for bit only within one).
+Rewrite them only when physics changes on purpose, or to record an ISA that has none yet.
 """
 
 from __future__ import annotations
@@ -18,12 +20,19 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
-GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
+GOLDEN_ROOT = Path(__file__).resolve().parent / "golden"
 BANK, N = "controller_3mm", 64
 EVAL = [f"eval.bank={BANK}", f"eval.n={N}", "eval.progress=false", "env.num_envs=16", "env.num_workers=2"]
 # fp32: the golden residual was captured before train.precision existed (bf16 is an intentional change of the
 # update's arithmetic, checked by its own test and by a train=quick run: docs/throughput.md)
 TRAIN = ["+experiment=residual", "train=tiny", "train.torch_threads=1", "train.precision=fp32", "seed=0"]
+
+
+def golden_dir() -> Path:
+    """tests/golden/ISA: the golden results of this machine's vector ISA (bookrl.numerics.vector_isa)."""
+    from bookrl.numerics import vector_isa
+
+    return GOLDEN_ROOT / vector_isa()
 
 
 def _cfg(overrides):
@@ -56,12 +65,14 @@ def residual_csv(tmp: Path, checkpoint: Path) -> str:
 def main() -> None:
     import tempfile
 
+    out = golden_dir()
+    out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        (GOLDEN_DIR / "nominal_controller_3mm_64.csv").write_text(nominal_csv(tmp))
+        (out / "nominal_controller_3mm_64.csv").write_text(nominal_csv(tmp))
         ckpt = tiny_residual_checkpoint(tmp)
-        (GOLDEN_DIR / "tiny_residual_controller_3mm_64.csv").write_text(residual_csv(tmp, ckpt))
-    print(f"wrote golden results to {GOLDEN_DIR}", file=sys.stderr)
+        (out / "tiny_residual_controller_3mm_64.csv").write_text(residual_csv(tmp, ckpt))
+    print(f"wrote golden results to {out}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Captured before the restructuring of issue 10 (the commit is in tests/golden/README.md); every
 later change that is meant to leave behaviour alone must keep these rows identical, to the
 4 decimals of results.csv (0.1 um, 1e-4 deg): any change of physics, control, IK, scenario
-streaming, the PPO path or the evaluation loop shows up here.
+streaming, the PPO path or the evaluation loop shows up here. One set per vector ISA
+(tests/golden/ISA, bookrl.numerics): a CPU of another ISA computes other, equally valid, episodes.
 """
 
 from __future__ import annotations
@@ -20,8 +21,16 @@ def _rows(text: str) -> list[dict]:
     return list(csv.DictReader(io.StringIO(text)))
 
 
-def _assert_same(got_text: str, name: str):
-    want = _rows((G.GOLDEN_DIR / name).read_text())
+def _golden(name: str):
+    path = G.golden_dir() / name
+    if not path.is_file():
+        pytest.skip(f"no golden results for this CPU's vector ISA ({path.parent.name}): record them with tests/golden_results.py")
+    return path
+
+
+def _assert_same(got_text: str, path):
+    name = path.name
+    want = _rows(path.read_text())
     got = _rows(got_text)
     assert len(got) == len(want) == G.N
     diffs = [(w["id"], k, w[k], g.get(k)) for w, g in zip(want, got) for k in w if g.get(k) != w[k]]
@@ -30,10 +39,12 @@ def _assert_same(got_text: str, name: str):
 
 @pytest.mark.slow
 def test_nominal_reproduces_golden_results(tmp_path):
-    _assert_same(G.nominal_csv(tmp_path), "nominal_controller_3mm_64.csv")
+    path = _golden("nominal_controller_3mm_64.csv")
+    _assert_same(G.nominal_csv(tmp_path), path)
 
 
 @pytest.mark.slow
 def test_deterministic_tiny_residual_reproduces_golden_results(tmp_path):
+    path = _golden("tiny_residual_controller_3mm_64.csv")
     ckpt = G.tiny_residual_checkpoint(tmp_path)
-    _assert_same(G.residual_csv(tmp_path, ckpt), "tiny_residual_controller_3mm_64.csv")
+    _assert_same(G.residual_csv(tmp_path, ckpt), path)

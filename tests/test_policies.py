@@ -12,12 +12,13 @@ from bookrl import checkpoint as ckpt
 from bookrl.errors import BookRLError
 from bookrl.evaluation import evaluate
 from bookrl.manifest import sha256
+from bookrl.numerics import vector_isa
+from scripts.record_policies import RECORDED_ROWS, overrides, recorded_path
 from tests.conftest import make_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
 MANIFEST = json.loads((POLICIES / "manifest.json").read_text())["policies"]
-RECORDED = ROOT / "docs" / "results" / "policies"
 REQUIRED = ("file", "sha256", "bytes", "export", "controller", "robot", "seed", "frames", "wall_s", "commit", "training_summary")
 
 
@@ -59,20 +60,14 @@ def test_a_changed_shipped_checkpoint_is_refused_in_one_line(tmp_path):
 def test_a_shipped_policy_evaluates_as_recorded(entry, tmp_path):
     """The first 16 conditions of the recorded evaluation (run with the default 16 scenes) give the same
     outcomes now. (With another number of scenes the policy's batched matrix products round differently,
-    and contact-rich episodes can end a few steps apart.)"""
-    name = entry["file"].removesuffix(".pt")
-    ev = entry["evaluation"]
-    with open(RECORDED / name / f"{ev['bank']}_{ev['n']}.csv") as f:
-        want = list(csv.DictReader(f))[:16]
-    cfg = make_cfg(
-        f"+experiment={entry.get('experiment', entry['controller'])}",
-        f"checkpoint={POLICIES / entry['file']}",
-        f"eval.bank={ev['bank']}",
-        "eval.n=16",
-        "env.num_envs=16",
-        "env.num_workers=0",
-        "eval.progress=false",
-    )
+    and contact-rich episodes can end a few steps apart; on a CPU of another vector ISA, too: the
+    recording of this machine's ISA is the reference, scripts/record_policies.py.)"""
+    path = recorded_path(entry, vector_isa())
+    if not path.is_file():
+        pytest.skip(f"no recorded evaluation of {entry['file']} on this CPU's vector ISA: scripts/record_policies.py")
+    with open(path) as f:
+        want = list(csv.DictReader(f))[:RECORDED_ROWS]
+    cfg = make_cfg(*overrides(entry))
     evaluate(cfg, tmp_path)
     with open(tmp_path / "results.csv") as f:
         got = list(csv.DictReader(f))
@@ -106,3 +101,20 @@ def test_the_reproduce_command_refuses_a_policy_not_shipped_in_one_line(tmp_path
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "policies/no_such_policy.pt not found" in out.stderr
     assert not (tmp_path / "out").exists()  # nothing ran
+
+
+def test_the_recorded_reference_is_the_manifest_evaluation_on_its_own_isa_and_a_16_row_file_elsewhere():
+    entry = {"file": "p.pt", "evaluation": {"bank": "controller_3mm", "n": 500, "cpu_isa": "avx512"}}
+    assert recorded_path(entry, "avx512").relative_to(ROOT).as_posix() == "docs/results/policies/p/controller_3mm_500.csv"
+    assert recorded_path(entry, "avx2").relative_to(ROOT).as_posix() == "docs/results/policies/p/avx2/controller_3mm_16.csv"
+
+
+def test_recording_an_unknown_policy_is_one_line_error():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "record_policies.py"), "no_such_policy"], capture_output=True, text=True, cwd=ROOT
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines()[-1].startswith("error: policy 'no_such_policy' has no evaluation")

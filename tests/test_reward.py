@@ -92,11 +92,12 @@ def test_slip_trace_script_prints_each_condition_with_its_largest_slip_and_refus
         cmd = [sys.executable, str(REPO_ROOT / "scripts" / "slip_trace.py"), *args]
         return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
 
-    # the nominal Panda with fixed neighbours: the cheapest scene
-    out = run("--bank", "controller_3mm", "--ids", "0,1", "+experiment=nominal", "env.num_workers=0")
+    # the nominal Panda with fixed neighbours (the cheapest scene) on two conditions it seats (tests/golden, every
+    # ISA); condition 0 it loses: its slip reaches drop_slip_m (30 mm), by how much depends on the CPU's rounding
+    out = run("--bank", "controller_3mm", "--ids", "1,2", "+experiment=nominal", "env.num_workers=0")
     assert out.returncode == 0, out.stderr[-500:]
     heads = [line for line in out.stdout.splitlines() if line.startswith("controller_3mm #")]
-    assert [h.split(":")[0] for h in heads] == ["controller_3mm #0", "controller_3mm #1"]
+    assert [h.split(":")[0] for h in heads] == ["controller_3mm #1", "controller_3mm #2"]
     for line in out.stdout.splitlines():
         if line.startswith("  slip mm"):
             slips = [float(x) for x in line.split(":")[1].split()]
