@@ -466,3 +466,24 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
         cwd=REPO,
     )
     assert bad.returncode == 2 and "none.csv: not found" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_compare_reproduce_lists_every_rate_of_two_runs_and_a_run_against_itself_differs_nowhere(capsys):
+    from scripts.compare_reproduce import main
+
+    committed = Path(__file__).resolve().parents[1] / "docs" / "results" / "reproduce"
+    assert main([str(committed), str(committed), "--names", "x,y"]) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and not line.startswith("| protocol")]
+    # every (protocol, bank, setting, policy) once: the 10M and 30M seed-0 runs, the extras' settings kept apart
+    assert len(rows) == len({tuple(r.split(" | ")[:4]) for r in rows}) > 50
+    assert all(r.split(" | ")[7] == "+0.0" for r in rows)
+    assert out.strip().endswith("0 differ by more than the half-width of x's 95 % interval")
+
+
+def test_compare_reproduce_of_a_missing_dir_is_one_line_error(tmp_path):
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, str(root / "scripts" / "compare_reproduce.py"), str(tmp_path / "no"), str(tmp_path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
+    assert out.returncode == 2
+    assert out.stderr.strip() == f"error: {tmp_path / 'no'} is not a directory (a reproduce or protocol output dir)"
