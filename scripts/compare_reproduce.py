@@ -2,7 +2,7 @@
 
     python scripts/compare_reproduce.py A_DIR B_DIR [--names A,B]
 
-Reads every protocol_summary.json under A_DIR and B_DIR (bookrl.report's loader) and prints a markdown table
+Reads every protocol_summary.json and summary.json under A_DIR and B_DIR and prints a markdown table
 of each (protocol, bank, controller and checkpoint) both hold: n, the two success rates, their difference and the Wilson 95 %
 half-width of A's rate. Made for two runs of the same policies on CPUs of different vector ISAs
 (bookrl.numerics), whose per-episode results differ while their rates should agree within sampling error.
@@ -11,6 +11,7 @@ half-width of A's rate. Made for two runs of the same policies on CPUs of differ
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -19,10 +20,15 @@ from bookrl.errors import cli_guard, require
 
 
 def _rates(d: Path) -> dict[tuple, dict]:
-    from bookrl.report import load_results
-
-    rows, _ = load_results([d])
-    return {(r["protocol"], r.get("bank"), _setting(r), _policy(r)): r for r in rows}
+    """Every run summary under d: protocol_summary.json (a protocol's runs) and summary.json (one evaluation)."""
+    rows = []
+    for path in sorted(d.rglob("*summary.json")):
+        data = json.loads(path.read_text())
+        if path.name == "protocol_summary.json":
+            rows += data
+        elif path.name == "summary.json":
+            rows.append(data)
+    return {(r["protocol"], r.get("bank"), _setting(r), _policy(r)): r for r in rows if "success_rate" in r}
 
 
 def _setting(r: dict) -> str:
