@@ -56,6 +56,14 @@ def run_main(main) -> None:
         sys.exit(EXIT_INTERRUPTED)
 
 
+def compose_config(overrides=()):
+    """The config the commands compose from conf/ with these overrides, outside a Hydra app (tests, scripts)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
 OPTION_FLAGS = ("-m", "--multirun")
 
 
@@ -63,7 +71,6 @@ def precheck(argv, frozen_bank: bool = True):
     """Compose the config the command will get (first value of each sweep), check the override types
     and validate it. Hydra's own messages for these are several lines; this raises BookRLError (one
     line). Returns the composed config, or None when argv has Hydra options other than -m."""
-    from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     from bookrl.config_schema import validate
@@ -74,8 +81,7 @@ def precheck(argv, frozen_bank: bool = True):
     if GlobalHydra.instance().is_initialized():  # called from inside a Hydra app (tests): nothing to add
         return None
     try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides)
+        cfg = compose_config(overrides)
     except BookRLError:
         raise
     except Exception as err:  # noqa: BLE001  (Hydra / OmegaConf composition errors -> one line)

@@ -15,10 +15,8 @@ import json
 import tempfile
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-
 from bookrl import banks
-from bookrl.cli import CONF_DIR, make_task
+from bookrl.cli import compose_config, make_task
 from bookrl.evaluation import evaluate
 from bookrl.scenario import take
 
@@ -78,8 +76,7 @@ def main():
         if args.checkpoint:
             overrides.append(f"checkpoint={args.checkpoint}")
         overrides += setting.split()
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides)
+        cfg = compose_config(overrides)
         if args.cost_only:
             cost = physics_cost_us(cfg, args.bank)
             print(f"| `{setting or 'as configured'}` | {cost:.0f} |", flush=True)

@@ -16,10 +16,9 @@ import argparse
 
 import numpy as np
 import pybullet as p
-from hydra import compose, initialize_config_dir
 
 from bookrl import banks
-from bookrl.cli import CONF_DIR, make_task
+from bookrl.cli import compose_config, make_task
 from bookrl.scenario import take
 
 
@@ -61,12 +60,11 @@ def main():
     ap.add_argument("--window", type=int, default=12)
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        # The configuration as given: PyBullet answers getCollisionShapeData (the corner check) only for
-        # multibodies, so the corner column needs env.contact.static_maximal=false, which leaves the box
-        # model's trajectories identical (tested) but not the sat_hull model's (env=fidelity: row 73 of
-        # clearance_1mm reads 0.195 mm deepest with multibody neighbours, 0.558 mm as configured).
-        cfg = compose(config_name="config", overrides=["env.num_envs=1", "env.num_workers=0", *args.overrides])
+    # The configuration as given: PyBullet answers getCollisionShapeData (the corner check) only for
+    # multibodies, so the corner column needs env.contact.static_maximal=false, which leaves the box
+    # model's trajectories identical (tested) but not the sat_hull model's (env=fidelity: row 73 of
+    # clearance_1mm reads 0.195 mm deepest with multibody neighbours, 0.558 mm as configured).
+    cfg = compose_config(["env.num_envs=1", "env.num_workers=0", *args.overrides])
     task = make_task(cfg, mode="nominal")
     rows, _ = banks.load(args.bank, cfg.env, task.robot.dof)
     task.reset(None, take(rows, [args.row]))

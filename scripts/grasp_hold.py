@@ -20,11 +20,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from hydra import compose, initialize_config_dir
 
 from bookrl import banks
 from bookrl.analysis.grasp import HELD_MAX_SLIP_MM, hold_slip
-from bookrl.cli import CONF_DIR
+from bookrl.cli import compose_config
 from bookrl.errors import cli_guard
 from bookrl.scenario import GRAVITY_M_S2, hold_torque_per_mu, take
 
@@ -82,8 +81,7 @@ def main(argv=None) -> int:
     overrides = (
         a.overrides if any(o.startswith("+experiment=") for o in a.overrides) else ["+experiment=deployment", *a.overrides]
     )
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["env.num_workers=0", "controller=nominal", *overrides])
+    cfg = compose_config(["env.num_workers=0", "controller=nominal", *overrides])
     rows, slip, lever = hold(cfg, a.bank, a.n, a.seconds)
     mass, mu = rows["book_mass"], rows["book_friction"]
     # N m of gravity torque per unit friction coefficient: the quantity env.book.max_hold_torque_per_mu_nm limits

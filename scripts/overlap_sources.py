@@ -19,9 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
-from hydra import compose, initialize_config_dir
 
-from bookrl.cli import CONF_DIR
+from bookrl.cli import compose_config
 from bookrl.evaluation import evaluate
 from bookrl.sim import contacts
 
@@ -85,8 +84,7 @@ def main():
     ]
     if args.checkpoint:
         overrides.append(f"checkpoint={args.checkpoint}")
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=overrides)
+    cfg = compose_config(overrides)
     depth_m = float(cfg.env.shelf.slot_depth_m)
     with tempfile.TemporaryDirectory() as tmp:
         s = evaluate(cfg, Path(tmp))

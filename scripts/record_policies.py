@@ -45,9 +45,7 @@ def overrides(entry: dict) -> list[str]:
 
 
 def main(argv=None) -> int:
-    from hydra import compose, initialize_config_dir
-
-    from bookrl.cli import CONF_DIR
+    from bookrl.cli import compose_config
     from bookrl.errors import require
     from bookrl.evaluation import evaluate
     from bookrl.numerics import vector_isa
@@ -65,8 +63,7 @@ def main(argv=None) -> int:
         if entry["evaluation"].get("cpu_isa") == isa:
             print(f"{name}: its manifest evaluation was made on {isa}: {out.relative_to(ROOT)}", file=sys.stderr)
             continue
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides(entry))
+        cfg = compose_config(overrides(entry))
         with tempfile.TemporaryDirectory() as d:
             s = evaluate(cfg, Path(d))
             out.parent.mkdir(parents=True, exist_ok=True)

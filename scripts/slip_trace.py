@@ -16,10 +16,9 @@ import argparse
 import sys
 
 import numpy as np
-from hydra import compose, initialize_config_dir
 
 from bookrl import banks
-from bookrl.cli import CONF_DIR, make_env
+from bookrl.cli import compose_config, make_env
 from bookrl.episodes import run_config, run_controller, run_episodes
 from bookrl.errors import cli_guard, require
 from bookrl.robot import robot_from_cfg
@@ -85,8 +84,7 @@ def main(argv=None) -> int:
         except ValueError:
             push = np.zeros(0)
         require(push.shape == (6,), f"--push={a.push!r} not allowed; give 6 comma-separated numbers, e.g. 1,0,0,0,0,0")
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=a.overrides or ["+experiment=deployment"])
+    cfg = compose_config(a.overrides or ["+experiment=deployment"])
     results, traces = trace(cfg, a.bank, ids, a.checkpoint, push, a.push_steps)
     for i, r, t in zip(ids, results, traces):
         print(f"{a.bank} #{i}: {r['failure_mode']} after {r['steps']} steps; largest slip {r['max_slip_mm']:.1f} mm")

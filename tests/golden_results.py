@@ -18,8 +18,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-
 GOLDEN_ROOT = Path(__file__).resolve().parent / "golden"
 BANK, N = "controller_3mm", 64
 EVAL = [f"eval.bank={BANK}", f"eval.n={N}", "eval.progress=false", "env.num_envs=16", "env.num_workers=2"]
@@ -36,10 +34,9 @@ def golden_dir() -> Path:
 
 
 def _cfg(overrides):
-    from bookrl.cli import CONF_DIR
+    from bookrl.cli import compose_config
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+    return compose_config(overrides)
 
 
 def nominal_csv(tmp: Path) -> str:
