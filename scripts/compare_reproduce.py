@@ -21,14 +21,18 @@ from bookrl.errors import cli_guard, require
 
 def _rates(d: Path) -> dict[tuple, dict]:
     """Every run summary under d: protocol_summary.json (a protocol's runs) and summary.json (one evaluation)."""
-    rows = []
+    out, where = {}, {}
     for path in sorted(d.rglob("*summary.json")):
         data = json.loads(path.read_text())
-        if path.name == "protocol_summary.json":
-            rows += data
-        elif path.name == "summary.json":
-            rows.append(data)
-    return {(r["protocol"], r.get("bank"), _setting(r), _policy(r)): r for r in rows if "success_rate" in r}
+        rows = data if path.name == "protocol_summary.json" else [data] if path.name == "summary.json" else []
+        for r in rows:
+            if "success_rate" not in r:
+                continue
+            key = (r["protocol"], r.get("bank"), _setting(r), _policy(r))
+            # two runs of one key would be compared as one: say which, rather than keep either
+            require(key not in out, f"two runs of {', '.join(map(str, key))} under {d}: {where.get(key)} and {path}")
+            out[key], where[key] = r, path
+    return out
 
 
 def _setting(r: dict) -> str:

@@ -487,3 +487,16 @@ def test_compare_reproduce_of_a_missing_dir_is_one_line_error(tmp_path):
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     assert out.returncode == 2
     assert out.stderr.strip() == f"error: {tmp_path / 'no'} is not a directory (a reproduce or protocol output dir)"
+
+
+def test_compare_reproduce_refuses_two_runs_of_the_same_policy_in_one_dir(tmp_path):
+    import shutil
+
+    from bookrl.errors import BookRLError
+    from scripts.compare_reproduce import main
+
+    src = Path(__file__).resolve().parents[1] / "docs" / "results" / "reproduce" / "books_nominal"
+    shutil.copytree(src, tmp_path / "books_nominal")
+    shutil.copytree(src, tmp_path / "books_nominal_again")
+    with pytest.raises(BookRLError, match="two runs of evaluate, books_3mm"):
+        main([str(tmp_path), str(tmp_path)])
