@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 from bookrl import banks
 from bookrl import checkpoint as ckpt
+from bookrl.analysis.labels import CONTACT_SUMMARY
 from bookrl.cli import positive_int
 from bookrl.episodes import RESULT_FIELDS, policy_checkpoint, run_controller
 from bookrl.errors import require
@@ -71,7 +72,7 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
         # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
-        **{key: distribution([r.get(field, float("nan")) for r in results]) for key, field in CONTACT_SUMMARY.items()},
+        **{key: distribution([r.get(field, float("nan")) for r in results]) for key, (field, _) in CONTACT_SUMMARY.items()},
         "wall_s": round(float(wall_s), 2),
         "cpu_isa": vector_isa(),  # per-episode results reproduce only on this vector ISA (bookrl.numerics)
         "results_path": _display_path(results_path),
@@ -86,15 +87,6 @@ def _within_overlap(results, n):
     if not results or not np.all(np.isfinite(overlaps)):
         return None
     return sum(r["success"] and o <= FIDELITY_MAX_OVERLAP_MM for r, o in zip(results, overlaps)) / n
-
-
-# summary key -> results field: per-episode contact and in-hand slip maxima, summarised over the run
-CONTACT_SUMMARY = {
-    "overlap_mm": "lateral_overlap_mm",
-    "vertical_overlap_mm": "vertical_overlap_mm",
-    "peak_force_n": "peak_force_n",
-    "max_slip_mm": "max_slip_mm",
-}
 
 
 def distribution(values) -> dict | None:

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from bookrl.analysis import paper
-from bookrl.analysis.labels import CONTROLLERS, PROTOCOLS
+from bookrl.analysis.labels import CONTACT_SUMMARY, CONTROLLERS, PROTOCOLS
 from bookrl.analysis.stats import seed_aggregate, wilson_interval
 
 SUMMARY_NAMES = ("summary.json", "protocol_summary.json", "paired.json")
@@ -302,13 +302,8 @@ def _failure_table(groups: dict[Group, list[dict]]) -> list[str]:
     return lines + [""]
 
 
-# summary key (bookrl.evaluation.CONTACT_SUMMARY: per-episode maxima, median / p90 / max over the run) -> column
-PHYSICS_COLUMNS = {
-    "overlap_mm": "lateral overlap (mm)",
-    "vertical_overlap_mm": "vertical overlap (mm)",
-    "peak_force_n": "peak shelf force (N)",
-    "max_slip_mm": "in-hand slip (mm)",
-}
+# summary key -> column (per-episode maxima, median / p90 / max over the run)
+PHYSICS_COLUMNS = {key: column for key, (_, column) in CONTACT_SUMMARY.items()}
 
 
 def _median_p90(g: list[dict], key: str) -> str:

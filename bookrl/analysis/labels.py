@@ -16,6 +16,16 @@ CONTROLLERS = ("nominal", "ppo_only", "residual")
 CONTROLLER_LABELS = {"nominal": "Nominal-only", "ppo_only": "PPO-only", "residual": "Residual PPO"}
 
 
+# The physical quantities behind every success rate (per-episode maxima of each results row, summarised over a
+# run as median / p90 / max): summary key -> (results field, report column).
+CONTACT_SUMMARY = {
+    "overlap_mm": ("lateral_overlap_mm", "lateral overlap (mm)"),
+    "vertical_overlap_mm": ("vertical_overlap_mm", "vertical overlap (mm)"),
+    "peak_force_n": ("peak_force_n", "peak shelf force (N)"),
+    "max_slip_mm": ("max_slip_mm", "in-hand slip (mm)"),
+}
+
+
 def controller_label(name: str) -> str:
     """Display name of a controller (the name itself when it is not one of CONTROLLERS)."""
     return CONTROLLER_LABELS.get(name, name)
