@@ -55,12 +55,14 @@ def aligned(s: TaskState, g: NominalGains) -> np.ndarray:
     )
 
 
-def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains):
-    """Return (N,6) action in units: [x, y, z, yaw, pitch, a_g]; a_g = 1 requests release."""
+def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains, aligned_now=None):
+    """Return (N,6) action in units: [x, y, z, yaw, pitch, a_g]; a_g = 1 requests release.
+    aligned_now: `aligned(s, g)` where the caller has it already."""
     n = phase.shape[0]
     a = np.zeros((n, ACTION_DIM))
     e_y, e_z = s.lateral, s.vertical - g.hover_m
-    aligned_now = aligned(s, g)
+    if aligned_now is None:
+        aligned_now = aligned(s, g)
     frac = np.clip(s.lead_depth / g.release_depth_m, 0.0, 1.0)
     forward = np.where(aligned_now, g.forward_max + (g.forward_min - g.forward_max) * frac, 0.0)
     grasped = phase == PHASE_GRASPED

@@ -147,19 +147,20 @@ class Controller:
         self.phase[idx] = PHASE_GRASPED
         self.timer[idx] = 0
 
-    def nominal(self, s: TaskState, seat_depth: np.ndarray) -> np.ndarray:
-        """(N, 6) nominal action in the perceived slot frame."""
-        return nominal_action(s, self.phase, seat_depth, self.spec.unit, self.spec.gains)
+    def nominal(self, s: TaskState, seat_depth: np.ndarray, aligned_now=None) -> np.ndarray:
+        """(N, 6) nominal action in the perceived slot frame (aligned_now: `aligned(s, gains)`, if known)."""
+        return nominal_action(s, self.phase, seat_depth, self.spec.unit, self.spec.gains, aligned_now)
 
     def command(self, s: TaskState, seat_depth: np.ndarray, policy_action: np.ndarray) -> Command:
         """One step's command from the perceived task state and the policy's action in [-1, 1]
         (ignored by the nominal mode). Starts the release where it is requested; call `advance` after
         the step has been carried out."""
         spec = self.spec
-        nominal = self.nominal(s, seat_depth)
+        aligned_now = aligned(s, spec.gains)  # the nominal's gates; the forward gate reuses them
+        nominal = self.nominal(s, seat_depth, aligned_now)
         act = fuse(spec.mode, nominal, policy_action)
         if spec.forward_gate:
-            closed = (self.phase == PHASE_GRASPED) & (s.lead_depth < 0.0) & ~aligned(s, spec.gains)
+            closed = (self.phase == PHASE_GRASPED) & (s.lead_depth < 0.0) & ~aligned_now
             act = gate_forward(act, nominal, closed)
         delta = act[:, :MOTION_DIM] * spec.unit
         released = (self.phase == PHASE_GRASPED) & (act[:, RELEASE_COLUMN] > spec.release_threshold)
