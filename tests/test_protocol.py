@@ -249,7 +249,11 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
 @pytest.mark.slow
 def test_run_protocols_script_runs_every_protocol_extras_and_headline_runs_in_lanes(ckpt, tmp_path):
     import os
+    import shutil
 
+    spaced = tmp_path / "a dir with spaces" / "policy.pt"  # every path reaches its command as one argument
+    spaced.parent.mkdir()
+    ckpt = str(shutil.copyfile(ckpt, spaced))
     out = tmp_path / "out"
     env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1", "HEADLINE": ckpt, "LANES": "2", "EXTRA_ARGS": "env.episode_s=1.0"}
     res = subprocess.run(
