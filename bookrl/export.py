@@ -31,6 +31,7 @@ from torch import nn
 from bookrl.cli import hydra_output_dir, run_main
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.policy import TANH_LIM, mean_network
 from bookrl.runtime import META_FORMAT
 from bookrl.task.observation import OBS_DIM
 
@@ -61,11 +62,6 @@ def norm_loc_scale(vecnorm) -> tuple[torch.Tensor, torch.Tensor]:
     second = torch.maximum(second, loc.pow(2))  # RunningObsNorm's clamp
     scale = (second - loc.pow(2)).sqrt().clamp_min(vecnorm.eps)
     return loc.clone(), scale
-
-
-def _tanh_lim() -> float:
-    # TorchRL's SafeTanhTransform clamps tanh to +-(1 - float32 resolution).
-    return 1.0 - float(torch.finfo(torch.float32).resolution)
 
 
 def _restore(data, spec):
@@ -109,14 +105,14 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
         loc.shape == (OBS_DIM,) and bool(torch.isfinite(loc).all() and torch.isfinite(scale).all()),
         f"checkpoint '{path}' has invalid observation statistics (shape {tuple(loc.shape)} or non-finite)",
     )
-    mlp = actor.module[0].module[0]  # ProbabilisticActor -> TensorDictModule -> Sequential(mean MLP, scale)
+    mlp = mean_network(actor)
     layers = [copy.deepcopy(m) for m in mlp]
     require(
         all(isinstance(m, (nn.Linear, nn.ReLU)) for m in layers),
         f"checkpoint '{path}': actor has layers other than Linear/ReLU; export does not support it",
     )
     clip = float(norm[1].high)
-    return FrozenPolicy(nn.Sequential(*layers).eval(), loc, scale, clip, _tanh_lim()).eval()
+    return FrozenPolicy(nn.Sequential(*layers).eval(), loc, scale, clip, TANH_LIM).eval()
 
 
 def reference_actions(data: dict, obs: torch.Tensor) -> torch.Tensor:

@@ -104,22 +104,34 @@ def make_actor(
 POLICY_BLOCK_ROWS = 64
 
 
+# TorchRL's SafeTanhTransform (TanhNormal's squash) clamps tanh to +-(1 - float32 resolution).
+TANH_LIM = 1.0 - float(torch.finfo(torch.float32).resolution)
+
+
+def mean_network(actor: ProbabilisticActor) -> nn.Module:
+    """The mean head of a make_actor actor (ProbabilisticActor -> TensorDictModule(Sequential(mean, scale)))."""
+    return actor.module[0].module[0]
+
+
 def deterministic(actor):
-    """td -> td with the policy's deterministic action (tanh of the mean), no gradients; a row's action is
-    independent of the batch around it (POLICY_BLOCK_ROWS)."""
-    from tensordict import TensorDict
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    """td -> td with the policy's deterministic action, no gradients; a row's action is independent of the batch
+    around it (POLICY_BLOCK_ROWS).
+
+    The action is what TorchRL's actor gives under ExplorationType.DETERMINISTIC, TanhNormal's deterministic
+    sample: the squash (tanh, clamped at TANH_LIM) of the mean head's output, computed here from the mean head
+    alone (bit for bit the same, tested) because building the distribution for every policy call cost ~3 ms, 10x
+    the network (measured). Training samples through the ProbabilisticActor itself."""
+    mean = mean_network(actor)
 
     def act(td):
         obs = td.get(OBS_KEY)
         actions = []
-        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        with torch.no_grad():
             for lo in range(0, obs.shape[0], POLICY_BLOCK_ROWS):
                 rows = obs[lo : lo + POLICY_BLOCK_ROWS]
                 block = torch.zeros((POLICY_BLOCK_ROWS, *obs.shape[1:]), dtype=obs.dtype)
                 block[: len(rows)] = rows
-                out = actor(TensorDict({OBS_KEY: block}, batch_size=[POLICY_BLOCK_ROWS]))
-                actions.append(out.get("action")[: len(rows)])
+                actions.append(torch.tanh(mean(block)).clamp(-TANH_LIM, TANH_LIM)[: len(rows)])
         return td.set("action", torch.cat(actions))
 
     return act

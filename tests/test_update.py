@@ -144,3 +144,20 @@ def test_a_rows_deterministic_action_does_not_depend_on_the_batch_around_it():
         among = act(TensorDict({OBS_KEY: obs[lo : lo + 8]}, batch_size=[8])).get("action")[i - lo]
         assert torch.equal(alone, batched[i]) and torch.equal(among, batched[i])
     assert batched.abs().max() > 0.1  # a non-trivial policy
+
+
+def test_the_deterministic_action_is_torchrls_deterministic_sample_bit_for_bit():
+    """policy.deterministic computes the squashed mean from the mean head alone; TorchRL's actor under
+    ExplorationType.DETERMINISTIC gives the same bits, saturated rows (the TANH_LIM clamp) included."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from bookrl.policy import POLICY_BLOCK_ROWS, TANH_LIM, deterministic
+
+    torch.manual_seed(1)
+    actor = make_actor(SPEC, last_layer_gain=1.0)
+    obs = torch.randn(POLICY_BLOCK_ROWS, OBS_DIM) * torch.tensor([1.0] * (OBS_DIM - 1) + [300.0])  # some saturate
+    ours = deterministic(actor)(TensorDict({OBS_KEY: obs}, batch_size=[POLICY_BLOCK_ROWS])).get("action")
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        theirs = actor(TensorDict({OBS_KEY: obs}, batch_size=[POLICY_BLOCK_ROWS])).get("action")
+    assert torch.equal(ours, theirs)
+    assert (theirs.abs() == torch.tensor(TANH_LIM)).any()  # the clamp is exercised
