@@ -161,6 +161,15 @@ class DriveConfig:
 
 
 @dataclass
+class StuckReleaseConfig:
+    enabled: bool = MISSING
+    window_s: float = MISSING
+    min_push_m: float = MISSING
+    progress_ratio: float = MISSING
+    min_depth_m: float = MISSING
+
+
+@dataclass
 class ControlConfig:
     unit_m: List[float] = MISSING
     unit_deg: List[float] = MISSING
@@ -170,6 +179,7 @@ class ControlConfig:
     start_ik_damping: float = MISSING
     position_gain: float = MISSING
     forward_gate: bool = MISSING
+    stuck_release: StuckReleaseConfig = field(default_factory=StuckReleaseConfig)
     release: ReleaseConfig = field(default_factory=ReleaseConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)
 
@@ -708,6 +718,10 @@ def _check_env_grasp_control(c: _Checker, e: str) -> None:
     if c.get(k + "drive.wrench_limit") is not None:
         c.vector(k + "drive.wrench_limit", 6, positive=True)
     c.nonneg(k + "drive.torque_floor_nm")
+    for name in ("window_s", "min_push_m"):
+        c.positive(f"{k}stuck_release.{name}")
+    c.number(k + "stuck_release.progress_ratio", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    c.nonneg(k + "stuck_release.min_depth_m")
 
 
 def _check_env_contact(c: _Checker, e: str) -> None:

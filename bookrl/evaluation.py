@@ -50,6 +50,7 @@ def setting(cfg) -> dict:
         "neighbours": str(cfg.env.neighbours),
         "control_hz": int(cfg.env.control_hz),
         "forward_gate": bool(cfg.env.control.forward_gate),
+        "stuck_release": bool(cfg.env.control.stuck_release.enabled),
     }
 
 

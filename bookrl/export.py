@@ -220,6 +220,8 @@ def export(cfg, out_dir: Path) -> dict:
     # policy trained without it may be deployed with it (+experiment=deployment sets it); one trained with it
     # is refused without it (above).
     config["env"]["control"]["forward_gate"] = gate
+    # The stuck release, too, is a rule of where the policy runs, whatever it was trained with.
+    config["env"]["control"]["stuck_release"] = OmegaConf.to_container(cfg.env.control.stuck_release, resolve=True)
     meta = build_meta(
         config,
         str(data["meta"]["mode"]),

@@ -170,6 +170,7 @@ class Group(NamedTuple):
     neighbours: str
     control_hz: int | None
     forward_gate: bool = False  # env.control.forward_gate (rows written before it: the paper's fusion)
+    stuck_release: bool = False  # env.control.stuck_release.enabled (rows written before it: the paper's release)
 
     @classmethod
     def of(cls, r: dict) -> Group:
@@ -187,6 +188,7 @@ class Group(NamedTuple):
             str(r.get("neighbours") or ""),
             None if hz is None else int(hz),
             bool(r.get("forward_gate", False)) and r["controller"] != "nominal",  # a no-op for the nominal
+            bool(r.get("stuck_release", False)),
         )
 
     def controller_label(self) -> str:
@@ -195,6 +197,8 @@ class Group(NamedTuple):
             parts.append(f"fine-tuned {self.budget_m:g}M" if self.fine_tuned else f"{self.budget_m:g}M")
         if self.forward_gate:
             parts.append("forward gate")
+        if self.stuck_release:
+            parts.append("stuck release")
         return f"{self.controller} ({', '.join(parts)})" if parts else self.controller
 
     def paper_quote(self) -> str:
@@ -220,6 +224,7 @@ def _sort_key(key: Group):
         key.fine_tuned,
         key.budget_m or 0.0,
         key.forward_gate,
+        key.stuck_release,
     )
 
 

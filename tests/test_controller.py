@@ -73,3 +73,72 @@ def test_the_forward_gate_is_off_by_default_and_travels_in_the_policy_meta():
     old_meta = _spec(False).to_meta()
     del old_meta["action"]["forward_gate"]  # a policy exported before the gate existed
     assert ControllerSpec.from_meta(old_meta, control_hz=60.0).forward_gate is False
+
+
+# ------------------------------------------------------------------ the stuck release (bookrl.control.stuck)
+
+
+def _stuck_spec(enabled: bool = True, mode: str = "residual") -> ControllerSpec:
+    cfg = make_cfg("+experiment=residual", f"env.control.stuck_release.enabled={str(enabled).lower()}")
+    env = OmegaConf.to_container(cfg.env, resolve=True)
+    env["grasp"]["hover_m"] = HOVER_M
+    return ControllerSpec.from_cfg(env, cfg.nominal, mode)
+
+
+def _push_for(spec, depths, policy, steps, lateral=0.0):
+    """Run `steps` commands with the perceived leading-face depths given per step ((steps, N) m); returns the step
+    at which each robot's release started (-1: never)."""
+    n = depths.shape[1]
+    ctrl = Controller(spec, n)
+    ctrl.reset(np.arange(n))
+    first = np.full(n, -1)
+    for t in range(steps):
+        cmd = ctrl.command(_state(depths[t], np.full(n, lateral), np.full(n, HOVER_M)), np.full(n, 0.2), policy)
+        first[(first < 0) & cmd.released] = t
+        ctrl.advance(cmd.in_release)
+    return first
+
+
+def test_the_stuck_release_releases_a_deep_book_that_is_pushed_but_no_longer_advances_and_nothing_else():
+    spec = _stuck_spec()
+    rule, hz = spec.stuck_release, spec.control_hz
+    w = rule.window_steps(hz)
+    steps = 3 * w
+    t = np.arange(steps)[:, None]
+    unit_x = spec.unit[0]
+    depths = np.concatenate(
+        [
+            np.full((steps, 1), 0.105),  # deep and jammed: not advancing at all
+            0.105 + t * unit_x * 0.9,  # deep and moving with the command
+            np.full((steps, 1), 0.050),  # jammed, but too shallow to be released
+            0.105 + t * unit_x * rule.progress_ratio * 1.01,  # just faster than the ratio
+        ],
+        axis=1,
+    )
+    push = np.tile([1.0, 0.0, 0.0, 0.0, 0.0, -1.0], (4, 1))  # full forward, the release vetoed by the policy
+    first = _push_for(spec, depths, push, steps)
+    assert first[0] == w  # released as soon as a full window of pushing without progress is there
+    assert (first[1:] == -1).all()
+    # off (the default, the paper's release): the jammed book is pushed until the episode ends
+    assert (_push_for(_stuck_spec(False), depths, push, steps) == -1).all()
+    # not pushed (a misaligned book, which the nominal does not move forward, and no forward residual): not stuck
+    assert (_push_for(spec, depths, push * [0, 1, 1, 1, 1, 1], steps, lateral=0.005) == -1).all()
+
+
+def test_the_stuck_release_window_restarts_at_every_reset_and_travels_in_the_policy_meta():
+    spec = _stuck_spec()
+    ctrl = Controller(spec, 2)
+    ctrl.reset(np.arange(2))
+    w = spec.stuck_release.window_steps(spec.control_hz)
+    s = _state([0.105, 0.105], [0.0, 0.0], [HOVER_M, HOVER_M])
+    push = np.tile([1.0, 0.0, 0.0, 0.0, 0.0, -1.0], (2, 1))
+    for _ in range(w):
+        ctrl.command(s, np.full(2, 0.2), push)
+    ctrl.reset([1])  # robot 1 starts a new episode as robot 0's window is full
+    cmd = ctrl.command(s, np.full(2, 0.2), push)
+    assert cmd.released.tolist() == [True, False]
+    meta = spec.to_meta()
+    assert ControllerSpec.from_meta(meta, control_hz=60.0).stuck_release == spec.stuck_release
+    assert ControllerSpec.from_meta(_stuck_spec(False).to_meta(), control_hz=60.0).stuck_release is None
+    del meta["action"]["stuck_release"]  # a policy exported before the rule existed
+    assert ControllerSpec.from_meta(meta, control_hz=60.0).stuck_release is None

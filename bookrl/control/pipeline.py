@@ -35,6 +35,7 @@ from bookrl.control.fusion import (
 )
 from bookrl.control.nominal import NominalGains, aligned, nominal_action
 from bookrl.control.release import ReleaseScript
+from bookrl.control.stuck import StuckDetector, StuckRelease
 from bookrl.errors import require
 from bookrl.task.phase import PHASE_GRASPED, PHASE_RELEASE
 from bookrl.task.slot_frame import TaskState
@@ -50,6 +51,7 @@ class ControllerSpec:
     control_hz: float
     release_threshold: float = RELEASE_THRESHOLD
     forward_gate: bool = False  # env.control.forward_gate: gate_forward (bookrl.control.fusion); False = the paper
+    stuck_release: StuckRelease | None = None  # env.control.stuck_release (bookrl.control.stuck); None = the paper
 
     def __post_init__(self):
         require(self.mode in MODES, f"controller mode '{self.mode}' unknown; allowed: {', '.join(MODES)}")
@@ -77,6 +79,7 @@ class ControllerSpec:
             _release_s(c["release"]),
             float(env_cfg["control_hz"]),
             forward_gate=bool(c.get("forward_gate", False)),
+            stuck_release=StuckRelease.from_cfg(c.get("stuck_release")),
         )
 
     @classmethod
@@ -93,6 +96,7 @@ class ControllerSpec:
             hz,
             float(a.get("release_threshold", RELEASE_THRESHOLD)),
             bool(a.get("forward_gate", False)),  # metas written before the gate existed: the paper's fusion
+            StuckRelease.from_cfg(a.get("stuck_release")),  # and before the stuck release: none
         )
 
     def to_meta(self) -> dict:
@@ -111,6 +115,7 @@ class ControllerSpec:
                 "release_threshold": float(self.release_threshold),
                 "fusion": FUSION_RULES[self.mode] + (f"; {FORWARD_GATE_RULE}" if self.forward_gate else ""),
                 "forward_gate": bool(self.forward_gate),
+                "stuck_release": self.stuck_release.as_dict() if self.stuck_release else {"enabled": False},
             },
             "release": {
                 **self.release_s,
@@ -142,10 +147,14 @@ class Controller:
         self.spec, self.n = spec, int(n)
         self.phase = np.zeros(self.n)
         self.timer = np.zeros(self.n, int)
+        rule = spec.stuck_release
+        self.stuck = StuckDetector(rule, rule.window_steps(spec.control_hz), self.n) if rule else None
 
     def reset(self, idx) -> None:
         self.phase[idx] = PHASE_GRASPED
         self.timer[idx] = 0
+        if self.stuck is not None:
+            self.stuck.reset(idx)
 
     def nominal(self, s: TaskState, seat_depth: np.ndarray, aligned_now=None) -> np.ndarray:
         """(N, 6) nominal action in the perceived slot frame (aligned_now: `aligned(s, gains)`, if known)."""
@@ -163,7 +172,11 @@ class Controller:
             closed = (self.phase == PHASE_GRASPED) & (s.lead_depth < 0.0) & ~aligned_now
             act = gate_forward(act, nominal, closed)
         delta = act[:, :MOTION_DIM] * spec.unit
-        released = (self.phase == PHASE_GRASPED) & (act[:, RELEASE_COLUMN] > spec.release_threshold)
+        grasped = self.phase == PHASE_GRASPED
+        released = grasped & (act[:, RELEASE_COLUMN] > spec.release_threshold)
+        if self.stuck is not None:  # a book pushed without advancing, deep enough: released too
+            released |= self.stuck.stuck(s.lead_depth, grasped)
+            self.stuck.record(s.lead_depth, delta[:, 0])
         self.phase[released] = PHASE_RELEASE
         self.timer[released] = 0
         in_rel, dx, grip = spec.release.command(self.phase, self.timer)

@@ -127,6 +127,12 @@ control:
   position_gain: 0.3       # PyBullet POSITION_CONTROL gain of the arm joints
   forward_gate: false      # beyond the paper: while grasped and short of the mouth, the fused forward step may not
                            # exceed the nominal's until the book is aligned (bookrl.control.fusion.gate_forward)
+  stuck_release:           # beyond the paper: release a grasped book that is pushed but no longer advances
+    enabled: false         # (bookrl/control/stuck.py; false = the paper's release: at the release depth, aligned)
+    window_s: 1.0          # over the last 1 s of control steps ...
+    min_push_m: 0.003      # ... the fused forward command added up to >= 3 mm ...
+    progress_ratio: 0.2    # ... and the perceived leading face advanced by less than a fifth of it ...
+    min_depth_m: 0.100     # ... with that face >= 100 mm deep (a release above 90 mm is insufficient_depth)
   drive:                   # the arm's position servo (PyBullet POSITION_CONTROL at the vendor torque limits)
     gravity_compensation: false   # add gravity torques (inverse dynamics) so a torque cap limits only the task force
     wrench_limit: null       # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits)
