@@ -44,6 +44,9 @@ def scenario_rows(cfg, dof: int):
     return rows, name, recipe["clearance_mm"], recipe["perturbation_scale"]
 
 
+SETTING_KEYS = ("neighbours", "control_hz", "forward_gate", "stuck_release")  # the keys of setting(cfg)
+
+
 def setting(cfg) -> dict:
     """What else a results row depends on besides the bank and robot (the report keeps rows that differ apart)."""
     return {
@@ -72,12 +75,19 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
         "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
+        # episodes whose release the stuck rule made (env.control.stuck_release; None: rows written before it)
+        "stuck_releases": _count_flag(results, "released_stuck"),
         # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
         **{key: distribution([r.get(field, float("nan")) for r in results]) for key, (field, _) in CONTACT_SUMMARY.items()},
         "wall_s": round(float(wall_s), 2),
         "cpu_isa": vector_isa(),  # per-episode results reproduce only on this vector ISA (bookrl.numerics)
         "results_path": _display_path(results_path),
     }
+
+
+def _count_flag(results, field):
+    flags = [r.get(field) for r in results]
+    return None if any(f is None for f in flags) else int(sum(float(f) >= 0.5 for f in flags))
 
 
 FIDELITY_MAX_OVERLAP_MM = 0.5  # deepest lateral overlap a success may have and still count as physical
@@ -152,7 +162,7 @@ def first_rows_summary(entry: dict, n: int) -> tuple[dict, list[dict]]:
         [r["id"] for r in first] == list(range(n)),
         f"{entry['results_path']}: has {len(first)} of the first {n} rows of bank '{entry['bank']}' (run n={entry['n']})",
     )
-    setting_keys = {k: entry[k] for k in ("neighbours", "control_hz") if k in entry}
+    setting_keys = {k: entry[k] for k in SETTING_KEYS if k in entry}
     s = summarise(
         first,
         entry["controller"],

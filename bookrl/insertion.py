@@ -38,11 +38,12 @@ from bookrl.task.success import SuccessThresholds, classify, evaluate_success
 from bookrl.task.terminations import FaultThresholds, terminations
 from bookrl.task.verdict import Verdicts
 
-# Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors,
-# release depth, what the movable neighbours went through (bookrl.task.verdict.Verdicts.metrics: largest
-# displacement mm and tilt deg, most knocked off the board at once; all 0 with fixed neighbours), the
-# lateral margins in the original slot and in the final gap (mm, >= 0 inside), the contact-fidelity
-# maxima (bookrl.sim.contacts) and the largest in-hand slip while grasped (bookrl.task.slip).
+# Per-episode numbers (InsertionTask.metrics, the env's "metrics" keys): true-slot-frame errors, release depth
+# and whether the stuck rule made the release (1.0; bookrl.control.stuck), what the movable neighbours went
+# through (bookrl.task.verdict.Verdicts.metrics: largest displacement mm and tilt deg, most knocked off the
+# board at once; all 0 with fixed neighbours), the lateral margins in the original slot and in the final gap
+# (mm, >= 0 inside), the contact-fidelity maxima (bookrl.sim.contacts) and the largest in-hand slip while
+# grasped (bookrl.task.slip).
 METRICS = (
     "lead_depth_mm",
     "rear_depth_mm",
@@ -51,6 +52,7 @@ METRICS = (
     "yaw_deg",
     "upright",
     "release_depth_mm",
+    "released_stuck",
     "neighbour_disp_mm",
     "neighbour_tilt_deg",
     "neighbours_knocked_off",
@@ -79,12 +81,28 @@ def _check_sizes(env_cfg, mode: str):
     return n, w, phys, ctrl
 
 
-def episode_metrics(s, release_depth, verdicts: dict, contact, max_slip) -> dict:
-    """METRICS per scene from the true-frame task state, the release depth (m, NaN before release),
+class Releases:
+    """Per scene, the episode's release: the true leading-face depth it came at (m, NaN before it) and whether the
+    stuck rule made it (1.0, else 0.0; bookrl.control.stuck)."""
+
+    def __init__(self, n: int):
+        self.depth, self.by_rule = np.full(n, np.nan), np.zeros(n)
+
+    def reset(self, idx) -> None:
+        self.depth[idx], self.by_rule[idx] = np.nan, 0.0
+
+    def record(self, cmd, lead_depth: np.ndarray) -> None:
+        """A step's Command (bookrl.control.pipeline) and the true leading-face depth it was given at."""
+        self.depth[cmd.released] = lead_depth[cmd.released]
+        self.by_rule[cmd.stuck_release] = 1.0
+
+
+def episode_metrics(s, releases: Releases, verdicts: dict, contact, max_slip) -> dict:
+    """METRICS per scene from the true-frame task state, the releases,
     Verdicts.metrics (the neighbours, the lateral margins), the contact maxima (N, 3: lateral / vertical
     overlap m, shelf force N; None when env.contact.metrics is off: NaN) and the largest in-hand slip (m)."""
     if contact is None:
-        contact = np.full((len(release_depth), 3), np.nan)
+        contact = np.full((len(releases.depth), 3), np.nan)
     return {
         "lead_depth_mm": s.lead_depth * 1000,
         "rear_depth_mm": s.rear_depth * 1000,
@@ -92,7 +110,8 @@ def episode_metrics(s, release_depth, verdicts: dict, contact, max_slip) -> dict
         "vertical_mm": s.vertical * 1000,
         "yaw_deg": np.degrees(s.yaw),
         "upright": s.upright,
-        "release_depth_mm": release_depth * 1000,
+        "release_depth_mm": releases.depth * 1000,
+        "released_stuck": releases.by_rule.copy(),
         **verdicts,
         "lateral_overlap_mm": contact[:, 0] * 1000,
         "vertical_overlap_mm": contact[:, 1] * 1000,
@@ -146,7 +165,7 @@ class InsertionTask:
         n = self.n
         z = lambda *shape: np.zeros((n,) + shape)  # noqa: E731
         self.steps = np.zeros(n, int)
-        self.release_depth = z()
+        self.releases = Releases(n)
         self.slot_origin, self.slot_width, self.slot_depth = z(3), z(), z()
         # Perceived slot frame (controller + observation): origin and axes in the world.
         self.est_origin, self.est_rot = z(3), np.tile(np.eye(3), (n, 1, 1))
@@ -185,7 +204,7 @@ class InsertionTask:
         self.ctrl.reset(idx)
         self.steps[idx] = 0
         self.verdicts.reset(idx)
-        self.release_depth[idx] = np.nan
+        self.releases.reset(idx)
         self.ready = True
         self._kinematics(reset_idx=idx)
         self.tgt_pos[idx], self.tgt_rot[idx] = self.tcp_pos[idx], self.tcp_rot[idx]
@@ -247,7 +266,7 @@ class InsertionTask:
         """
         policy_action = np.clip(check_action(policy_action, self.n, ready=self.ready), -1.0, 1.0)
         cmd = self.ctrl.command(self.seen_state, self.seat_depth, policy_action)
-        self.release_depth[cmd.released] = self.true_state.lead_depth[cmd.released]
+        self.releases.record(cmd, self.true_state.lead_depth)
         d = cmd.delta
         tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, d[:, :3], d[:, 3], d[:, 4], self.est_rot)
         self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot, self.max_lead_m, self.max_lead_rad)
@@ -287,7 +306,7 @@ class InsertionTask:
         self.prev_depth = s.lead_depth.copy()
         terminated = v.decided | fault | failed
         truncated = (self.steps >= self.max_steps) & ~terminated
-        depth, lim = np.nan_to_num(self.release_depth, nan=-1.0), th.insufficient_depth_release_m
+        depth, lim = np.nan_to_num(self.releases.depth, nan=-1.0), th.insufficient_depth_release_m
         mode = classify(success, fault, ends.dropped, ends.grasp_lost, released, depth, check.flags, lim, v.disturbed)
         obs = self.observe()
         if np.any(fault):  # a blown-up scene must not poison the batch (NaN observation / reward)
@@ -298,7 +317,7 @@ class InsertionTask:
 
     def _live_metrics(self) -> dict:
         contact = self.state[:, self.L.contact] if self.cfg.contact.metrics else None
-        return episode_metrics(self.true_state, self.release_depth, self.verdicts.metrics(), contact, self.slip.max)
+        return episode_metrics(self.true_state, self.releases, self.verdicts.metrics(), contact, self.slip.max)
 
     def metrics(self) -> dict:
         """The episode's numbers so far, per scene (the env's "metrics"; at a done step, the episode's final ones:

@@ -106,6 +106,7 @@ class Command(NamedTuple):
     phase: float  # phase this command belongs to (0, 0.5 or 1)
     gripper: str  # "hold" | "open" | "close"
     action: np.ndarray  # (6,) fused action in units of the per-step limits (a_g in column 5)
+    stuck_release: bool  # the release requested on this step came from env.control.stuck_release (bookrl.control.stuck)
 
 
 def task_state_of(state: RobotState, book: PerceivedBook | None = None, grasped: bool = True) -> TaskState:
@@ -258,7 +259,12 @@ class ResidualRuntime:
         policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, ACTION_DIM))
         cmd = self.ctrl.command(s, seat, policy)
         out = Command(
-            cmd.delta[0].copy(), bool(cmd.released[0]), self.phase, GRIPPER_COMMANDS[int(cmd.grip[0])], cmd.action[0].copy()
+            cmd.delta[0].copy(),
+            bool(cmd.released[0]),
+            self.phase,
+            GRIPPER_COMMANDS[int(cmd.grip[0])],
+            cmd.action[0].copy(),
+            bool(cmd.stuck_release[0]),
         )
         self.steps += 1
         self.ctrl.advance(cmd.in_release)

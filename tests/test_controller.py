@@ -87,16 +87,19 @@ def _stuck_spec(enabled: bool = True, mode: str = "residual") -> ControllerSpec:
 
 def _push_for(spec, depths, policy, steps, lateral=0.0):
     """Run `steps` commands with the perceived leading-face depths given per step ((steps, N) m); returns the step
-    at which each robot's release started (-1: never)."""
+    at which each robot's release started (-1: never) and whether the stuck rule made it."""
     n = depths.shape[1]
     ctrl = Controller(spec, n)
     ctrl.reset(np.arange(n))
-    first = np.full(n, -1)
+    first, by_rule = np.full(n, -1), np.zeros(n, bool)
     for t in range(steps):
-        cmd = ctrl.command(_state(depths[t], np.full(n, lateral), np.full(n, HOVER_M)), np.full(n, 0.2), policy)
+        act = policy[t] if policy.ndim == 3 else policy  # (N, 6), or per step (steps, N, 6)
+        cmd = ctrl.command(_state(depths[t], np.full(n, lateral), np.full(n, HOVER_M)), np.full(n, 0.2), act)
+        assert not (cmd.stuck_release & ~cmd.released).any()
+        by_rule |= cmd.stuck_release
         first[(first < 0) & cmd.released] = t
         ctrl.advance(cmd.in_release)
-    return first
+    return first, by_rule
 
 
 def test_the_stuck_release_releases_a_deep_book_that_is_pushed_but_no_longer_advances_and_nothing_else():
@@ -116,13 +119,19 @@ def test_the_stuck_release_releases_a_deep_book_that_is_pushed_but_no_longer_adv
         axis=1,
     )
     push = np.tile([1.0, 0.0, 0.0, 0.0, 0.0, -1.0], (4, 1))  # full forward, the release vetoed by the policy
-    first = _push_for(spec, depths, push, steps)
+    first, by_rule = _push_for(spec, depths, push, steps)
     assert first[0] == w  # released as soon as a full window of pushing without progress is there
     assert (first[1:] == -1).all()
+    assert by_rule.tolist() == [True, False, False, False]  # and the command says the rule made that release
     # off (the default, the paper's release): the jammed book is pushed until the episode ends
-    assert (_push_for(_stuck_spec(False), depths, push, steps) == -1).all()
+    assert (_push_for(_stuck_spec(False), depths, push, steps)[0] == -1).all()
     # not pushed (a misaligned book, which the nominal does not move forward, and no forward residual): not stuck
-    assert (_push_for(spec, depths, push * [0, 1, 1, 1, 1, 1], steps, lateral=0.005) == -1).all()
+    assert (_push_for(spec, depths, push * [0, 1, 1, 1, 1, 1], steps, lateral=0.005)[0] == -1).all()
+    # a release the policy asks for while the window is full is the policy's, not the rule's
+    per_step = np.tile(push, (steps, 1, 1))
+    per_step[w, :, -1] = 1.0
+    first, by_rule = _push_for(spec, depths, per_step, steps)
+    assert first[0] == w and not by_rule.any()
 
 
 def test_the_stuck_release_window_restarts_at_every_reset_and_travels_in_the_policy_meta():

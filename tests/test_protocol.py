@@ -161,7 +161,7 @@ def test_deployment_matched_runs_nominal_and_residual_on_the_3p84mm_bank(ckpt, t
 
 
 def test_first_rows_of_a_protocol_run_are_what_an_evaluation_of_those_rows_gives(ckpt, tmp_path):
-    from bookrl.evaluation import evaluate, first_rows_summary
+    from bookrl.evaluation import SETTING_KEYS, evaluate, first_rows_summary, setting
 
     _in_process(tmp_path / "cmp", "+protocol=controller_comparison", "protocol.n=3", f"protocol.residual=[{ckpt}]")
     entries = json.loads((tmp_path / "cmp" / "protocol_summary.json").read_text())
@@ -172,7 +172,10 @@ def test_first_rows_of_a_protocol_run_are_what_an_evaluation_of_those_rows_gives
         cfg = make_cfg(*policy, "eval.bank=controller_3mm", "eval.n=2", *FAST)
         direct = evaluate(cfg, tmp_path / e["controller"])
         assert derived["protocol"] == "evaluate" and derived["n"] == 2
-        for key in ("controller", "robot", "bank", "success_rate", "success_rate_paper", "failures", "neighbours"):
+        for key in ("controller", "robot", "bank", "success_rate", "success_rate_paper", "failures", "stuck_releases"):
+            assert derived[key] == direct[key], key
+        assert set(SETTING_KEYS) == set(setting(cfg))
+        for key in SETTING_KEYS:  # the report keeps rows of another setting apart: the derived one keeps its own
             assert derived[key] == direct[key], key
         if e["checkpoint"] is not None:
             assert (derived["seed"], derived["train_frames"]) == (direct["seed"], direct["train_frames"])

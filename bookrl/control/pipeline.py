@@ -138,6 +138,7 @@ class Command(NamedTuple):
     in_release: np.ndarray  # (N,) bool: the scripted release is running (the policy has no say)
     grip: np.ndarray  # (N,) gripper code (bookrl.control.release: GRIP_HOLD / GRIP_OPEN / GRIP_CLOSE)
     action: np.ndarray  # (N, 6) fused action in action units (a_g in column 5)
+    stuck_release: np.ndarray  # (N,) bool: released on this step by the stuck rule, not by the release signal
 
 
 class Controller:
@@ -174,15 +175,17 @@ class Controller:
         delta = act[:, :MOTION_DIM] * spec.unit
         grasped = self.phase == PHASE_GRASPED
         released = grasped & (act[:, RELEASE_COLUMN] > spec.release_threshold)
+        by_rule = np.zeros(self.n, bool)
         if self.stuck is not None:  # a book pushed without advancing, deep enough: released too
-            released |= self.stuck.stuck(s.lead_depth, grasped)
+            by_rule = self.stuck.stuck(s.lead_depth, grasped) & ~released
+            released |= by_rule
             self.stuck.record(s.lead_depth, delta[:, 0])
         self.phase[released] = PHASE_RELEASE
         self.timer[released] = 0
         in_rel, dx, grip = spec.release.command(self.phase, self.timer)
         delta[in_rel] = 0.0
         delta[:, 0] += dx
-        return Command(delta, released, in_rel, grip, act)
+        return Command(delta, released, in_rel, grip, act, by_rule)
 
     def advance(self, in_release: np.ndarray) -> None:
         """After the step: count release steps; the script's end starts post-release seating."""
