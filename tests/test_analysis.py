@@ -425,7 +425,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
     from bookrl.episodes import RESULT_FIELDS
     from bookrl.evaluation import write_results
 
-    def rows(successes, slip):
+    def rows(successes, slip, stuck=0):
         base = {k: 0.0 for k in RESULT_FIELDS}
         return [
             {
@@ -436,6 +436,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
                 "success": s,
                 "success_paper": s,
                 "max_slip_mm": slip,
+                "released_stuck": float(i < stuck),
                 "failure_mode": "success" if s else "grasp_lost",
             }
             for i, s in enumerate(successes)
@@ -443,7 +444,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
 
     a_ok = [True] * 18 + [False] * 2
     b_ok = [True] * 8 + [False] * 10 + [True] * 2  # A alone seats 10 (8-17), B alone 2 (18, 19)
-    write_results(tmp_path / "a.csv", rows(a_ok, 1.0))
+    write_results(tmp_path / "a.csv", rows(a_ok, 1.0, stuck=3))
     write_results(tmp_path / "b.csv", rows(b_ok, 3.0)[::-1])  # another row order: paired by id
     out = subprocess.run(
         [sys.executable, str(REPO / "scripts" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "b.csv", "--names", "x,y"],
@@ -458,6 +459,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
     p = mcnemar_exact(10, 2)
     assert f"both succeed 8, both fail 0, only x 10, only y 2; exact McNemar p = {p:.3g}" in text
     assert "max_slip_mm median / p90: x 1.00 / 1.00 (max 1.00); y 3.00 / 3.00 (max 3.00)" in text
+    assert "released by the stuck rule: x 3, y 0" in text
     bad = subprocess.run(
         [sys.executable, str(REPO / "scripts" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "none.csv"],
         capture_output=True,
