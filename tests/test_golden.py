@@ -48,3 +48,29 @@ def test_deterministic_tiny_residual_reproduces_golden_results(tmp_path):
     path = _golden("tiny_residual_controller_3mm_64.csv")
     ckpt = G.tiny_residual_checkpoint(tmp_path)
     _assert_same(G.residual_csv(tmp_path, ckpt), path)
+
+
+def test_the_arithmetic_family_is_a_measured_one_only_for_a_measured_combination(monkeypatch):
+    """bookrl.numerics: Intel with AVX-512 everywhere is 'avx512', AMD with AVX2 everywhere 'avx2'; anything else names
+    its parts (an AMD CPU whose PyTorch dispatches AVX-512 kernels trains the tiny residual differently: measured)."""
+    import torch
+
+    from bookrl import numerics
+
+    def family(cap, vendor, blas, mkl=None):
+        monkeypatch.setattr(torch.backends.cpu, "get_cpu_capability", lambda: cap)
+        monkeypatch.setattr(numerics, "cpu_vendor", lambda: vendor)
+        monkeypatch.setattr(numerics, "openblas_kernels", lambda: blas)
+        if mkl is None:
+            monkeypatch.delenv("MKL_ENABLE_INSTRUCTIONS", raising=False)
+        else:
+            monkeypatch.setenv("MKL_ENABLE_INSTRUCTIONS", mkl)
+        return numerics.vector_isa.__wrapped__()
+
+    assert family("AVX512", "intel", "sapphirerapids") == "avx512"
+    assert family("AVX2", "amd", "zen") == family("AVX2", "amd", "haswell") == "avx2"
+    assert family("AVX512", "amd", "haswell") == "avx512_amd_haswell"
+    assert family("AVX512", "amd", "skylakex") == "avx512_amd_skylakex"  # OPENBLAS_CORETYPE=SkylakeX: 10 of 64 rows moved
+    assert family("AVX2", "intel", "haswell") == "avx2_intel_haswell"  # not measured: no recorded results apply
+    assert family("AVX512", "intel", "skylakex", mkl="AVX2") == "avx512_intel_skylakex_mkl-avx2"
+    assert family("DEFAULT", "amd", "haswell") == "default_amd_haswell"
