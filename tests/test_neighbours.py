@@ -72,8 +72,8 @@ def test_static_neighbours_never_move():
 
 
 def test_dynamic_scene_rebuilt_after_many_resets_gives_the_same_episode(monkeypatch):
-    """PyBullet never frees a used collision shape, so a dynamic-neighbour client is rebuilt every
-    DYNAMIC_REBUILD_EVERY_RESETS resets; the rebuilt world must play an episode exactly as before."""
+    """A dynamic-neighbour client is rebuilt every DYNAMIC_REBUILD_EVERY_RESETS resets (every one by default);
+    the rebuilt world must play an episode exactly as the first world did."""
     from bookrl.sim import scene as scene_mod
 
     monkeypatch.setattr(scene_mod, "DYNAMIC_REBUILD_EVERY_RESETS", 2)
@@ -122,3 +122,26 @@ def test_a_movable_window_moves_only_the_books_next_to_the_slot_and_rejects_a_ze
         task.close()
     with pytest.raises(BookRLError, match=r"env\.shelf\.movable_per_side=0"):
         validate(make_cfg("env.shelf.movable_per_side=0"), frozen_bank=False)
+
+
+@pytest.mark.slow
+def test_with_movable_neighbours_a_bank_row_gives_the_same_outcome_after_other_episodes_in_its_scene():
+    """Row 243 of deploy_xarm7_3mm with the shipped deployment policy, in a fresh scene and after rows 59, 126 and
+    198 in the same scene (its schedule in a 64-scene evaluation): the same episode. Without a client rebuilt for
+    every episode it was seated alone and lost after those three (on the AMD AVX-512 machine, 2026-12-20)."""
+    from bookrl import banks
+    from bookrl.episodes import run_controller
+    from bookrl.scenario import take
+
+    cfg = make_cfg(
+        "+experiment=deployment",
+        "checkpoint=policies/deployment_xarm7_f508k.pt",
+        "eval.bank=deploy_xarm7_3mm",
+        "env.num_envs=1",
+        "env.num_workers=0",
+    )
+    rows, _ = banks.load("deploy_xarm7_3mm", cfg.env, 7)
+    alone = run_controller(cfg, take(rows, [243]), 1)[0]
+    after = run_controller(cfg, take(rows, [59, 126, 198, 243]), 1)[-1]
+    keys = ("failure_mode", "steps", "lead_depth_mm", "lateral_mm", "yaw_deg", "max_slip_mm", "neighbour_disp_mm")
+    assert {k: after[k] for k in keys} == {k: alone[k] for k in keys}

@@ -27,9 +27,13 @@ from bookrl.sim.setup import SceneSetup
 from bookrl.sim.shelf_bodies import ShelfBodies
 from bookrl.sim.state import StateLayout
 
-# Dynamic neighbours are new bodies every episode, and PyBullet never frees a collision shape once a
-# body used it (~0.1 MB per reset, measured): the client is rebuilt from scratch after this many resets.
-DYNAMIC_REBUILD_EVERY_RESETS = 200
+# Dynamic neighbours are new bodies every episode. Removing and adding bodies leaves state in the client that
+# restoreState does not undo, and an episode then depended on the episodes before it in its scene (measured:
+# row 243 of deploy_xarm7_3mm, the shipped deployment policy, seated in a fresh scene and lost after rows 59,
+# 126, 198, as in a 64-scene evaluation; docs/results/deployment/stuck_release.md). PyBullet also never frees a
+# collision shape once a body used it (~0.1 MB per reset). So the client is rebuilt from scratch after this many
+# resets: every one (26 ms per build on the 2-core machine, against ~1 s of physics per episode).
+DYNAMIC_REBUILD_EVERY_RESETS = 1
 GRAVITY_MPS2 = 9.81
 
 
