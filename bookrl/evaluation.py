@@ -76,7 +76,7 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
         # episodes whose release the stuck rule made (env.control.stuck_release; None: rows written before it)
-        "stuck_releases": _count_flag(results, "released_stuck"),
+        "stuck_releases": stuck_releases(results),
         # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
         **{key: distribution([r.get(field, float("nan")) for r in results]) for key, (field, _) in CONTACT_SUMMARY.items()},
         "wall_s": round(float(wall_s), 2),
@@ -85,8 +85,9 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
     }
 
 
-def _count_flag(results, field):
-    flags = [r.get(field) for r in results]
+def stuck_releases(results) -> int | None:
+    """How many of these rows the stuck rule released (their `released_stuck`); None if a row predates the field."""
+    flags = [r.get("released_stuck") for r in results]
     return None if any(f is None for f in flags) else int(sum(float(f) >= 0.5 for f in flags))
 
 

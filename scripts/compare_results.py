@@ -17,7 +17,7 @@ from pathlib import Path
 
 from bookrl.analysis.stats import paired_table, wilson_interval
 from bookrl.errors import cli_guard, require
-from bookrl.evaluation import distribution, read_results
+from bookrl.evaluation import distribution, read_results, stuck_releases
 
 # results fields summarised side by side (per-episode maxima or final values)
 QUANTITIES = ("neighbour_disp_mm", "lateral_overlap_mm", "peak_force_n", "max_slip_mm")
@@ -46,7 +46,7 @@ def compare(a: dict[int, dict], b: dict[int, dict], names: tuple[str, str], n: i
         f"both succeed {t['both_succeed']}, both fail {t['both_fail']}, only {names[0]} {t['a_only']}, "
         f"only {names[1]} {t['b_only']}; exact McNemar p = {t['p_value']:.3g}"
     )
-    fired = [sum(rows[i].get("released_stuck", 0.0) >= 0.5 for i in ids) for rows in (a, b)]
+    fired = [stuck_releases([rows[i] for i in ids]) or 0 for rows in (a, b)]
     if any(fired):  # env.control.stuck_release (bookrl.control.stuck) made some releases
         out.append(f"released by the stuck rule: {names[0]} {fired[0]}, {names[1]} {fired[1]}")
     same = sum(a[i]["failure_mode"] == b[i]["failure_mode"] for i in ids)
