@@ -115,6 +115,7 @@ class GraspConfig:
     finger_position_gain: float = MISSING
     pad_stiffness: Optional[float] = None
     pad_damping: Optional[float] = None
+    settle_s: float = 0.0
 
 
 @dataclass
@@ -696,7 +697,7 @@ def _check_env_book_shelf(c: _Checker, e: str) -> None:
 
 
 def _check_env_grasp_control(c: _Checker, e: str) -> None:
-    for k in ("rear_face_behind_tcp_m", "finger_lateral_friction", "finger_spinning_friction", "hover_m"):
+    for k in ("rear_face_behind_tcp_m", "finger_lateral_friction", "finger_spinning_friction", "hover_m", "settle_s"):
         c.nonneg(f"{e}grasp.{k}")
     c.positive(e + "grasp.finger_coupling_max_force_n")
     c.fraction(e + "grasp.finger_coupling_erp")

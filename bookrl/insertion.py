@@ -210,7 +210,8 @@ class InsertionTask:
         self.tgt_pos[idx], self.tgt_rot[idx] = self.tcp_pos[idx], self.tcp_rot[idx]
         self.prev_depth = self.true_state.lead_depth.copy()
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
-        self.slip.reset(idx, start.book_in_tcp, self.true_state, self.tcp_rot, self.phase == PHASE_GRASPED)
+        offset = None if float(env.grasp.settle_s) > 0 else start.book_in_tcp  # settled: slip from where it sits
+        self.slip.reset(idx, offset, self.true_state, self.tcp_rot, self.phase == PHASE_GRASPED)
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()
 

@@ -17,6 +17,7 @@ import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
+from bookrl.control.release import GRIP_HOLD
 from bookrl.robot import RobotSpec
 from bookrl.scenario import NUM_NEIGHBOURS
 from bookrl.sim import camera
@@ -81,6 +82,8 @@ class BookScene:
         self.layout = StateLayout(self.dof)
         self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
         self.measure_contacts = bool(env_cfg["contact"]["metrics"])
+        # The grasp settles before the episode starts (env.grasp.settle_s): physics substeps of the hold.
+        self.settle_substeps = int(round(float(env_cfg["grasp"]["settle_s"]) * float(env_cfg["physics_hz"])))
         self._build()
 
     def _build(self):
@@ -130,6 +133,11 @@ class BookScene:
         self.robot_body.reset_joints(setup.q0, 0.5 * self.robot.finger_max_m)
         touch = grasp_finger_q(self.c, self.robot_body, self.book, setup.book_pos_m, setup.book_quat)
         self._place(setup, finger_q=touch)
+        if self.settle_substeps:
+            # The episode starts with the book grasped and at rest in the hand, as the hardware's does: the arm
+            # holds the start joints while the fingers squeeze, and the book settles (sags about the finger axis).
+            self.step(setup.q0, GRIP_HOLD, self.settle_substeps)
+            self._mark_start()
         return touch
 
     def restore(self, book_size):
@@ -151,6 +159,10 @@ class BookScene:
         c.resetBasePositionAndOrientation(self.book, list(setup.book_pos_m), list(setup.book_quat))
         c.resetBaseVelocity(self.book, [0, 0, 0], [0, 0, 0])
         self.robot_body.hold()
+        self._mark_start()
+
+    def _mark_start(self):
+        """The episode's references: neighbour start poses (displacement) and the contact probe."""
         self.shelf.mark_start()
         if self.probe is not None:
             self.probe.reset()

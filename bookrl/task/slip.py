@@ -13,11 +13,15 @@ import numpy as np
 from bookrl.task.slot_frame import TaskState
 
 
+def book_in_hand(s: TaskState, tcp_rot: np.ndarray) -> np.ndarray:
+    """(N, 3) the book centre in the TCP frame (m)."""
+    return np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)
+
+
 def in_hand_slip(s: TaskState, tcp_rot: np.ndarray, grasp_offset: np.ndarray, grasped: np.ndarray) -> np.ndarray:
     """(N,) how far the book centre has moved in the TCP frame from grasp_offset (m, where it sat at the start);
     0 where the book is no longer grasped."""
-    in_hand = np.einsum("nji,nj->ni", tcp_rot, s.tool_to_book)  # book centre in the TCP frame
-    return np.where(grasped, np.linalg.norm(in_hand - grasp_offset, axis=1), 0.0)
+    return np.where(grasped, np.linalg.norm(book_in_hand(s, tcp_rot) - grasp_offset, axis=1), 0.0)
 
 
 class InHandSlip:
@@ -29,8 +33,9 @@ class InHandSlip:
         self.prev, self.now, self.max = np.zeros(n), np.zeros(n), np.zeros(n)
 
     def reset(self, idx, offset, s: TaskState, tcp_rot, grasped) -> None:
-        """Scenes idx start an episode with the book at `offset` in the hand (s, tcp_rot: every scene's state)."""
-        self.offset[idx] = offset
+        """Scenes idx start an episode with the book at `offset` in the hand (s, tcp_rot: every scene's state;
+        offset None: where the book sits in the hand now, e.g. after the grasp settled)."""
+        self.offset[idx] = book_in_hand(s, tcp_rot)[idx] if offset is None else offset
         slip = in_hand_slip(s, tcp_rot, self.offset, grasped)
         self.prev[idx] = self.now[idx] = self.max[idx] = slip[idx]
 

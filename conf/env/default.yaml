@@ -86,6 +86,11 @@ grasp:
   finger_position_gain: 0.05     # PyBullet POSITION_CONTROL gain of the fingers opening and closing (release script)
   pad_stiffness: null            # finger-pad contact spring, N/m (null = the URDF's: Panda 30000 N/m, 1000 N s/m)
   pad_damping: null              # N s/m
+  # Beyond the paper: the grasp settles for this long before the episode starts (arm held at the start joints,
+  # fingers squeezing), so the episode starts with the book at rest in the hand, as on the hardware, and
+  # book_pose=from_tcp records the settled grasp. 0 = the episode starts with the fingers just touching the book
+  # and the squeeze begins with its first step (every published figure). docs/results/deployment/settle.md
+  settle_s: 0.0
 
 start:
   standoff_m: 0.030        # leading face this far before the mouth (SPEC: about 30 mm)
