@@ -6,8 +6,10 @@
 Runs the conditions once (nominal, the residual of --checkpoint, or the nominal plus the constant residual --push,
 in action units, for the first --push-steps control steps and zero after) and prints, per condition, its outcome and
 every --every-th control step's in-hand slip (mm, bookrl.task.slip: the book centre's
-displacement in the TCP frame since the start; 0 after release) and leading-face depth (mm, negative before the
-slot's mouth). Default overrides: +experiment=deployment. The grasp is lost past env.fault.drop_slip_m.
+displacement in the TCP frame since the start; 0 after release), leading-face depth (mm, negative before the
+slot's mouth; the base board's front edge is env.shelf.base_board_overhang_m before it) and the height of the
+book's lowest corner above the base board's top (mm; negative: below it, so in front of the board's edge it can
+catch that edge). Default overrides: +experiment=deployment. The grasp is lost past env.fault.drop_slip_m.
 """
 
 from __future__ import annotations
@@ -36,8 +38,16 @@ def scripted_residual(env, push, steps: int):
     return act
 
 
+def lowest_corner_z(s, book_size) -> np.ndarray:
+    """(N,) height of each book's lowest corner in the true slot frame (z = 0 on the base board's top), m."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    corners = np.einsum("nij,knj->nki", s.book_rot, signs[:, None, :] * (0.5 * book_size)[None])
+    return s.book_pos[:, 2] + corners[:, :, 2].min(axis=1)
+
+
 def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, push_steps: int = 0):
-    """(results, per condition an array (steps, 2) of slip mm and lead depth mm after each step)."""
+    """(results, per condition an array (steps, 3) of slip, lead depth and lowest-corner height, mm, after each
+    step)."""
     rows, recipe = banks.load(bank, cfg.env, robot_from_cfg(cfg.robot).dof)
     bad = [i for i in ids if not 0 <= i < recipe["n"]]
     require(not bad, f"--ids {bad} not in bank '{bank}' (conditions 0-{recipe['n'] - 1})")
@@ -45,8 +55,9 @@ def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, pus
 
     def record(td, env):
         task = env.base_env.task if hasattr(env, "base_env") else env.task
+        low = lowest_corner_z(task.true_state, task.book_size)
         for k in range(len(ids)):
-            steps[k].append((task.slip.now[k] * 1000.0, task.true_state.lead_depth[k] * 1000.0))
+            steps[k].append((task.slip.now[k] * 1000.0, task.true_state.lead_depth[k] * 1000.0, low[k] * 1000.0))
 
     rows = take(rows, np.asarray(ids))
     if push is None:
@@ -90,6 +101,7 @@ def main(argv=None) -> int:
         print(f"{a.bank} #{i}: {r['failure_mode']} after {r['steps']} steps; largest slip {r['max_slip_mm']:.1f} mm")
         print("  slip mm : " + " ".join(f"{x:.1f}" for x in t[:: a.every, 0]))
         print("  depth mm: " + " ".join(f"{x:.0f}" for x in t[:: a.every, 1]))
+        print("  lowest corner above the board mm: " + " ".join(f"{x:.1f}" for x in t[:: a.every, 2]))
     return 0
 
 

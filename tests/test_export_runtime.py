@@ -400,3 +400,12 @@ def test_evaluation_refuses_a_mismatched_checkpoint_before_building_any_scene(ex
     rows = sample_scenarios(cfg.env, 0, 1, 0.003, 1.0, "broad", 7)
     with pytest.raises(BookRLError, match="was trained with env.observation.book_pose=from_tcp, not true"):
         run_controller(cfg, rows, 1)
+
+
+def test_the_nominal_hover_of_where_the_policy_runs_travels_with_the_export(exported, tmp_path):
+    _, out = exported
+    path = out["late"][0]
+    trained = json.loads((out["late"][1] / "policy_meta.json").read_text())["nominal"]["hover_m"]
+    export(make_cfg("+experiment=residual", f"checkpoint={path}", "env.grasp.hover_m=0.005"), tmp_path / "h5")
+    assert trained == make_cfg().env.grasp.hover_m  # exported where it was trained: its own hover
+    assert json.loads((tmp_path / "h5" / "policy_meta.json").read_text())["nominal"]["hover_m"] == 0.005

@@ -109,3 +109,19 @@ def test_slip_trace_script_prints_each_condition_with_its_largest_slip_and_refus
     bad = run("--bank", "controller_3mm", "--ids", "0", "--push", "1,0", "+experiment=nominal")
     last = bad.stderr.strip().splitlines()[-1]
     assert bad.returncode == 2 and last == "error: --push='1,0' not allowed; give 6 comma-separated numbers, e.g. 1,0,0,0,0,0"
+
+
+def test_slip_trace_lowest_corner_is_zero_for_a_book_on_the_board_and_drops_with_pitch_as_the_geometry_says():
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from scripts.slip_trace import lowest_corner_z
+
+    size = np.array([[0.156, 0.03, 0.23], [0.156, 0.03, 0.23]])  # depth, thickness, height
+    theta = np.radians(3.0)  # leading end down
+    rot = np.stack([np.eye(3), Rotation.from_euler("y", theta).as_matrix()])
+    pos = np.array([[0.0, 0.0, 0.115], [0.0, 0.0, 0.117]])
+    low = lowest_corner_z(SimpleNamespace(book_pos=pos, book_rot=rot), size)
+    expected = 0.117 - (0.078 * np.sin(theta) + 0.115 * np.cos(theta))
+    np.testing.assert_allclose(low, [0.0, expected], atol=1e-12)

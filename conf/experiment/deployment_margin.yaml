@@ -1,0 +1,27 @@
+# @package _global_
+# The deployment conditions of +experiment=deployment with a settled grasp and a margin over the base board's
+# front edge (issue 14; docs/results/deployment/settle.md), for the shipped deployment policy:
+#   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=policies/deployment_xarm7_f508k.pt
+#   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=... eval.bank=deploy_xarm7_3p84mm
+# What changes, and why (each measured on both deployment banks):
+# - the episode starts with the book grasped and at rest in the hand (the SPEC's start; the hardware's calibrated
+#   grasp is that of a squeezed book), not with the fingers just touching;
+# - the book is held 5 mm above the board, not 2: the leading bottom edge otherwise reaches the board's front edge
+#   0.7-1.4 mm below its top (the in-hand slip of the first steps, which from_tcp cannot see, tips the book), catches
+#   it, and the book turns out of the hand: the early lost grasps;
+# - the paper's fusion, no forward gate: with that margin the early push no longer catches the edge, and the gate
+#   kept the residual from holding the book where it learned to (it stalls 18-19 % of the conditions, short of the
+#   mouth);
+# - the stuck release (docs/results/deployment/stuck_release.md).
+defaults:
+  - deployment
+  - _self_
+
+env:
+  grasp:
+    settle_s: 0.25
+    hover_m: 0.005
+  control:
+    forward_gate: false
+    stuck_release:
+      enabled: true
