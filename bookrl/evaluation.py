@@ -44,7 +44,7 @@ def scenario_rows(cfg, dof: int):
     return rows, name, recipe["clearance_mm"], recipe["perturbation_scale"]
 
 
-SETTING_KEYS = ("neighbours", "control_hz", "forward_gate", "stuck_release")  # the keys of setting(cfg)
+SETTING_KEYS = ("neighbours", "control_hz", "forward_gate", "stuck_release", "settle_s", "hover_mm")  # setting(cfg)
 
 
 def setting(cfg) -> dict:
@@ -54,6 +54,8 @@ def setting(cfg) -> dict:
         "control_hz": int(cfg.env.control_hz),
         "forward_gate": bool(cfg.env.control.forward_gate),
         "stuck_release": bool(cfg.env.control.stuck_release.enabled),
+        "settle_s": float(cfg.env.grasp.settle_s),
+        "hover_mm": round(float(cfg.env.grasp.hover_m) * 1000.0, 3),
     }
 
 

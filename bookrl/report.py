@@ -156,6 +156,10 @@ def _pct(x: float, digits: int = 2) -> str:
     return f"{100.0 * x:.{digits}f}"
 
 
+# Summaries written before they recorded env.grasp.hover_m were all made at the default hover, 2 mm (conf/env).
+HOVER_MM_UNRECORDED = 2.0
+
+
 class Group(NamedTuple):
     """What the rows of one line of the results table share (seeds of one controller differ only in seed)."""
 
@@ -171,6 +175,8 @@ class Group(NamedTuple):
     control_hz: int | None
     forward_gate: bool = False  # env.control.forward_gate (rows written before it: the paper's fusion)
     stuck_release: bool = False  # env.control.stuck_release.enabled (rows written before it: the paper's release)
+    settle_s: float = 0.0  # env.grasp.settle_s (rows written before it: no settle)
+    hover_mm: float = HOVER_MM_UNRECORDED  # env.grasp.hover_m in mm
 
     @classmethod
     def of(cls, r: dict) -> Group:
@@ -189,6 +195,8 @@ class Group(NamedTuple):
             None if hz is None else int(hz),
             bool(r.get("forward_gate", False)) and r["controller"] != "nominal",  # a no-op for the nominal
             bool(r.get("stuck_release", False)),
+            float(r.get("settle_s", 0.0)),
+            float(r.get("hover_mm", HOVER_MM_UNRECORDED)),
         )
 
     def controller_label(self) -> str:
@@ -199,6 +207,10 @@ class Group(NamedTuple):
             parts.append("forward gate")
         if self.stuck_release:
             parts.append("stuck release")
+        if self.settle_s > 0:
+            parts.append("settled grasp")
+        if self.hover_mm != HOVER_MM_UNRECORDED:
+            parts.append(f"{self.hover_mm:g} mm hover")
         return f"{self.controller} ({', '.join(parts)})" if parts else self.controller
 
     def paper_quote(self) -> str:
@@ -225,6 +237,8 @@ def _sort_key(key: Group):
         key.budget_m or 0.0,
         key.forward_gate,
         key.stuck_release,
+        key.settle_s,
+        key.hover_mm,
     )
 
 

@@ -345,6 +345,8 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
         {**_summary("residual", 0.8, seed=0), "train_frames": 10_002_432, "fine_tuned": True},  # another policy
         # the same policy with the forward gate: its own line; the gate is a no-op for the nominal (one line)
         {**_summary("residual", 0.86, seed=0), "train_frames": 10_002_432, "fine_tuned": True, "forward_gate": True},
+        # with a settled grasp and a 5 mm hover: its own line, named so
+        {**_summary("residual", 0.88, seed=0), "train_frames": 10_002_432, "fine_tuned": True, "settle_s": 0.25, "hover_mm": 5.0},
         {**_summary("nominal", 0.4), "forward_gate": True},
         {**_summary("nominal", 0.4), "forward_gate": False},
     ]
@@ -359,6 +361,7 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
     assert any("| residual (30M) | 96.00 [94.0, 98.0] |" in ln for ln in table), table
     assert any("| residual (fine-tuned 10M) | 80.00 [" in ln for ln in table), table
     assert any("| residual (fine-tuned 10M, forward gate) | 86.00 [" in ln for ln in table), table
+    assert any("| residual (fine-tuned 10M, settled grasp, 5 mm hover) | 88.00 [" in ln for ln in table), table
     assert len([ln for ln in table if "| nominal |" in ln and "40.00" in ln]) == 1, table
     assert len([ln for ln in table if ln.startswith("| evaluate |")]) == 2 * 3  # results and failure tables
     assert any("movable neighbours" in ln and "50.00" in ln for ln in table)
