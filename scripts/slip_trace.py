@@ -25,6 +25,7 @@ from bookrl.episodes import run_config, run_controller, run_episodes
 from bookrl.errors import cli_guard, require
 from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
+from bookrl.task.disturbance import book_corners
 
 
 def scripted_residual(env, push, steps: int):
@@ -40,9 +41,7 @@ def scripted_residual(env, push, steps: int):
 
 def lowest_corner_z(s, book_size) -> np.ndarray:
     """(N,) height of each book's lowest corner in the true slot frame (z = 0 on the base board's top), m."""
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    corners = np.einsum("nij,knj->nki", s.book_rot, signs[:, None, :] * (0.5 * book_size)[None])
-    return s.book_pos[:, 2] + corners[:, :, 2].min(axis=1)
+    return book_corners(s, book_size)[:, :, 2].min(axis=1)
 
 
 def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, push_steps: int = 0):

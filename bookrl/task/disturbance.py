@@ -57,6 +57,11 @@ def disturbed(
     return hit
 
 
+def book_corners(s: TaskState, book_size: np.ndarray) -> np.ndarray:
+    """(N, 8, 3) the corners of each book in the frame of s (book_size (N, 3): depth, thickness, height)."""
+    return s.book_pos[:, None, :] + np.einsum("nij,nkj->nki", s.book_rot, _CORNERS * (0.5 * book_size[:, None, :]))
+
+
 def gap_margin(s: TaskState, book_size: np.ndarray, faces: np.ndarray, tolerance_m: float) -> np.ndarray:
     """(N,) m, >= 0 when the book is inside the gap: the smallest signed distance of a book corner to the
     two face planes (positive on the gap side), plus the tolerance.
@@ -64,7 +69,7 @@ def gap_margin(s: TaskState, book_size: np.ndarray, faces: np.ndarray, tolerance
     s: true-slot-frame task state; book_size (N, 3); faces (N, 2, 6): per slot-side face a point on it and its
     unit normal into the gap, in the true slot frame (axes = world, so a world normal serves as it is).
     """
-    corners = s.book_pos[:, None, :] + np.einsum("nij,nkj->nki", s.book_rot, _CORNERS * (0.5 * book_size[:, None, :]))
+    corners = book_corners(s, book_size)
     point, normal = faces[:, :, None, :3], faces[:, :, None, 3:]
     dist = np.sum((corners[:, None, :, :] - point) * normal, axis=-1)  # (N, face, corner)
     return dist.min(axis=(1, 2)) + tolerance_m
