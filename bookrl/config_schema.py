@@ -180,6 +180,7 @@ class ControlConfig:
     start_ik_damping: float = MISSING
     position_gain: float = MISSING
     forward_gate: bool = MISSING
+    release_floor: bool = MISSING
     stuck_release: StuckReleaseConfig = field(default_factory=StuckReleaseConfig)
     release: ReleaseConfig = field(default_factory=ReleaseConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)

@@ -44,7 +44,8 @@ def scenario_rows(cfg, dof: int):
     return rows, name, recipe["clearance_mm"], recipe["perturbation_scale"]
 
 
-SETTING_KEYS = ("neighbours", "control_hz", "forward_gate", "stuck_release", "settle_s", "hover_mm")  # setting(cfg)
+# the keys of setting(cfg)
+SETTING_KEYS = ("neighbours", "control_hz", "forward_gate", "release_floor", "stuck_release", "settle_s", "hover_mm")
 
 
 def setting(cfg) -> dict:
@@ -53,6 +54,7 @@ def setting(cfg) -> dict:
         "neighbours": str(cfg.env.neighbours),
         "control_hz": int(cfg.env.control_hz),
         "forward_gate": bool(cfg.env.control.forward_gate),
+        "release_floor": bool(cfg.env.control.release_floor),
         "stuck_release": bool(cfg.env.control.stuck_release.enabled),
         "settle_s": float(cfg.env.grasp.settle_s),
         "hover_mm": round(float(cfg.env.grasp.hover_m) * 1000.0, 3),

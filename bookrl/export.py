@@ -220,9 +220,10 @@ def export(cfg, out_dir: Path) -> dict:
     # policy trained without it may be deployed with it (+experiment=deployment sets it); one trained with it
     # is refused without it (above).
     config["env"]["control"]["forward_gate"] = gate
-    # The stuck release and the nominal's hover height, too, are rules of where the policy runs, whatever it was
-    # trained with (+experiment=deployment_margin runs the deployment policy 5 mm above the board).
+    # The stuck release, the release floor and the nominal's hover height, too, are rules of where the policy runs,
+    # whatever it was trained with (+experiment=deployment_margin runs the deployment policy 5 mm above the board).
     config["env"]["control"]["stuck_release"] = OmegaConf.to_container(cfg.env.control.stuck_release, resolve=True)
+    config["env"]["control"]["release_floor"] = bool(cfg.env.control.release_floor)
     config["env"]["grasp"]["hover_m"] = float(cfg.env.grasp.hover_m)
     meta = build_meta(
         config,

@@ -174,6 +174,7 @@ class Group(NamedTuple):
     neighbours: str
     control_hz: int | None
     forward_gate: bool = False  # env.control.forward_gate (rows written before it: the paper's fusion)
+    release_floor: bool = False  # env.control.release_floor (rows written before it: the paper's release signal)
     stuck_release: bool = False  # env.control.stuck_release.enabled (rows written before it: the paper's release)
     settle_s: float = 0.0  # env.grasp.settle_s (rows written before it: no settle)
     hover_mm: float = HOVER_MM_UNRECORDED  # env.grasp.hover_m in mm
@@ -194,6 +195,7 @@ class Group(NamedTuple):
             str(r.get("neighbours") or ""),
             None if hz is None else int(hz),
             bool(r.get("forward_gate", False)) and r["controller"] != "nominal",  # a no-op for the nominal
+            bool(r.get("release_floor", False)) and r["controller"] != "nominal",  # the nominal's own depth: a no-op
             bool(r.get("stuck_release", False)),
             float(r.get("settle_s", 0.0)),
             float(r.get("hover_mm", HOVER_MM_UNRECORDED)),
@@ -205,6 +207,8 @@ class Group(NamedTuple):
             parts.append(f"fine-tuned {self.budget_m:g}M" if self.fine_tuned else f"{self.budget_m:g}M")
         if self.forward_gate:
             parts.append("forward gate")
+        if self.release_floor:
+            parts.append("release floor")
         if self.stuck_release:
             parts.append("stuck release")
         if self.settle_s > 0:
@@ -236,6 +240,7 @@ def _sort_key(key: Group):
         key.fine_tuned,
         key.budget_m or 0.0,
         key.forward_gate,
+        key.release_floor,
         key.stuck_release,
         key.settle_s,
         key.hover_mm,

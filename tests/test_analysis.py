@@ -337,6 +337,9 @@ def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(t
     assert res.stdout.strip().splitlines()[-1] == str(out) and out.exists()
 
 
+FLOOR_MARGIN = {"release_floor": True, "settle_s": 0.25, "hover_mm": 5.0}
+
+
 def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_within_one(tmp_path):
     rows = [
         {**_summary("residual", 0.91, seed=0), "train_frames": 10_002_432},
@@ -347,8 +350,10 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
         {**_summary("residual", 0.86, seed=0), "train_frames": 10_002_432, "fine_tuned": True, "forward_gate": True},
         # with a settled grasp and a 5 mm hover: its own line, named so
         {**_summary("residual", 0.88, seed=0), "train_frames": 10_002_432, "fine_tuned": True, "settle_s": 0.25, "hover_mm": 5.0},
+        # ... and with the release floor as well
+        {**_summary("residual", 0.89, seed=0), "train_frames": 10_002_432, "fine_tuned": True, **FLOOR_MARGIN},
         {**_summary("nominal", 0.4), "forward_gate": True},
-        {**_summary("nominal", 0.4), "forward_gate": False},
+        {**_summary("nominal", 0.4), "forward_gate": False, "release_floor": True},  # both no-ops for the nominal
     ]
     for neighbours, rate in (("static", 0.9), ("dynamic", 0.5)):
         rows.append({**_summary("residual", rate, seed=0, n=200), "protocol": "evaluate", "neighbours": neighbours})
@@ -362,6 +367,7 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
     assert any("| residual (fine-tuned 10M) | 80.00 [" in ln for ln in table), table
     assert any("| residual (fine-tuned 10M, forward gate) | 86.00 [" in ln for ln in table), table
     assert any("| residual (fine-tuned 10M, settled grasp, 5 mm hover) | 88.00 [" in ln for ln in table), table
+    assert any("| residual (fine-tuned 10M, release floor, settled grasp, 5 mm hover) | 89.00 [" in ln for ln in table), table
     assert len([ln for ln in table if "| nominal |" in ln and "40.00" in ln]) == 1, table
     assert len([ln for ln in table if ln.startswith("| evaluate |")]) == 2 * 3  # results and failure tables
     assert any("movable neighbours" in ln and "50.00" in ln for ln in table)

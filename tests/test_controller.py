@@ -1,4 +1,5 @@
-"""The controller of one control step (bookrl.control): the forward gate beside the paper's fusion."""
+"""The controller of one control step (bookrl.control): the forward gate, the stuck release and the release floor
+beside the paper's fusion."""
 
 from __future__ import annotations
 
@@ -151,3 +152,46 @@ def test_the_stuck_release_window_restarts_at_every_reset_and_travels_in_the_pol
     assert ControllerSpec.from_meta(_stuck_spec(False).to_meta(), control_hz=60.0).stuck_release is None
     del meta["action"]["stuck_release"]  # a policy exported before the rule existed
     assert ControllerSpec.from_meta(meta, control_hz=60.0).stuck_release is None
+
+
+# ------------------------------------------------------------------ the release floor (env.control.release_floor)
+
+
+def _floor_spec(floor: bool, stuck: bool = False) -> ControllerSpec:
+    cfg = make_cfg(
+        "+experiment=residual",
+        f"env.control.release_floor={str(floor).lower()}",
+        f"env.control.stuck_release.enabled={str(stuck).lower()}",
+    )
+    env = OmegaConf.to_container(cfg.env, resolve=True)
+    env["grasp"]["hover_m"] = HOVER_M
+    return ControllerSpec.from_cfg(env, cfg.nominal, "residual")
+
+
+def test_the_release_floor_holds_a_requested_release_until_the_nominal_release_depth_and_no_further():
+    spec = _floor_spec(True)
+    depth = spec.gains.release_depth_m
+    # four aligned books: well short of the nominal's release depth, just short, at it, past it
+    s = _state([depth - 0.010, depth - 1e-4, depth, depth + 0.010], [0.0] * 4, [HOVER_M] * 4)
+    ask = np.tile([0.5, 0.0, 0.0, 0.0, 0.0, 1.0], (4, 1))  # the policy asks for the release
+    veto = ask * [1, 1, 1, 1, 1, -1]  # the policy vetoes the nominal's release
+    assert _commands(_spec(False), s, ask).released.tolist() == [True] * 4  # the paper: a_g releases anywhere
+    assert _commands(spec, s, ask).released.tolist() == [False, False, True, True]
+    assert not _commands(spec, s, veto).released.any()  # a delay (veto) stays the policy's
+    # the actions themselves are the paper's: the floor only decides whether the phase changes
+    np.testing.assert_array_equal(_commands(spec, s, ask).action, _commands(_spec(False), s, ask).action)
+
+
+def test_the_release_floor_leaves_the_stuck_release_and_travels_in_the_policy_meta():
+    spec = _floor_spec(True, stuck=True)
+    w = spec.stuck_release.window_steps(spec.control_hz)
+    depths = np.full((2 * w, 1), 0.105)  # jammed past the stuck rule's depth, short of the nominal's release depth
+    first, by_rule = _push_for(spec, depths, np.array([[1.0, 0, 0, 0, 0, -1.0]]), 2 * w)
+    assert first[0] == w and by_rule[0]
+    assert _floor_spec(False).release_floor is False  # the default: the paper's fusion
+    for floor in (False, True):
+        meta = _floor_spec(floor).to_meta()
+        assert meta["action"]["release_floor"] is floor
+        assert ControllerSpec.from_meta(meta, control_hz=20.0).release_floor is floor
+    del meta["action"]["release_floor"]  # a policy exported before the floor existed
+    assert ControllerSpec.from_meta(meta, control_hz=20.0).release_floor is False

@@ -5,7 +5,8 @@ metadata (bookrl.export) all use this module, so the three cannot drift apart:
 
     perceived task state --nominal_action--> nominal (N, 6)   [action units: one unit = one per-step limit]
     nominal, policy --fuse--> action (N, 6)                    [column 5: release signal a_g]
-    a_g > release threshold while grasped --> phase 0 -> 0.5   [irreversible]
+    a_g > release threshold while grasped --> phase 0 -> 0.5   [irreversible; release_floor: not short of the
+                                                                 nominal's release depth]
     phase 0.5 --ReleaseScript--> scripted open / retreat / reclose; the policy has no say
     action[:, :5] x unit --> task-space increment (dx, dy, dz in m; dyaw, dpitch in rad, slot frame)
 
@@ -51,6 +52,7 @@ class ControllerSpec:
     control_hz: float
     release_threshold: float = RELEASE_THRESHOLD
     forward_gate: bool = False  # env.control.forward_gate: gate_forward (bookrl.control.fusion); False = the paper
+    release_floor: bool = False  # env.control.release_floor: no release signal short of gains.release_depth_m
     stuck_release: StuckRelease | None = None  # env.control.stuck_release (bookrl.control.stuck); None = the paper
 
     def __post_init__(self):
@@ -79,6 +81,7 @@ class ControllerSpec:
             _release_s(c["release"]),
             float(env_cfg["control_hz"]),
             forward_gate=bool(c.get("forward_gate", False)),
+            release_floor=bool(c.get("release_floor", False)),
             stuck_release=StuckRelease.from_cfg(c.get("stuck_release")),
         )
 
@@ -96,6 +99,7 @@ class ControllerSpec:
             hz,
             float(a.get("release_threshold", RELEASE_THRESHOLD)),
             bool(a.get("forward_gate", False)),  # metas written before the gate existed: the paper's fusion
+            bool(a.get("release_floor", False)),  # before the release floor: a_g releases at any depth
             StuckRelease.from_cfg(a.get("stuck_release")),  # and before the stuck release: none
         )
 
@@ -115,6 +119,8 @@ class ControllerSpec:
                 "release_threshold": float(self.release_threshold),
                 "fusion": FUSION_RULES[self.mode] + (f"; {FORWARD_GATE_RULE}" if self.forward_gate else ""),
                 "forward_gate": bool(self.forward_gate),
+                # the release signal acts only from the nominal's release depth on (perceived leading face)
+                "release_floor": bool(self.release_floor),
                 "stuck_release": self.stuck_release.as_dict() if self.stuck_release else {"enabled": False},
             },
             "release": {
@@ -175,6 +181,8 @@ class Controller:
         delta = act[:, :MOTION_DIM] * spec.unit
         grasped = self.phase == PHASE_GRASPED
         released = grasped & (act[:, RELEASE_COLUMN] > spec.release_threshold)
+        if spec.release_floor:  # the policy may delay the nominal's release, not bring it forward
+            released &= s.lead_depth >= spec.gains.release_depth_m
         by_rule = np.zeros(self.n, bool)
         if self.stuck is not None:  # a book pushed without advancing, deep enough: released too
             by_rule = self.stuck.stuck(s.lead_depth, grasped) & ~released
