@@ -54,6 +54,12 @@ RECIPES = {
     "deploy_xarm7_3p84mm": dict(
         seed=3009, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
     ),
+    # A second draw of deploy_xarm7_3p84mm (another seed, the same recipe), added after the two above had been used to
+    # diagnose and choose the deployment rules (docs/results/deployment/release_floor.md): the check that a rule
+    # chosen on them carries over to conditions it was not chosen on.
+    "deploy_xarm7_3p84mm_b": dict(
+        seed=3010, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
+    ),
 }
 
 
