@@ -147,7 +147,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     """ "shipped": the deployment policy as shipped (policies/, its export written by scripts/ship_policy.py), in its
     own conditions: xArm7, 20 Hz, movable neighbours, varied books, from_tcp, the forward gate. "margin": the same
     policy exported and run under +experiment=deployment_margin (a settled grasp, which the runtime gets as its grasp
-    calibration; a 5 mm hover; the paper's fusion; the stuck release)."""
+    calibration; a 5 mm hover; the paper's fusion; the stuck release and the release floor)."""
     _, out = exported
     if variant in ("shipped", "margin"):
         cfg = make_cfg("+experiment=" + ("deployment" if variant == "shipped" else "deployment_margin"), *SMALL)
@@ -158,6 +158,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
             export(make_cfg("+experiment=deployment_margin", f"checkpoint={path}"), folder)
         meta = json.loads((folder / "policy_meta.json").read_text())
         assert meta["action"]["forward_gate"] is (variant == "shipped")
+        assert meta["action"].get("release_floor", False) is (variant == "margin")  # taken from where it runs
         assert meta["nominal"]["hover_m"] == cfg.env.grasp.hover_m
     else:
         cfg = make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[variant])

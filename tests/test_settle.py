@@ -64,10 +64,11 @@ def test_a_negative_settle_is_refused_in_one_line():
         validate(cfg)
 
 
-def test_deployment_margin_is_deployment_with_a_settled_grasp_a_5_mm_hover_the_papers_fusion_and_the_stuck_release():
+def test_deployment_margin_is_deployment_with_a_settled_grasp_a_5_mm_hover_the_papers_fusion_and_both_release_rules():
     base, margin = make_cfg("+experiment=deployment"), make_cfg("+experiment=deployment_margin")
     assert (margin.env.grasp.settle_s, margin.env.grasp.hover_m) == (0.25, 0.005) and base.env.grasp.settle_s == 0.0
     assert not margin.env.control.forward_gate and margin.env.control.stuck_release.enabled
+    assert margin.env.control.release_floor and not base.env.control.release_floor
     assert base.env.control.forward_gate and not base.env.control.stuck_release.enabled
     for key in ("robot", "controller", "eval"):
         assert margin[key] == base[key]

@@ -12,7 +12,11 @@
 # - the paper's fusion, no forward gate: with that margin the early push no longer catches the edge, and the gate
 #   kept the residual from holding the book where it learned to (it stalls 18-19 % of the conditions, short of the
 #   mouth);
-# - the stuck release (docs/results/deployment/stuck_release.md).
+# - the stuck release (docs/results/deployment/stuck_release.md);
+# - the release floor: the policy may delay the nominal's release but not bring it before the nominal's release
+#   depth (115 mm); of the books it let go at 105-113 mm 86-88 % were seated, of those from 113 mm on 99 %
+#   (docs/results/deployment/release_floor.md; settle.md's rows were measured before it: add
+#   env.control.release_floor=false to reproduce them).
 defaults:
   - deployment
   - _self_
@@ -23,5 +27,6 @@ env:
     hover_m: 0.005
   control:
     forward_gate: false
+    release_floor: true
     stuck_release:
       enabled: true
