@@ -134,7 +134,8 @@ control:
                            # exceed the nominal's until the book is aligned (bookrl.control.fusion.gate_forward)
   release_floor: false     # beyond the paper: the release signal acts only once the perceived leading face is at the
                            # nominal's release depth (nominal.release_depth_m): the policy may delay the release, not
-                           # advance it (bookrl.control.pipeline; false = the paper's fusion, a_g may release anywhere)
+                           # advance it (bookrl.control.pipeline; false = the paper's fusion, a_g may release anywhere).
+                           # A deployment rule: it costs the Panda fixed-neighbour policy 2.4 points (release_floor.md)
   stuck_release:           # beyond the paper: release a grasped book that is pushed but no longer advances
     enabled: false         # (bookrl/control/stuck.py; false = the paper's release: at the release depth, aligned)
     window_s: 1.0          # over the last 1 s of control steps ...
