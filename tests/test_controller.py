@@ -13,11 +13,16 @@ from tests.conftest import make_cfg
 HOVER_M = 0.002
 
 
-def _spec(forward_gate: bool, mode: str = "residual") -> ControllerSpec:
-    cfg = make_cfg("+experiment=residual", f"env.control.forward_gate={str(forward_gate).lower()}")
+def _spec_of(*overrides: str, mode: str = "residual") -> ControllerSpec:
+    """The controller of +experiment=residual with these overrides, at the tests' hover height."""
+    cfg = make_cfg("+experiment=residual", *overrides)
     env = OmegaConf.to_container(cfg.env, resolve=True)
     env["grasp"]["hover_m"] = HOVER_M
     return ControllerSpec.from_cfg(env, cfg.nominal, mode)
+
+
+def _spec(forward_gate: bool, mode: str = "residual") -> ControllerSpec:
+    return _spec_of(f"env.control.forward_gate={str(forward_gate).lower()}", mode=mode)
 
 
 def _state(lead_depth, lateral, vertical) -> TaskState:
@@ -80,10 +85,7 @@ def test_the_forward_gate_is_off_by_default_and_travels_in_the_policy_meta():
 
 
 def _stuck_spec(enabled: bool = True, mode: str = "residual") -> ControllerSpec:
-    cfg = make_cfg("+experiment=residual", f"env.control.stuck_release.enabled={str(enabled).lower()}")
-    env = OmegaConf.to_container(cfg.env, resolve=True)
-    env["grasp"]["hover_m"] = HOVER_M
-    return ControllerSpec.from_cfg(env, cfg.nominal, mode)
+    return _spec_of(f"env.control.stuck_release.enabled={str(enabled).lower()}", mode=mode)
 
 
 def _push_for(spec, depths, policy, steps, lateral=0.0):
@@ -158,14 +160,7 @@ def test_the_stuck_release_window_restarts_at_every_reset_and_travels_in_the_pol
 
 
 def _floor_spec(floor: bool, stuck: bool = False) -> ControllerSpec:
-    cfg = make_cfg(
-        "+experiment=residual",
-        f"env.control.release_floor={str(floor).lower()}",
-        f"env.control.stuck_release.enabled={str(stuck).lower()}",
-    )
-    env = OmegaConf.to_container(cfg.env, resolve=True)
-    env["grasp"]["hover_m"] = HOVER_M
-    return ControllerSpec.from_cfg(env, cfg.nominal, "residual")
+    return _spec_of(f"env.control.release_floor={str(floor).lower()}", f"env.control.stuck_release.enabled={str(stuck).lower()}")
 
 
 def test_the_release_floor_holds_a_requested_release_until_the_nominal_release_depth_and_no_further():
