@@ -159,6 +159,7 @@ class DriveConfig:
     gravity_compensation: bool = MISSING
     wrench_limit: Optional[List[float]] = None  # 6 values: force (N) x, y, z, torque (N m) x, y, z
     torque_floor_nm: float = MISSING
+    substep_ramp: bool = False  # the servo target ramps over the substeps (configs written before it: jumps)
 
 
 @dataclass

@@ -45,7 +45,16 @@ def scenario_rows(cfg, dof: int):
 
 
 # the keys of setting(cfg)
-SETTING_KEYS = ("neighbours", "control_hz", "forward_gate", "release_floor", "stuck_release", "settle_s", "hover_mm")
+SETTING_KEYS = (
+    "neighbours",
+    "control_hz",
+    "forward_gate",
+    "release_floor",
+    "stuck_release",
+    "settle_s",
+    "hover_mm",
+    "substep_ramp",
+)
 
 
 def setting(cfg) -> dict:
@@ -58,6 +67,7 @@ def setting(cfg) -> dict:
         "stuck_release": bool(cfg.env.control.stuck_release.enabled),
         "settle_s": float(cfg.env.grasp.settle_s),
         "hover_mm": round(float(cfg.env.grasp.hover_m) * 1000.0, 3),
+        "substep_ramp": bool(cfg.env.control.drive.substep_ramp),
     }
 
 

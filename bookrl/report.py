@@ -178,6 +178,7 @@ class Group(NamedTuple):
     stuck_release: bool = False  # env.control.stuck_release.enabled (rows written before it: the paper's release)
     settle_s: float = 0.0  # env.grasp.settle_s (rows written before it: no settle)
     hover_mm: float = HOVER_MM_UNRECORDED  # env.grasp.hover_m in mm
+    substep_ramp: bool = False  # env.control.drive.substep_ramp (rows written before it: the target jumped)
 
     @classmethod
     def of(cls, r: dict) -> Group:
@@ -199,6 +200,7 @@ class Group(NamedTuple):
             bool(r.get("stuck_release", False)),
             float(r.get("settle_s", 0.0)),
             float(r.get("hover_mm", HOVER_MM_UNRECORDED)),
+            bool(r.get("substep_ramp", False)),
         )
 
     def controller_label(self) -> str:
@@ -215,6 +217,8 @@ class Group(NamedTuple):
             parts.append("settled grasp")
         if self.hover_mm != HOVER_MM_UNRECORDED:
             parts.append(f"{self.hover_mm:g} mm hover")
+        if self.substep_ramp:
+            parts.append("substep ramp")
         return f"{self.controller} ({', '.join(parts)})" if parts else self.controller
 
     def paper_quote(self) -> str:
@@ -244,6 +248,7 @@ def _sort_key(key: Group):
         key.stuck_release,
         key.settle_s,
         key.hover_mm,
+        key.substep_ramp,
     )
 
 

@@ -1,8 +1,10 @@
 """The robot in one PyBullet client: URDF, joint indices, coupled fingers, gripper modes, the arm servo.
 
 The arm is a position servo (POSITION_CONTROL at the vendor torque limits, or per-step caps), with
-optional gravity compensation torques. The grasp is a constant closing force on both fingers
-(GRIP_HOLD), re-sent before every physics substep; opening and closing are position moves.
+optional gravity compensation torques. Its target either jumps to the new control step's joints at the step
+(the paper's simulation) or ramps to them over the step's physics substeps (env.control.drive.substep_ramp).
+The grasp is a constant closing force on both fingers (GRIP_HOLD), re-sent before every physics substep;
+opening and closing are position moves.
 """
 
 from __future__ import annotations
@@ -48,6 +50,11 @@ class RobotBody:
         )
         self._q_dof = None  # joint positions of the last read (gravity compensation), None = read them
         self._arm_gains = [float(env_cfg["control"]["position_gain"])] * self.dof
+        # env.control.drive.substep_ramp: the servo target moves linearly from the last step's target to the new one
+        # over the substeps (the hardware's Servo/velocity layer executes a 20 Hz target as motion over the 50 ms)
+        self.ramp = bool(env_cfg["control"]["drive"]["substep_ramp"])
+        self._q_last = None  # the servo's last target (ramp start); the joints at the last reset
+        self._ramp = None  # (from, to, forces) of the step under way
         self._squeeze = [-robot.finger_force_n, -robot.finger_force_n]
 
     def _finger_pads(self):
@@ -90,6 +97,7 @@ class RobotBody:
             self.c.resetJointState(self.body, j, float(v), 0.0)
         self.set_fingers(finger_q)
         self._q_dof = None
+        self._q_last = np.array(q, dtype=np.float64)  # at rest: the servo holds where the arm is
 
     def set_fingers(self, finger_q):
         for j in self.finger_idx:
@@ -139,9 +147,12 @@ class RobotBody:
         before every substep (the squeeze while holding, gravity torques when compensated), or None."""
         c = self.c
         forces = self._arm_forces if tau_max is None else list(np.minimum(tau_max, self._arm_forces))
-        c.setJointMotorControlArray(
-            self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target, forces=forces, positionGains=self._arm_gains
-        )
+        if self.ramp:  # the targets are sent substep by substep (servo_substep)
+            q_to = np.asarray(q_target, dtype=np.float64)
+            self._ramp = (self._q_last, q_to, forces)
+            self._q_last = q_to
+        else:
+            self._servo(q_target, forces)
         self.set_gripper(grip_mode)
         hold = self.grip_mode == GRIP_HOLD
         if not self.gravity_comp:
@@ -151,6 +162,17 @@ class RobotBody:
         zeros = [0.0] * len(self._q_dof)
         g_arm = list(c.calculateInverseDynamics(self.body, self._q_dof, zeros, zeros)[: self.dof])
         return (self.arm_idx + self.finger_idx, g_arm + self._squeeze) if hold else (self.arm_idx, g_arm)
+
+    def _servo(self, q_target, forces):
+        self.c.setJointMotorControlArray(
+            self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=q_target, forces=forces, positionGains=self._arm_gains
+        )
+
+    def servo_substep(self, k: int, n: int):
+        """With the ramp: the servo target of substep k (0-based) of n, k+1 n-ths of the way to the step's target."""
+        if self.ramp:
+            q_from, q_to, forces = self._ramp
+            self._servo(list(q_from + (q_to - q_from) * ((k + 1) / n)), forces)
 
     def apply(self, torques):
         """Send the per-substep torques of command() (None: nothing)."""

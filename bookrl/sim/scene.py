@@ -170,9 +170,11 @@ class BookScene:
     # ---------------------------------------------------------------- step
     def step(self, q_target, grip_mode: int, n_substeps: int, tau_max=None):
         c, probe = self.c, self.probe
-        torques = self.robot_body.command(q_target, grip_mode, tau_max)
-        for _ in range(n_substeps):
-            self.robot_body.apply(torques)
+        body = self.robot_body
+        torques = body.command(q_target, grip_mode, tau_max)
+        for k in range(n_substeps):
+            body.servo_substep(k, n_substeps)
+            body.apply(torques)
             c.stepSimulation()
             if probe is not None:
                 probe.sample()

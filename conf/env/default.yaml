@@ -146,6 +146,11 @@ control:
     gravity_compensation: false   # add gravity torques (inverse dynamics) so a torque cap limits only the task force
     wrench_limit: null       # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits)
     torque_floor_nm: 0.0     # added to every joint's cap (friction, arm inertia)
+    # false (the paper's simulation): the servo target jumps to the new joints at each control step, and the arm
+    # lunges at the start of every step (at 20 Hz, 6 substeps, most of a 1.5 mm step in its first two). true: the
+    # target moves linearly over the step's substeps, as the xArm's Servo/velocity layer executes a 20 Hz target
+    # (paper, Sec. V) (docs/results/deployment/substep_ramp.md)
+    substep_ramp: false
   release:                 # scripted open-retreat-reclose transition (phase 0.5), in control steps at 60 Hz
     open_s: 0.15
     retreat_s: 0.25
