@@ -149,7 +149,7 @@ control:
     # false (the paper's simulation): the servo target jumps to the new joints at each control step, and the arm
     # lunges at the start of every step (at 20 Hz, 6 substeps, most of a 1.5 mm step in its first two). true: the
     # target moves linearly over the step's substeps, as the xArm's Servo/velocity layer executes a 20 Hz target
-    # (paper, Sec. V) (docs/results/deployment/substep_ramp.md)
+    # (paper, Sec. III-B). No effect on the deployment results (docs/results/deployment/substep_ramp.md)
     substep_ramp: false
   release:                 # scripted open-retreat-reclose transition (phase 0.5), in control steps at 60 Hz
     open_s: 0.15
