@@ -8,8 +8,9 @@
 #   scripts/deployment_results.sh DEPLOY_CKPT [PANDA_CKPT] [OUT_DIR]
 # PANDA_CKPT defaults to policies/residual_ppo30M_s0.pt ('' = skip); OUT_DIR to outputs/deployment;
 # NUM_ENVS (default 64) sets env.num_envs, LANES (default 2) how many commands run at once (scripts/lib.sh);
-# EVAL_N (a smoke run) the conditions per bank and per paired level.
-# The last line is the wall time.
+# EVAL_N (a smoke run) the conditions per bank and per paired level; EXPERIMENT (default deployment, the conditions
+# the policy was trained in) the experiment every command runs under, e.g. EXPERIMENT=deployment_margin
+# (docs/results/deployment/settle.md, release_floor.md). The last line is the wall time.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
 cd "$(dirname "$0")/.."
@@ -22,23 +23,26 @@ PN=${EVAL_N:+protocol.n=$EVAL_N}
 for ck in "$D" ${P:+"$P"}; do
     [ -f "$ck" ] || { echo "error: checkpoint not found: $ck" >&2; exit 2; }
 done
+EXP=${EXPERIMENT:-deployment}
+[ -f "conf/experiment/$EXP.yaml" ] || { echo "error: EXPERIMENT=$EXP is not an experiment (conf/experiment: $(ls conf/experiment | sed -n 's/\.yaml$//p' | xargs))" >&2; exit 2; }
+X=+experiment=$EXP
 mkdir -p "$OUT"
 source scripts/lib.sh   # run / lane NAME MODULE ARGS...
 t0=$SECONDS
 for bank in deploy_xarm7_3mm deploy_xarm7_3p84mm; do
-    lane "nominal_$bank"    bookrl.evaluate +experiment=deployment controller=nominal eval.bank="$bank" $EN
-    lane "deployment_$bank" bookrl.evaluate +experiment=deployment checkpoint="$D" eval.bank="$bank" $EN
+    lane "nominal_$bank"    bookrl.evaluate $X controller=nominal eval.bank="$bank" $EN
+    lane "deployment_$bank" bookrl.evaluate $X checkpoint="$D" eval.bank="$bank" $EN
 done
 for c in nominal deployment; do   # the same bank with fixed neighbours: what movable ones cost each controller
     if [ "$c" = nominal ]; then args=(controller=nominal); else args=(checkpoint="$D"); fi
-    lane "${c}_deploy_xarm7_3mm_static" bookrl.evaluate +experiment=deployment "${args[@]}" eval.bank=deploy_xarm7_3mm \
+    lane "${c}_deploy_xarm7_3mm_static" bookrl.evaluate $X "${args[@]}" eval.bank=deploy_xarm7_3mm \
         env.neighbours=static $EN
 done
 if [ -n "$P" ]; then   # trained with the simulator's book pose: evaluated with it
-    lane panda_deploy_xarm7_3mm bookrl.evaluate +experiment=deployment env.observation.book_pose=true checkpoint="$P" \
+    lane panda_deploy_xarm7_3mm bookrl.evaluate $X env.observation.book_pose=true checkpoint="$P" \
         eval.bank=deploy_xarm7_3mm $EN
 fi
-lane paired bookrl.protocol +experiment=deployment +protocol=paired protocol.slot_error=drawn protocol.shared_layout=false \
+lane paired bookrl.protocol $X +protocol=paired protocol.slot_error=drawn protocol.shared_layout=false \
     "protocol.residual=[$D]" $PN
 lanes_wait   # the video below picks its condition from two of these
 id=$(python - "$OUT/nominal_deploy_xarm7_3mm/results.csv" "$OUT/deployment_deploy_xarm7_3mm/results.csv" <<'PY'
@@ -48,7 +52,7 @@ print(next((i for i in sorted(nominal, key=int) if not nominal[i] and policy[i])
 PY
 )
 if [ -n "$id" ]; then
-    run video bookrl.rollout +experiment=deployment checkpoint="$D" eval.bank=deploy_xarm7_3mm "rollout.ids=[$id]" \
+    run video bookrl.rollout $X checkpoint="$D" eval.bank=deploy_xarm7_3mm "rollout.ids=[$id]" \
         rollout.side_by_side=true
 else
     echo "note: no condition of deploy_xarm7_3mm that the nominal fails and the policy seats: no video" >&2

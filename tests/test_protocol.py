@@ -207,7 +207,7 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     proc = run_cmd(
         [
             "bookrl.train",
-            "+experiment=deployment",
+            "+experiment=deployment_margin",  # the conditions the script runs in below (EXPERIMENT)
             "train=tiny",
             "env.num_workers=0",
             "train.total_frames=128",
@@ -218,7 +218,8 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     )
     deploy = proc.stdout.strip().splitlines()[-1]
     out = tmp_path / "out"
-    env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1"}
+    # under the margin conditions: every command runs under EXPERIMENT (the default, deployment, is the same line)
+    env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1", "EXPERIMENT": "deployment_margin"}
     res = subprocess.run(
         ["bash", str(REPO_ROOT / "scripts" / "deployment_results.sh"), deploy, ckpt, str(out)],
         capture_output=True,
@@ -240,6 +241,7 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     for name, s in summaries.items():
         neighbours = "static" if name.endswith("_static") else "dynamic"
         assert (s["robot"], s["control_hz"], s["neighbours"], s["n"]) == ("xarm7", 20, neighbours, 1), name
+        assert (s["settle_s"], s["hover_mm"], s["stuck_release"]) == (0.25, 5.0, True), name
         assert s["bank"] == ("deploy_xarm7_3p84mm" if "3p84" in name else "deploy_xarm7_3mm")
     assert summaries["panda_deploy_xarm7_3mm"]["checkpoint"] == ckpt
     paired = json.loads((out / "paired" / "paired.json").read_text())
@@ -247,6 +249,13 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     assert (out / "report.md").is_file() and res.stdout.strip().splitlines()[-1].startswith("deployment_results: ")
     # a video only where the nominal fails a condition that the policy seats; otherwise a note says so
     assert list((out / "video").glob("*.mp4")) or "no video" in res.stderr
+    bad = subprocess.run(
+        ["bash", str(REPO_ROOT / "scripts" / "deployment_results.sh"), deploy, ckpt, str(tmp_path / "bad")],
+        capture_output=True,
+        text=True,
+        env={**env, "EXPERIMENT": "deploy"},
+    )
+    assert bad.returncode == 2 and bad.stderr.startswith("error: EXPERIMENT=deploy is not an experiment"), bad.stderr
 
 
 @pytest.mark.slow
