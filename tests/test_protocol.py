@@ -253,6 +253,7 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
         ["bash", str(REPO_ROOT / "scripts" / "deployment_results.sh"), deploy, ckpt, str(tmp_path / "bad")],
         capture_output=True,
         text=True,
+        timeout=60,
         env={**env, "EXPERIMENT": "deploy"},
     )
     assert bad.returncode == 2 and bad.stderr.startswith("error: EXPERIMENT=deploy is not an experiment"), bad.stderr

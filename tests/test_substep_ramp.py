@@ -14,9 +14,9 @@ XARM_20HZ = ["+experiment=nominal", "robot=xarm7", "env.control_hz=20", "env.num
 JOINT_STEP_RAD = 0.01  # each joint's target advances this much per control step
 
 
-def _substep_advance(ramp: bool) -> np.ndarray:
-    """(steps * substeps,) the first joint's advance in each substep of three control steps, in units of the per-step
-    target advance, from a scene at rest."""
+def _substep_advance(ramp: bool) -> tuple[np.ndarray, int]:
+    """The first joint's advance in each substep of three control steps ((3 * substeps,), in units of the per-step
+    target advance, from a scene at rest), and the substeps per step."""
     task = make_task(make_cfg(*XARM_20HZ, "env.num_envs=1", f"env.control.drive.substep_ramp={ramp}"))
     try:
         task.reset(None, sample_scenarios(task.cfg, 11, 1, 0.003, 1.0, "broad", task.robot.dof))
@@ -39,7 +39,7 @@ def _substep_advance(ramp: bool) -> np.ndarray:
         task.close()
 
 
-def test_the_ramp_is_off_by_default_and_in_the_papers_conditions():
+def test_the_ramp_is_off_by_default_and_under_deployment_margin():
     assert make_cfg().env.control.drive.substep_ramp is False
     assert make_cfg("+experiment=deployment_margin").env.control.drive.substep_ramp is False
 
