@@ -54,6 +54,8 @@ SETTING_KEYS = (
     "settle_s",
     "hover_mm",
     "substep_ramp",
+    "gravity_compensation",
+    "wrench_limit",
 )
 
 
@@ -68,6 +70,9 @@ def setting(cfg) -> dict:
         "settle_s": float(cfg.env.grasp.settle_s),
         "hover_mm": round(float(cfg.env.grasp.hover_m) * 1000.0, 3),
         "substep_ramp": bool(cfg.env.control.drive.substep_ramp),
+        "gravity_compensation": bool(cfg.env.control.drive.gravity_compensation),
+        # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] of the servo's torque caps; None: the vendor limits
+        "wrench_limit": None if (w := cfg.env.control.drive.wrench_limit) is None else [float(x) for x in w],
     }
 
 

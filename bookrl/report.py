@@ -179,6 +179,8 @@ class Group(NamedTuple):
     settle_s: float = 0.0  # env.grasp.settle_s (rows written before it: no settle)
     hover_mm: float = HOVER_MM_UNRECORDED  # env.grasp.hover_m in mm
     substep_ramp: bool = False  # env.control.drive.substep_ramp (rows written before it: the target jumped)
+    gravity_compensation: bool = False  # env.control.drive.gravity_compensation (rows written before it: off)
+    wrench_limit: tuple | None = None  # env.control.drive.wrench_limit (rows written before it: the vendor limits)
 
     @classmethod
     def of(cls, r: dict) -> Group:
@@ -201,6 +203,8 @@ class Group(NamedTuple):
             float(r.get("settle_s", 0.0)),
             float(r.get("hover_mm", HOVER_MM_UNRECORDED)),
             bool(r.get("substep_ramp", False)),
+            bool(r.get("gravity_compensation", False)),
+            None if r.get("wrench_limit") is None else tuple(float(x) for x in r["wrench_limit"]),
         )
 
     def controller_label(self) -> str:
@@ -219,12 +223,22 @@ class Group(NamedTuple):
             parts.append(f"{self.hover_mm:g} mm hover")
         if self.substep_ramp:
             parts.append("substep ramp")
+        if self.gravity_compensation:
+            parts.append("gravity compensated")
+        if self.wrench_limit is not None:
+            force, torque = _per_axis(self.wrench_limit[:3]), _per_axis(self.wrench_limit[3:])
+            parts.append(f"servo capped at {force} N, {torque} N m")
         return f"{self.controller} ({', '.join(parts)})" if parts else self.controller
 
     def paper_quote(self) -> str:
         if self.protocol not in PROTOCOLS:
             return ""
         return paper.summary_quote(self.protocol, self.controller, self.clearance_mm, self.perturbation_scale)
+
+
+def _per_axis(values) -> str:
+    """'25' when every axis has the same limit, else '25/25/40'."""
+    return f"{values[0]:g}" if len(set(values)) == 1 else "/".join(f"{v:g}" for v in values)
 
 
 def _sort_key(key: Group):
@@ -249,6 +263,8 @@ def _sort_key(key: Group):
         key.settle_s,
         key.hover_mm,
         key.substep_ramp,
+        key.gravity_compensation,
+        key.wrench_limit or (),
     )
 
 

@@ -339,6 +339,7 @@ def test_report_tabulates_summaries_with_seed_mean_sd_paper_values_and_figures(t
 
 FLOOR_MARGIN = {"release_floor": True, "settle_s": 0.25, "hover_mm": 5.0}
 RAMPED = {**FLOOR_MARGIN, "substep_ramp": True}
+CAPPED = {**FLOOR_MARGIN, "gravity_compensation": True, "wrench_limit": [25.0, 25.0, 25.0, 5.0, 5.0, 5.0]}
 
 
 def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_within_one(tmp_path):
@@ -355,6 +356,8 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
         {**_summary("residual", 0.89, seed=0), "train_frames": 10_002_432, "fine_tuned": True, **FLOOR_MARGIN},
         # ... and with the servo target ramped over the substeps
         {**_summary("residual", 0.87, seed=0), "train_frames": 10_002_432, "fine_tuned": True, **RAMPED},
+        # ... or with a force-capped servo
+        {**_summary("residual", 0.85, seed=0), "train_frames": 10_002_432, "fine_tuned": True, **CAPPED},
         {**_summary("nominal", 0.4), "forward_gate": True},
         {**_summary("nominal", 0.4), "forward_gate": False, "release_floor": True},  # both no-ops for the nominal
     ]
@@ -373,6 +376,8 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
     assert any("| residual (fine-tuned 10M, release floor, settled grasp, 5 mm hover) | 89.00 [" in ln for ln in table), table
     ramped = "| residual (fine-tuned 10M, release floor, settled grasp, 5 mm hover, substep ramp) | 87.00 ["
     assert any(ramped in ln for ln in table), table
+    capped = "5 mm hover, gravity compensated, servo capped at 25 N, 5 N m) | 85.00 ["
+    assert any(capped in ln for ln in table), table
     assert len([ln for ln in table if "| nominal |" in ln and "40.00" in ln]) == 1, table
     assert len([ln for ln in table if ln.startswith("| evaluate |")]) == 2 * 3  # results and failure tables
     assert any("movable neighbours" in ln and "50.00" in ln for ln in table)
