@@ -60,6 +60,12 @@ RECIPES = {
     "deploy_xarm7_3p84mm_b": dict(
         seed=3010, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
     ),
+    # A third draw, added after _b had checked the release floor, the substep ramp and the force cap: the check for
+    # the fine-tune under the margin conditions (docs/results/deployment/margin_finetune.md), whose checkpoint was
+    # chosen on deploy_xarm7_3p84mm.
+    "deploy_xarm7_3p84mm_c": dict(
+        seed=3011, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
+    ),
 }
 
 

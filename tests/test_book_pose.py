@@ -193,5 +193,5 @@ def test_the_deployment_experiment_trains_and_evaluates_under_the_hardware_condi
     assert cfg.env.book.randomize and book_pose_mode(cfg.env.observation.book_pose) == "from_tcp"
     assert cfg.controller.mode == "residual" and cfg.eval.bank == cfg.train.eval_bank == "deploy_xarm7_3mm"
     assert cfg.env.control.forward_gate and not make_cfg("+experiment=residual").env.control.forward_gate
-    for name in ("deploy_xarm7_3mm", "deploy_xarm7_3p84mm", "deploy_xarm7_3p84mm_b"):
+    for name in ("deploy_xarm7_3mm", "deploy_xarm7_3p84mm", "deploy_xarm7_3p84mm_b", "deploy_xarm7_3p84mm_c"):
         assert banks.RECIPES[name]["book_random"] and name in banks.read_manifest()

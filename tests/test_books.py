@@ -146,7 +146,7 @@ def test_a_hold_limit_redraws_only_the_books_above_it_and_the_deployment_banks_t
         np.testing.assert_array_equal(held[key], free[key], err_msg=key)
     # The deployment experiment trains on the books its banks evaluate on; null (the default) keeps every book.
     assert make_cfg("+experiment=deployment").env.book.max_hold_torque_per_mu_nm == banks.XARM7_HOLD_LIMIT_NM
-    for name in ("deploy_xarm7_3mm", "deploy_xarm7_3p84mm", "deploy_xarm7_3p84mm_b"):
+    for name in ("deploy_xarm7_3mm", "deploy_xarm7_3p84mm", "deploy_xarm7_3p84mm_b", "deploy_xarm7_3p84mm_c"):
         assert banks.RECIPES[name]["book_hold_limit_nm"] == banks.XARM7_HOLD_LIMIT_NM
     assert cfg.env.book.max_hold_torque_per_mu_nm is None
     env = make_cfg("env.book.randomize=true").env

@@ -1,7 +1,8 @@
 # @package _global_
 # The deployment conditions of +experiment=deployment with a settled grasp and a margin over the base board's
-# front edge (issue 14; docs/results/deployment/settle.md), for the shipped deployment policy:
-#   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=policies/deployment_xarm7_f508k.pt
+# front edge (issue 14; docs/results/deployment/settle.md), for the shipped deployment policy and for the policy
+# fine-tuned under these conditions (docs/results/deployment/margin_finetune.md):
+#   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=policies/deployment_margin_xarm7_ft508k.pt
 #   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=... eval.bank=deploy_xarm7_3p84mm
 # What changes, and why (each measured on both deployment banks):
 # - the episode starts with the book grasped and at rest in the hand (the SPEC's start; the hardware's calibrated

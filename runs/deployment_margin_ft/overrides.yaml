@@ -1,0 +1,6 @@
+- +experiment=deployment_margin
+- train=finetune
+- init_from=policies/deployment_xarm7_f508k.pt
+- env.shelf.movable_per_side=3
+- seed=6
+- train.total_frames=1_000_000
