@@ -25,7 +25,7 @@ from bookrl.robot import RobotSpec
 from bookrl.scenario import ScenarioStream, take, validate
 from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
 from bookrl.sim.pool import ScenePool, ScenePools
-from bookrl.sim.setup import SceneSetups
+from bookrl.sim.setup import SceneSetups, settle_substeps
 from bookrl.task.book_pose import PerceivedBook, book_pose_of
 from bookrl.task.disturbance import NeighboursNow, slot_frame_faces
 from bookrl.task.observation import observation
@@ -210,7 +210,7 @@ class InsertionTask:
         self.tgt_pos[idx], self.tgt_rot[idx] = self.tcp_pos[idx], self.tcp_rot[idx]
         self.prev_depth = self.true_state.lead_depth.copy()
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
-        offset = None if float(env.grasp.settle_s) > 0 else start.book_in_tcp  # settled: slip from where it sits
+        offset = None if settle_substeps(env) else start.book_in_tcp  # settled: slip from where it sits
         self.slip.reset(idx, offset, self.true_state, self.tcp_rot, self.phase == PHASE_GRASPED)
         self.timers["reset"] += time.perf_counter() - t_reset
         return self.observe()

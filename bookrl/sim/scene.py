@@ -24,7 +24,7 @@ from bookrl.sim import camera
 from bookrl.sim.book_body import grasp_finger_q, make_book
 from bookrl.sim.contacts import BookContactProbe
 from bookrl.sim.robot_body import RobotBody
-from bookrl.sim.setup import SceneSetup
+from bookrl.sim.setup import SceneSetup, settle_substeps
 from bookrl.sim.shelf_bodies import ShelfBodies
 from bookrl.sim.state import StateLayout
 
@@ -83,7 +83,7 @@ class BookScene:
         self.dynamic_neighbours = env_cfg["neighbours"] == "dynamic"
         self.measure_contacts = bool(env_cfg["contact"]["metrics"])
         # The grasp settles before the episode starts (env.grasp.settle_s): physics substeps of the hold.
-        self.settle_substeps = int(round(float(env_cfg["grasp"]["settle_s"]) * float(env_cfg["physics_hz"])))
+        self.settle_substeps = settle_substeps(env_cfg)
         self._build()
 
     def _build(self):
@@ -137,7 +137,7 @@ class BookScene:
             # The episode starts with the book grasped and at rest in the hand, as the hardware's does: the arm
             # holds the start joints while the fingers squeeze, and the book settles (sags about the finger axis).
             self.step(setup.q0, GRIP_HOLD, self.settle_substeps)
-            self._mark_start()
+        self._mark_start()  # after the settle, if any: displacement and contact maxima count from here
         return touch
 
     def restore(self, book_size):
@@ -159,7 +159,6 @@ class BookScene:
         c.resetBasePositionAndOrientation(self.book, list(setup.book_pos_m), list(setup.book_quat))
         c.resetBaseVelocity(self.book, [0, 0, 0], [0, 0, 0])
         self.robot_body.hold()
-        self._mark_start()
 
     def _mark_start(self):
         """The episode's references: neighbour start poses (displacement) and the contact probe."""

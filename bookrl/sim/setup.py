@@ -14,6 +14,12 @@ from bookrl.scenario import NUM_NEIGHBOURS
 from bookrl.shelf import NEIGHBOUR_DTYPE
 
 
+def settle_substeps(env_cfg) -> int:
+    """Physics substeps the grasp settles for at reset (env.grasp.settle_s at env.physics_hz; 0 = none). The
+    scene runs them and the task reads them (a settled episode measures slip from where the book came to rest)."""
+    return int(round(float(env_cfg["grasp"]["settle_s"]) * float(env_cfg["physics_hz"])))
+
+
 @dataclass(frozen=True)
 class SceneSetup:
     """One scene's episode: robot start, book pose and properties, the shelf row around the slot."""
