@@ -139,11 +139,17 @@ def test_export_writes_the_policy_and_meta_with_mode_rates_units_release_and_nor
 
 SHIPPED_DEPLOYMENT = "deployment_xarm7_f508k"  # policies/: the deployment policy, run with +experiment=deployment
 SHIPPED_MARGIN = "deployment_margin_xarm7_ft508k"  # policies/: it fine-tuned under +experiment=deployment_margin
-# control steps compared (default 70); at 20 Hz the shipped policy releases after ~4 s
-SIM_STEPS = {"shipped": 110, "margin": 110, "margin_shipped": 110}
+# The variants that run a shipped policy: variant -> (the experiment it runs under, the policy in policies/)
+DEPLOYED = {
+    "shipped": ("deployment", SHIPPED_DEPLOYMENT),
+    "margin": ("deployment_margin", SHIPPED_DEPLOYMENT),
+    "margin_shipped": ("deployment_margin", SHIPPED_MARGIN),
+}
+# control steps compared (default 70); at 20 Hz the shipped policies release after ~4 s
+SIM_STEPS = dict.fromkeys(DEPLOYED, 110)
 
 
-@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp", "gated", "shipped", "margin", "margin_shipped"])
+@pytest.mark.parametrize("variant", ["late", "eager", "from_tcp", "gated", *DEPLOYED])
 def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatch, tmp_path):
     """ "shipped": the deployment policy as shipped (policies/, its export written by scripts/ship_policy.py), in its
     own conditions: xArm7, 20 Hz, movable neighbours, varied books, from_tcp, the forward gate. "margin": the same
@@ -151,14 +157,14 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     calibration; a 5 mm hover; the paper's fusion; the stuck release and the release floor). "margin_shipped": the
     policy fine-tuned under those conditions, as shipped."""
     _, out = exported
-    if variant in ("shipped", "margin", "margin_shipped"):
-        cfg = make_cfg("+experiment=" + ("deployment" if variant == "shipped" else "deployment_margin"), *SMALL)
+    if variant in DEPLOYED:
+        experiment, name = DEPLOYED[variant]
+        cfg = make_cfg(f"+experiment={experiment}", *SMALL)
         policies = Path(__file__).resolve().parents[1] / "policies"
-        name = SHIPPED_MARGIN if variant == "margin_shipped" else SHIPPED_DEPLOYMENT
         path, folder = policies / f"{name}.pt", policies / name
-        if variant == "margin":
+        if variant == "margin":  # exported where it runs, not where it trained
             folder = tmp_path / "margin"
-            export(make_cfg("+experiment=deployment_margin", f"checkpoint={path}"), folder)
+            export(make_cfg(f"+experiment={experiment}", f"checkpoint={path}"), folder)
         meta = json.loads((folder / "policy_meta.json").read_text())
         assert meta["action"]["forward_gate"] is (variant == "shipped")
         assert meta["action"].get("release_floor", False) is (variant != "shipped")  # taken from where it runs
@@ -166,7 +172,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     else:
         cfg = make_cfg("+experiment=residual", *SMALL, *BOOK_POSE[variant])
         path, folder = out[variant]
-    from_tcp = variant in ("from_tcp", "gated", "shipped", "margin", "margin_shipped")
+    from_tcp = variant in ("from_tcp", "gated", *DEPLOYED)
     steps = SIM_STEPS.get(variant, 70)
     data = ckpt.load(path)
     env = make_env(cfg)
