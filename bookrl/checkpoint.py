@@ -214,13 +214,14 @@ def checked_policy(path, cfg) -> dict:
     return data
 
 
-def policy_from(data: dict, env):
-    """(act, normaliser) of a checked checkpoint: act is td -> td with a deterministic "action"; the caller wraps
-    its env in the frozen normaliser (a TorchRL transform) so observations are normalised exactly as in training."""
+def policy_from(data: dict, env, release_noise=None):
+    """(act, normaliser) of a checked checkpoint: act is td -> td with a deterministic "action" (release_noise:
+    its release column sampled, bookrl.policy.deterministic); the caller wraps its env in the frozen normaliser
+    (a TorchRL transform) so observations are normalised exactly as in training."""
     from bookrl.policy import deterministic
 
     actor, norm = restore_policy(data, env.action_spec)
-    return deterministic(actor), norm
+    return deterministic(actor, release_noise), norm
 
 
 def load_policy(path, cfg, env):

@@ -300,6 +300,7 @@ class EvalConfig:
     bank: str = MISSING
     n: Optional[int] = MISSING
     policy: str = MISSING
+    release_action: str = MISSING
     progress: bool = MISSING
 
 
@@ -797,6 +798,7 @@ def _check_eval(c: _Checker, bank_names) -> None:
         if bank != "sampled" and n > _bank_size(bank):
             _fail("eval.n", n, f"bank '{bank}' has {_bank_size(bank)} conditions")
     c.choice("eval.policy", ("checkpoint", "zero", "random"))
+    c.choice("eval.release_action", ("deterministic", "sampled"))
 
 
 def _check_train(c: _Checker, bank_names) -> None:

@@ -37,6 +37,7 @@ class BookInsertionEnv(EnvBase):
         self.task = task
         self._rows, self._cursor = None, 0  # set_scenarios
         self.condition = np.full(n, -1, dtype=np.int64)
+        self.row_key = np.full((n, 2), -1, dtype=np.int64)  # (seed, index) of each scene's scenario row; -1: none
         f32 = torch.float32
         obs = {
             "observation": Unbounded(shape=(n, OBS_DIM), dtype=f32),
@@ -112,8 +113,11 @@ class BookInsertionEnv(EnvBase):
             if self._rows is not None:
                 rows, self.condition[mask] = self._next_rows(int(mask.sum()))
                 self.task.set_idle(self.condition < 0)
+                key = np.stack([rows["seed"], rows["index"]], axis=1).astype(np.int64)
+                self.row_key[mask] = np.where(self.condition[mask, None] >= 0, key, -1)
             else:
                 self.condition[mask] = -1
+                self.row_key[mask] = -1
         obs = self.task.reset(mask, rows)
         out = self._td(obs)
         false = torch.zeros(n, 1, dtype=torch.bool)

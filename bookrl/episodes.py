@@ -126,12 +126,43 @@ def _progress(total: int):
 # ------------------------------------------------------------------ controllers
 
 
+RELEASE_ACTIONS = ("deterministic", "sampled")  # eval.release_action
+RELEASE_NOISE_STREAM = 3  # last word of the release noise's seed (eval seed, row seed, row index, 3): not bookrl.scenario's
+
+
+class ReleaseNoise:
+    """eval.release_action=sampled: one standard normal per scene and control step, a function of (seed, the
+    scene's scenario row, the episode step) alone, so a bank row keeps its outcome whichever scene runs it and
+    whatever runs beside it. Scenes without a row (the seeded stream, idle scenes) get 0: the deterministic action."""
+
+    def __init__(self, seed: int, env):
+        self.seed, self.env = int(seed), getattr(env, "base_env", env)
+        self.length = int(self.env.task.max_steps) + 1
+        self.tables: dict[tuple[int, int], np.ndarray] = {}
+
+    def table(self, row_seed: int, row_index: int) -> np.ndarray:
+        key = (row_seed, row_index)
+        if key not in self.tables:
+            seq = np.random.SeedSequence([self.seed, row_seed, row_index, RELEASE_NOISE_STREAM])
+            self.tables[key] = np.random.default_rng(seq).standard_normal(self.length)
+        return self.tables[key]
+
+    def __call__(self, td) -> np.ndarray:
+        keys = self.env.row_key
+        steps = np.minimum(td["episode_steps"].reshape(-1).numpy(), self.length - 1)
+        out = np.zeros(len(keys))
+        for i in np.flatnonzero(keys[:, 1] >= 0):
+            out[i] = self.table(int(keys[i, 0]), int(keys[i, 1]))[steps[i]]
+        return out
+
+
 def controller_actor(cfg, env, data: dict | None = None):
     """(act, transform) for the configured controller and `eval.policy`: act is td -> td with "action"
     set; transform is the checkpoint's frozen observation normaliser to wrap the env with (or None).
     nominal (or eval.policy=zero): zero policy action; random: uniform in [-1, 1] (seeded);
     checkpoint: the trained policy of `checkpoint=PATH`, deterministic (data: that checkpoint, already read and
-    checked by checked_policy; None = read it here)."""
+    checked by checked_policy; None = read it here); with eval.release_action=sampled its release column is
+    sampled as in training (ReleaseNoise), the motion columns stay deterministic."""
     mode = str(cfg.controller.mode)
     n = int(env.batch_size[0])
     policy = str(cfg.eval.policy)
@@ -148,7 +179,10 @@ def controller_actor(cfg, env, data: dict | None = None):
     )
     from bookrl.checkpoint import checked_policy, policy_from
 
-    return policy_from(data if data is not None else checked_policy(str(cfg.checkpoint), cfg), env)
+    release = str(cfg.eval.release_action)
+    require(release in RELEASE_ACTIONS, f"eval.release_action '{release}' unknown; allowed: {', '.join(RELEASE_ACTIONS)}")
+    noise = ReleaseNoise(int(cfg.seed), env) if release == "sampled" else None
+    return policy_from(data if data is not None else checked_policy(str(cfg.checkpoint), cfg), env, release_noise=noise)
 
 
 def policy_checkpoint(cfg) -> dict | None:

@@ -56,6 +56,7 @@ SETTING_KEYS = (
     "substep_ramp",
     "gravity_compensation",
     "wrench_limit",
+    "release_action",
 )
 
 
@@ -73,6 +74,7 @@ def setting(cfg) -> dict:
         "gravity_compensation": bool(cfg.env.control.drive.gravity_compensation),
         # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] of the servo's torque caps; None: the vendor limits
         "wrench_limit": None if (w := cfg.env.control.drive.wrench_limit) is None else [float(x) for x in w],
+        "release_action": str(cfg.eval.release_action),  # the policy's release column: deterministic | sampled
     }
 
 

@@ -10,7 +10,7 @@ from torch import nn
 from torchrl.envs.transforms import ClipTransform, Compose, VecNormV2
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
-from bookrl.control.fusion import ACTION_DIM
+from bookrl.control.fusion import ACTION_DIM, RELEASE_COLUMN
 from bookrl.task.observation import OBS_DIM
 
 OBS_KEY = "observation"
@@ -113,26 +113,44 @@ def mean_network(actor: ProbabilisticActor) -> nn.Module:
     return actor.module[0].module[0]
 
 
-def deterministic(actor):
+def release_std(actor: ProbabilisticActor) -> float:
+    """The learned standard deviation of the release column before the squash (state independent)."""
+    scale_module = actor.module[0].module[1]
+    with torch.no_grad():
+        _, scale = scale_module(torch.zeros(1, ACTION_DIM))
+    return float(scale[0, RELEASE_COLUMN])
+
+
+def deterministic(actor, release_noise=None):
     """td -> td with the policy's deterministic action, no gradients; a row's action is independent of the batch
     around it (POLICY_BLOCK_ROWS).
 
     The action is what TorchRL's actor gives under ExplorationType.DETERMINISTIC, TanhNormal's deterministic
     sample: the squash (tanh, clamped at TANH_LIM) of the mean head's output, computed here from the mean head
     alone (bit for bit the same, tested) because building the distribution for every policy call cost ~3 ms, 10x
-    the network (measured). Training samples through the ProbabilisticActor itself."""
+    the network (measured). Training samples through the ProbabilisticActor itself.
+
+    release_noise (eval.release_action=sampled): td -> (N,) standard normals, one per scene. The release column
+    is then sampled as in training, tanh(mean + release_std * noise), and the motion columns stay deterministic.
+    The release is a threshold on one column (a_g > 0.5, irreversible), so a mean just under it never releases
+    while the trained policy, sampling, does within a few steps (docs/results/stalls_10M.md)."""
     mean = mean_network(actor)
+    sigma = release_std(actor) if release_noise is not None else 0.0
 
     def act(td):
         obs = td.get(OBS_KEY)
-        actions = []
+        locs = []
         with torch.no_grad():
             for lo in range(0, obs.shape[0], POLICY_BLOCK_ROWS):
                 rows = obs[lo : lo + POLICY_BLOCK_ROWS]
                 block = torch.zeros((POLICY_BLOCK_ROWS, *obs.shape[1:]), dtype=obs.dtype)
                 block[: len(rows)] = rows
-                actions.append(torch.tanh(mean(block)).clamp(-TANH_LIM, TANH_LIM)[: len(rows)])
-        return td.set("action", torch.cat(actions))
+                locs.append(mean(block)[: len(rows)])
+            loc = torch.cat(locs)
+            if release_noise is not None:
+                noise = torch.as_tensor(release_noise(td), dtype=loc.dtype).reshape(-1)
+                loc[:, RELEASE_COLUMN] = loc[:, RELEASE_COLUMN] + sigma * noise
+        return td.set("action", torch.tanh(loc).clamp(-TANH_LIM, TANH_LIM))
 
     return act
 

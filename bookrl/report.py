@@ -181,6 +181,7 @@ class Group(NamedTuple):
     substep_ramp: bool = False  # env.control.drive.substep_ramp (rows written before it: the target jumped)
     gravity_compensation: bool = False  # env.control.drive.gravity_compensation (rows written before it: off)
     wrench_limit: tuple | None = None  # env.control.drive.wrench_limit (rows written before it: the vendor limits)
+    sampled_release: bool = False  # eval.release_action=sampled (rows written before it: deterministic)
 
     @classmethod
     def of(cls, r: dict) -> Group:
@@ -205,6 +206,7 @@ class Group(NamedTuple):
             bool(r.get("substep_ramp", False)),
             bool(r.get("gravity_compensation", False)),
             None if r.get("wrench_limit") is None else tuple(float(x) for x in r["wrench_limit"]),
+            r.get("release_action", "deterministic") == "sampled" and r["controller"] != "nominal",  # no policy: a no-op
         )
 
     def controller_label(self) -> str:
@@ -228,6 +230,8 @@ class Group(NamedTuple):
         if self.wrench_limit is not None:
             force, torque = _per_axis(self.wrench_limit[:3]), _per_axis(self.wrench_limit[3:])
             parts.append(f"servo capped at {force} N, {torque} N m")
+        if self.sampled_release:
+            parts.append("sampled release")
         return f"{self.controller} ({', '.join(parts)})" if parts else self.controller
 
     def paper_quote(self) -> str:
@@ -265,6 +269,7 @@ def _sort_key(key: Group):
         key.substep_ramp,
         key.gravity_compensation,
         key.wrench_limit or (),
+        key.sampled_release,
     )
 
 

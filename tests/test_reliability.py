@@ -62,6 +62,7 @@ EVAL_CASES = [
     (["eval.bank=nope"], "bank 'nope' not found"),
     (["eval.n=3000"], "bank 'controller_3mm' has 2000 conditions"),
     (["eval.policy=best"], "eval.policy='best' not allowed"),
+    (["eval.release_action=stochastic"], "eval.release_action='stochastic' not allowed; allowed: deterministic, sampled"),
     (["env.book.ranges.depth_m=[0.2,0.1]"], "env.book.ranges.depth_m=[0.2, 0.1] not allowed"),
     (["env.narrow_factor=1.5"], "env.narrow_factor=1.5 not allowed; must be a fraction in [0, 1]"),
     (["env.shelf.floor_z_m=0.5"], "env.shelf.floor_z_m=0.5 not allowed; must be below the base board's bottom (z = 0.48 m)"),
