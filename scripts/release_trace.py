@@ -94,6 +94,35 @@ def release_chance(pol_ag, nom_ag, mode: str, std: float, steps: int) -> float:
     return float(1.0 - np.prod(1.0 - p))
 
 
+def stall_rows(log, results, ids, g, mode: str, std: float, hz: float) -> list[dict]:
+    """Per row that ended stalled, its release signal over the steps grasped at or past the release depth."""
+    out = []
+    for i, r in enumerate(results):
+        on = (log["cond"][:, i] >= 0) & (log["phase"][:, i] == PHASE_GRASPED) & (log["depth"][:, i] >= g.release_depth_m)
+        if r["failure_mode"] != "stalled" or not on.any():
+            continue
+        x = {k: log[k][on, i] for k in FIELDS}
+        out.append(
+            {
+                "id": ids[i],
+                "stall_s": on.sum() / hz,
+                "nominal_requests": float((x["nom_ag"] > 0.5).mean()),
+                "gate_lateral_open": float((np.abs(x["lat"]) < g.gate_lateral_m).mean()),
+                "gate_vertical_open": float((np.abs(x["vert"] - g.hover_m) < g.gate_vertical_m).mean()),
+                "gate_yaw_open": float((np.abs(x["yaw"]) < g.gate_yaw_deg).mean()),
+                "gate_pitch_open": float((np.abs(x["pitch"]) < g.gate_pitch_deg).mean()),
+                "policy_ag": float(np.median(x["pol_ag"])),
+                "policy_ag_max": float(x["pol_ag"].max()),
+                "sampled_release_within_1s": release_chance(x["pol_ag"], x["nom_ag"], mode, std, int(hz)),
+                "perceived_lateral_mm": float(np.median(np.abs(x["lat"])) * 1000),
+                "true_lateral_mm": float(np.median(np.abs(x["true_lat"])) * 1000),
+                "fused_lateral": float(np.median(x["pol_y"] + (x["nom_y"] if mode == "residual" else 0.0))),
+                "nominal_lateral": float(np.median(x["nom_y"])),
+            }
+        )
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoint")
@@ -118,33 +147,7 @@ def main(argv=None) -> int:
         ids = list(range(args.first))
     require(ids, "no rows to trace (no stalled row in --results?)")
     log, results, g, actor_std = trace(cfg, take(rows, np.array(ids)), data)
-    hz = float(cfg.env.control_hz)
-    per_row = []
-    for i, r in enumerate(results):
-        if r["failure_mode"] != "stalled":
-            continue
-        on = (log["cond"][:, i] >= 0) & (log["phase"][:, i] == PHASE_GRASPED) & (log["depth"][:, i] >= g.release_depth_m)
-        if not on.any():
-            continue
-        x = {k: log[k][on, i] for k in FIELDS}
-        per_row.append(
-            {
-                "id": ids[i],
-                "stall_s": on.sum() / hz,
-                "nominal_requests": float((x["nom_ag"] > 0.5).mean()),
-                "gate_lateral_open": float((np.abs(x["lat"]) < g.gate_lateral_m).mean()),
-                "gate_vertical_open": float((np.abs(x["vert"] - g.hover_m) < g.gate_vertical_m).mean()),
-                "gate_yaw_open": float((np.abs(x["yaw"]) < g.gate_yaw_deg).mean()),
-                "gate_pitch_open": float((np.abs(x["pitch"]) < g.gate_pitch_deg).mean()),
-                "policy_ag": float(np.median(x["pol_ag"])),
-                "policy_ag_max": float(x["pol_ag"].max()),
-                "sampled_release_within_1s": release_chance(x["pol_ag"], x["nom_ag"], mode, actor_std, int(hz)),
-                "perceived_lateral_mm": float(np.median(np.abs(x["lat"])) * 1000),
-                "true_lateral_mm": float(np.median(np.abs(x["true_lat"])) * 1000),
-                "fused_lateral": float(np.median(x["pol_y"] + (x["nom_y"] if mode == "residual" else 0.0))),
-                "nominal_lateral": float(np.median(x["nom_y"])),
-            }
-        )
+    per_row = stall_rows(log, results, ids, g, mode, actor_std, float(cfg.env.control_hz))
     require(per_row, f"none of the {len(ids)} traced rows ended stalled past the release depth")
     keys = [k for k in per_row[0] if k != "id"]
     print(f"{len(per_row)} stalled rows of {len(ids)} traced ({args.checkpoint}, {mode}); release std {actor_std:.3f}")

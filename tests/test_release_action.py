@@ -71,3 +71,14 @@ def test_a_bank_row_keeps_its_outcome_under_sampled_release_alone_or_among_other
     keys = ("failure_mode", "steps", "lead_depth_mm", "release_depth_mm", "peak_force_n")
     assert [alone[0][k] for k in keys] == [among[1][k] for k in keys]
     assert np.isfinite(alone[0]["release_depth_mm"])
+
+
+def test_the_traced_release_chance_is_near_one_just_under_the_threshold_and_nil_well_under_it():
+    from scripts.release_trace import release_chance
+
+    steps = 60
+    ones, zeros = np.ones(steps), np.zeros(steps)
+    assert release_chance(np.full(steps, 0.46), zeros, "residual", 0.107, steps) > 0.999  # just under 0.5
+    assert release_chance(np.full(steps, -0.25), zeros, "ppo_only", 0.111, steps) < 1e-6  # well under it
+    assert release_chance(np.full(steps, -0.9), ones, "residual", 0.1, steps) < 1e-6  # a firm veto of the request
+    assert release_chance(zeros, ones, "residual", 0.1, steps) == 1.0  # the nominal's request, no veto
