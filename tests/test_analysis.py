@@ -360,6 +360,9 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
         {**_summary("residual", 0.85, seed=0), "train_frames": 10_002_432, "fine_tuned": True, **CAPPED},
         {**_summary("nominal", 0.4), "forward_gate": True},
         {**_summary("nominal", 0.4), "forward_gate": False, "release_floor": True},  # both no-ops for the nominal
+        # the 10M seed-0 policy with its release column sampled: its own line; a no-op for the nominal
+        {**_summary("residual", 0.98, seed=0), "train_frames": 10_002_432, "release_action": "sampled"},
+        {**_summary("nominal", 0.4), "release_action": "sampled"},
     ]
     for neighbours, rate in (("static", 0.9), ("dynamic", 0.5)):
         rows.append({**_summary("residual", rate, seed=0, n=200), "protocol": "evaluate", "neighbours": neighbours})
@@ -378,6 +381,7 @@ def test_report_keeps_training_budgets_and_settings_apart_and_aggregates_seeds_w
     assert any(ramped in ln for ln in table), table
     capped = "5 mm hover, gravity compensated, servo capped at 25 N, 5 N m) | 85.00 ["
     assert any(capped in ln for ln in table), table
+    assert any("| residual (10M, sampled release) | 98.00 [" in ln for ln in table), table
     assert len([ln for ln in table if "| nominal |" in ln and "40.00" in ln]) == 1, table
     assert len([ln for ln in table if ln.startswith("| evaluate |")]) == 2 * 3  # results and failure tables
     assert any("movable neighbours" in ln and "50.00" in ln for ln in table)
