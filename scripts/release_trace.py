@@ -8,7 +8,7 @@ which the book is grasped at or past the nominal's release depth:
   - the policy's a_g (the fused release fires above 0.5: nominal + a_g for the residual, a_g for ppo_only);
   - the chance that the release would have fired within one second had a_g been sampled as in training,
     tanh(mean + std * N(0, 1)) with the policy's learned std (the evaluation uses the mean);
-  - perceived and true lateral error, and the fused lateral command.
+  - perceived and true lateral error, and the fused lateral and forward commands (in per-step limits).
 Usage (the last stdout line is a JSON summary):
   python scripts/release_trace.py policies/residual_ppo10M_s0.pt --results docs/results/stalls_10M/s0_paper_release.csv
   python scripts/release_trace.py policies/residual_ppo10M_s1.pt --first 200        (every row of the first 200)
@@ -35,7 +35,8 @@ from bookrl.evaluation import scenario_rows  # noqa: E402
 from bookrl.scenario import take  # noqa: E402
 from bookrl.task.phase import PHASE_GRASPED  # noqa: E402
 
-FIELDS = ("cond", "phase", "nom_ag", "pol_ag", "lat", "vert", "yaw", "pitch", "depth", "true_lat", "nom_y", "pol_y")
+FIELDS = ("cond", "phase", "nom_ag", "pol_ag", "lat", "vert", "yaw", "pitch", "depth", "true_lat")
+FIELDS += ("nom_y", "pol_y", "nom_x", "pol_x")  # lateral and forward commands, per-step limits
 
 
 def trace(cfg, rows, data):
@@ -70,6 +71,8 @@ def trace(cfg, rows, data):
                 "true_lat": task.true_state.lateral,
                 "nom_y": nom[:, 1],
                 "pol_y": pol[:, 1],
+                "nom_x": nom[:, 0],
+                "pol_x": pol[:, 0],
             }
             for k, v in step.items():
                 log[k].append(np.array(v, dtype=np.float64, copy=True))
@@ -118,6 +121,8 @@ def stall_rows(log, results, ids, g, mode: str, std: float, hz: float) -> list[d
                 "true_lateral_mm": float(np.median(np.abs(x["true_lat"])) * 1000),
                 "fused_lateral": float(np.median(x["pol_y"] + (x["nom_y"] if mode == "residual" else 0.0))),
                 "nominal_lateral": float(np.median(x["nom_y"])),
+                "fused_forward": float(np.median(np.clip(x["pol_x"] + (x["nom_x"] if mode == "residual" else 0.0), -1, 1))),
+                "nominal_forward": float(np.median(x["nom_x"])),
             }
         )
     return out
