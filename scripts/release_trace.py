@@ -29,13 +29,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bookrl.cli import compose_config, make_env  # noqa: E402
 from bookrl.control.fusion import RELEASE_COLUMN, RELEASE_THRESHOLD  # noqa: E402
+from bookrl.control.nominal import gates  # noqa: E402
 from bookrl.episodes import controller_actor, run_episodes  # noqa: E402
 from bookrl.errors import require  # noqa: E402
 from bookrl.evaluation import scenario_rows  # noqa: E402
 from bookrl.scenario import take  # noqa: E402
 from bookrl.task.phase import PHASE_GRASPED  # noqa: E402
 
-FIELDS = ("cond", "phase", "nom_ag", "pol_ag", "lat", "vert", "yaw", "pitch", "depth", "true_lat")
+GATES = ("lateral", "vertical", "yaw", "pitch")  # the nominal's alignment gates (bookrl.control.nominal.gates)
+FIELDS = ("cond", "phase", "nom_ag", "pol_ag", "lat", "depth", "true_lat") + tuple(f"gate_{k}" for k in GATES)
 FIELDS += ("nom_y", "pol_y", "nom_x", "pol_x")  # lateral and forward commands, per-step limits
 
 
@@ -64,9 +66,6 @@ def trace(cfg, rows, data):
                 "nom_ag": nom[:, RELEASE_COLUMN],
                 "pol_ag": pol[:, RELEASE_COLUMN],
                 "lat": s.lateral,
-                "vert": s.vertical,
-                "yaw": np.degrees(s.yaw),
-                "pitch": np.degrees(s.pitch),
                 "depth": s.lead_depth,
                 "true_lat": task.true_state.lateral,
                 "nom_y": nom[:, 1],
@@ -74,6 +73,7 @@ def trace(cfg, rows, data):
                 "nom_x": nom[:, 0],
                 "pol_x": pol[:, 0],
             }
+            step.update({f"gate_{k}": v for k, v in gates(s, task.ctrl.spec.gains).items()})
             for k, v in step.items():
                 log[k].append(np.array(v, dtype=np.float64, copy=True))
             return td
@@ -109,11 +109,8 @@ def stall_rows(log, results, ids, g, mode: str, std: float, hz: float) -> list[d
             {
                 "id": ids[i],
                 "stall_s": on.sum() / hz,
-                "nominal_requests": float((x["nom_ag"] > 0.5).mean()),
-                "gate_lateral_open": float((np.abs(x["lat"]) < g.gate_lateral_m).mean()),
-                "gate_vertical_open": float((np.abs(x["vert"] - g.hover_m) < g.gate_vertical_m).mean()),
-                "gate_yaw_open": float((np.abs(x["yaw"]) < g.gate_yaw_deg).mean()),
-                "gate_pitch_open": float((np.abs(x["pitch"]) < g.gate_pitch_deg).mean()),
+                "nominal_requests": float((x["nom_ag"] > RELEASE_THRESHOLD).mean()),
+                **{f"gate_{k}_open": float(x[f"gate_{k}"].mean()) for k in GATES},
                 "policy_ag": float(np.median(x["pol_ag"])),
                 "policy_ag_max": float(x["pol_ag"].max()),
                 "sampled_release_within_1s": release_chance(x["pol_ag"], x["nom_ag"], mode, std, int(hz)),

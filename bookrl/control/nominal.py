@@ -45,14 +45,20 @@ class NominalGains:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
+def gates(s: TaskState, g: NominalGains) -> dict[str, np.ndarray]:
+    """(N,) bool per alignment gate: lateral, height above the hover, yaw, pitch each within its bound."""
+    return {
+        "lateral": np.abs(s.lateral) < g.gate_lateral_m,
+        "vertical": np.abs(s.vertical - g.hover_m) < g.gate_vertical_m,
+        "yaw": np.abs(s.yaw) < np.radians(g.gate_yaw_deg),
+        "pitch": np.abs(s.pitch) < np.radians(g.gate_pitch_deg),
+    }
+
+
 def aligned(s: TaskState, g: NominalGains) -> np.ndarray:
-    """(N,) bool: the book is within every alignment gate (lateral, height above the hover, yaw, pitch)."""
-    return (
-        (np.abs(s.lateral) < g.gate_lateral_m)
-        & (np.abs(s.vertical - g.hover_m) < g.gate_vertical_m)
-        & (np.abs(s.yaw) < np.radians(g.gate_yaw_deg))
-        & (np.abs(s.pitch) < np.radians(g.gate_pitch_deg))
-    )
+    """(N,) bool: the book is within every alignment gate (`gates`)."""
+    open_ = gates(s, g)
+    return open_["lateral"] & open_["vertical"] & open_["yaw"] & open_["pitch"]
 
 
 def nominal_action(s: TaskState, phase: np.ndarray, seat_depth: np.ndarray, unit: np.ndarray, g: NominalGains, aligned_now=None):
