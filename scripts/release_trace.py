@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bookrl.cli import compose_config, make_env  # noqa: E402
-from bookrl.control.fusion import RELEASE_COLUMN, RELEASE_THRESHOLD  # noqa: E402
+from bookrl.control.fusion import RELEASE_COLUMN, RELEASE_THRESHOLD, fuse  # noqa: E402
 from bookrl.control.nominal import gates  # noqa: E402
 from bookrl.episodes import controller_actor, run_episodes  # noqa: E402
 from bookrl.errors import require  # noqa: E402
@@ -38,7 +38,7 @@ from bookrl.task.phase import PHASE_GRASPED  # noqa: E402
 
 GATES = ("lateral", "vertical", "yaw", "pitch")  # the nominal's alignment gates (bookrl.control.nominal.gates)
 FIELDS = ("cond", "phase", "nom_ag", "pol_ag", "lat", "depth", "true_lat") + tuple(f"gate_{k}" for k in GATES)
-FIELDS += ("nom_y", "pol_y", "nom_x", "pol_x")  # lateral and forward commands, per-step limits
+FIELDS += ("nom_y", "fused_y", "nom_x", "fused_x")  # nominal and fused lateral and forward commands, per-step limits
 
 
 def trace(cfg, rows, data):
@@ -60,6 +60,7 @@ def trace(cfg, rows, data):
         def act(td):
             td = act0(td)
             nom, pol, s = task.nominal(), td["action"].numpy(), task.seen_state
+            fused = fuse(task.controller_mode, nom, pol)  # the controller's fusion (bookrl.control.fusion)
             step = {
                 "cond": td["condition"].reshape(-1).numpy(),
                 "phase": task.phase,
@@ -69,9 +70,9 @@ def trace(cfg, rows, data):
                 "depth": s.lead_depth,
                 "true_lat": task.true_state.lateral,
                 "nom_y": nom[:, 1],
-                "pol_y": pol[:, 1],
+                "fused_y": fused[:, 1],
                 "nom_x": nom[:, 0],
-                "pol_x": pol[:, 0],
+                "fused_x": fused[:, 0],
             }
             step.update({f"gate_{k}": v for k, v in gates(s, task.ctrl.spec.gains).items()})
             for k, v in step.items():
@@ -116,9 +117,9 @@ def stall_rows(log, results, ids, g, mode: str, std: float, hz: float) -> list[d
                 "sampled_release_within_1s": release_chance(x["pol_ag"], x["nom_ag"], mode, std, int(hz)),
                 "perceived_lateral_mm": float(np.median(np.abs(x["lat"])) * 1000),
                 "true_lateral_mm": float(np.median(np.abs(x["true_lat"])) * 1000),
-                "fused_lateral": float(np.median(x["pol_y"] + (x["nom_y"] if mode == "residual" else 0.0))),
+                "fused_lateral": float(np.median(x["fused_y"])),
                 "nominal_lateral": float(np.median(x["nom_y"])),
-                "fused_forward": float(np.median(np.clip(x["pol_x"] + (x["nom_x"] if mode == "residual" else 0.0), -1, 1))),
+                "fused_forward": float(np.median(x["fused_x"])),
                 "nominal_forward": float(np.median(x["nom_x"])),
             }
         )
