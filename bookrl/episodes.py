@@ -196,11 +196,20 @@ def policy_checkpoint(cfg) -> dict | None:
 
 
 def run_controller(
-    cfg, rows: dict, num_envs: int, mode: str | None = None, progress: bool = False, on_step=None, data=None, pools=None
+    cfg,
+    rows: dict,
+    num_envs: int,
+    mode: str | None = None,
+    progress: bool = False,
+    on_step=None,
+    data=None,
+    pools=None,
+    wrap_act=None,
 ) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
     the checkpoint's normaliser), run every row once, close. data: policy_checkpoint(cfg) if already read;
-    pools: a bookrl.sim.pool.ScenePools whose scenes the env runs on (kept open for the next run)."""
+    pools: a bookrl.sim.pool.ScenePools whose scenes the env runs on (kept open for the next run);
+    wrap_act(act, env) -> act: a controller that sees each step's action before the env does (traces)."""
     from torchrl.envs import TransformedEnv
 
     from bookrl.cli import make_env
@@ -210,6 +219,8 @@ def run_controller(
     env = make_env(cfg, num_envs=num_envs, mode=mode, pools=pools)
     try:
         act, transform = controller_actor(cfg, env, data)
+        if wrap_act is not None:
+            act = wrap_act(act, env)
         run_env = TransformedEnv(env, transform) if transform is not None else env
         return run_episodes(run_env, act, rows, progress=progress, on_step=on_step)
     finally:

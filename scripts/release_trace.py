@@ -27,10 +27,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bookrl.cli import compose_config, make_env  # noqa: E402
+from bookrl.cli import compose_config  # noqa: E402
 from bookrl.control.fusion import RELEASE_COLUMN, RELEASE_THRESHOLD, fuse  # noqa: E402
 from bookrl.control.nominal import gates  # noqa: E402
-from bookrl.episodes import controller_actor, run_episodes  # noqa: E402
+from bookrl.episodes import run_controller  # noqa: E402
 from bookrl.errors import require  # noqa: E402
 from bookrl.evaluation import scenario_rows  # noqa: E402
 from bookrl.scenario import take  # noqa: E402
@@ -47,15 +47,13 @@ def trace(cfg, rows, data):
     from bookrl.checkpoint import restore_policy
     from bookrl.policy import release_std
 
-    env = make_env(cfg, num_envs=len(rows["index"]))
     log = {k: [] for k in FIELDS}
-    try:
-        act0, transform = controller_actor(cfg, env, data)
-        std = release_std(restore_policy(data, env.action_spec)[0])
-        from torchrl.envs import TransformedEnv
+    got = {}
 
-        run_env = TransformedEnv(env, transform) if transform is not None else env
+    def wrap(act0, env):
         task = env.task
+        got["std"] = release_std(restore_policy(data, env.action_spec)[0])
+        got["gains"] = task.ctrl.spec.gains
 
         def act(td):
             td = act0(td)
@@ -79,11 +77,10 @@ def trace(cfg, rows, data):
                 log[k].append(np.array(v, dtype=np.float64, copy=True))
             return td
 
-        results = run_episodes(run_env, act, rows)
-        gains = task.ctrl.spec.gains
-    finally:
-        env.close()
-    return {k: np.stack(v) for k, v in log.items()}, results, gains, std
+        return act
+
+    results = run_controller(cfg, rows, len(rows["index"]), data=data, wrap_act=wrap)
+    return {k: np.stack(v) for k, v in log.items()}, results, got["gains"], got["std"]
 
 
 def release_chance(pol_ag, nom_ag, mode: str, std: float, steps: int) -> float:

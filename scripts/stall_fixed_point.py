@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bookrl.cli import compose_config, make_env  # noqa: E402
-from bookrl.episodes import controller_actor, run_episodes  # noqa: E402
+from bookrl.cli import compose_config  # noqa: E402
+from bookrl.episodes import run_controller  # noqa: E402
 from bookrl.errors import require  # noqa: E402
 from bookrl.evaluation import scenario_rows  # noqa: E402
 from bookrl.scenario import take  # noqa: E402
@@ -48,14 +48,10 @@ def scene_fingerprint(c) -> bytes:
 
 def trace(cfg, rows, data):
     """Per control step: the condition each scene runs, its fingerprint, its TCP target and its action."""
-    from torchrl.envs import TransformedEnv
-
-    env = make_env(cfg, num_envs=len(rows["index"]))
-    require(env.task.pool.local is not None, "the scenes must run in this process (env.num_workers=0)")
     log = []
-    try:
-        act0, transform = controller_actor(cfg, env, data)
-        run_env = TransformedEnv(env, transform) if transform is not None else env
+
+    def wrap(act0, env):
+        require(env.task.pool.local is not None, "the scenes must run in this process (env.num_workers=0)")
         task, scenes = env.task, env.task.pool.local.scenes
 
         def act(td):
@@ -65,9 +61,9 @@ def trace(cfg, rows, data):
             log.append((td["condition"].reshape(-1).numpy().copy(), prints, task.tgt_pos.copy(), action))
             return td
 
-        results = run_episodes(run_env, act, rows)
-    finally:
-        env.close()
+        return act
+
+    results = run_controller(cfg, rows, len(rows["index"]), data=data, wrap_act=wrap)
     return log, results
 
 
@@ -118,9 +114,8 @@ def main(argv=None) -> int:
             f"{r['distinct_last_second']} distinct states in the last second; per-step change there: "
             f"action <= {r['action_step_change_max']:.2e}, target <= {r['target_step_change_max_mm']:.2e} mm"
         )
-    fixed = [r for r in per_row if r["last_change_step"] < r["steps"] - 1]
     summary = {"checkpoint": args.checkpoint, "bank": args.bank, "rows": args.first, "stalled": len(per_row)}
-    summary["still_changing_at_timeout"] = len(per_row) - len(fixed)
+    summary["still_changing_at_timeout"] = sum(r["last_change_step"] == r["steps"] - 1 for r in per_row)
     summary["action_step_change_max_median"] = float(np.median([r["action_step_change_max"] for r in per_row]))
     print(json.dumps(summary))
     return 0
