@@ -230,6 +230,7 @@ class SuccessConfig:
     upright_min_dot: float = MISSING
     hold_updates: int = MISSING
     insufficient_depth_release_m: float = MISSING
+    max_overlap_mm: Optional[float] = None
 
 
 @dataclass
@@ -243,6 +244,7 @@ class RewardConfig:
     drop_penalty: float = MISSING
     action_l2: float = MISSING
     slip_per_mm: float = MISSING
+    overlap_per_mm: float = MISSING
 
 
 @dataclass
@@ -765,6 +767,15 @@ def _check_env_outcome(c: _Checker, e: str) -> None:
             c.count(e + "success.hold_updates", 1)
         elif name == "upright_min_dot":
             c.number(e + "success.upright_min_dot", -1, 1, what="allowed: -1 <= upright_min_dot <= 1 (a cosine)")
+        elif name == "max_overlap_mm":
+            if c.get(e + "success.max_overlap_mm") is not None:
+                c.positive(e + "success.max_overlap_mm", what="must be > 0 (mm), or null for the paper's verdict alone")
+                if not c.get(e + "contact.metrics"):
+                    raise BookRLError(
+                        f"{e}success.max_overlap_mm={_show(c.get(e + 'success.max_overlap_mm'))} with "
+                        f"{e}contact.metrics=false not allowed; the bound needs the contact measurement "
+                        "(set contact.metrics=true, or max_overlap_mm=null for the paper's verdict alone)"
+                    )
         else:
             c.positive(f"{e}success.{name}")
     for name in RewardConfig.__dataclass_fields__:

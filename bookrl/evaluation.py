@@ -90,16 +90,18 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "clearance_mm": float(clearance_mm),
         "perturbation_scale": float(scale),
         **(env_setting or {}),
+        # the task's verdict (bookrl.task.verdict): the paper's criteria, the book never deeper than
+        # env.success.max_overlap_mm into the shelf (`penetrated` otherwise), the final gap with movable neighbours
         "success_rate": sum(r["success"] for r in results) / max(n, 1),
-        # the paper's criteria against the original slot (bookrl.task.verdict): the same rate with fixed neighbours
+        # the paper's criteria alone, against the original slot
         "success_rate_paper": sum(r["success_paper"] for r in results) / max(n, 1),
-        # successes whose book never sank deeper than the fidelity bound into a neighbour (None: not measured)
-        "success_rate_within_overlap": _within_overlap(results, n),
         "failures": failures,
         # episodes whose release the stuck rule made (env.control.stuck_release; None: rows written before it)
         "stuck_releases": stuck_releases(results),
         # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
         **{key: distribution([r.get(field, float("nan")) for r in results]) for key, (field, _) in CONTACT_SUMMARY.items()},
+        # the deepest lateral overlap over the task's successes alone (None: no success, or not measured)
+        "overlap_mm_successes": distribution([r.get("lateral_overlap_mm", float("nan")) for r in results if r["success"]]),
         "wall_s": round(float(wall_s), 2),
         "cpu_isa": vector_isa(),  # per-episode results reproduce only on this vector ISA (bookrl.numerics)
         "results_path": _display_path(results_path),
@@ -110,16 +112,6 @@ def stuck_releases(results) -> int | None:
     """How many of these rows the stuck rule released (their `released_stuck`); None if a row predates the field."""
     flags = [r.get("released_stuck") for r in results]
     return None if any(f is None for f in flags) else int(sum(float(f) >= 0.5 for f in flags))
-
-
-FIDELITY_MAX_OVERLAP_MM = 0.5  # deepest lateral overlap a success may have and still count as physical
-
-
-def _within_overlap(results, n):
-    overlaps = [r.get("lateral_overlap_mm", float("nan")) for r in results]
-    if not results or not np.all(np.isfinite(overlaps)):
-        return None
-    return sum(r["success"] and o <= FIDELITY_MAX_OVERLAP_MM for r, o in zip(results, overlaps)) / n
 
 
 def distribution(values) -> dict | None:

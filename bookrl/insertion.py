@@ -176,6 +176,7 @@ class InsertionTask:
         self.slot_index = np.zeros(n, int)
         self.ready = False  # a first reset has placed every scene
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
+        self.prev_overlap = z()  # the episode's deepest lateral overlap at the previous control step (m)
 
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
@@ -210,6 +211,7 @@ class InsertionTask:
         self.tgt_pos[idx], self.tgt_rot[idx] = self.tcp_pos[idx], self.tcp_rot[idx]
         self.prev_depth = self.true_state.lead_depth.copy()
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
+        self.prev_overlap[idx] = 0.0  # the contact probe's maxima count from the reset (bookrl.sim.scene)
         offset = None if settle_substeps(env) else start.book_in_tcp  # settled: slip from where it sits
         self.slip.reset(idx, offset, self.true_state, self.tcp_rot, self.phase == PHASE_GRASPED)
         self.timers["reset"] += time.perf_counter() - t_reset
@@ -295,20 +297,35 @@ class InsertionTask:
         faces = slot_frame_faces(st[:, L.gap_faces], self.slot_origin)
         now = NeighboursNow(st[:, L.neigh_disp], st[:, L.neigh_tilt], st[:, L.neigh_off], faces)
         paper = evaluate_success(s, released, self.slot_width, self.slot_depth, th)
-        v = self.verdicts.update(paper, s, self.book_size, now, fault | failed)
+        overlap = st[:, L.contact][:, 0] if self.cfg.contact.metrics else None  # the episode's deepest (m)
+        v = self.verdicts.update(paper, s, self.book_size, now, fault | failed, overlap)
         if self.verdicts.dynamic and v.newly.any():  # fixed neighbours freeze nothing: no metrics to compute
             self.verdicts.freeze(v.newly, self._live_metrics(), self.steps)
         success, check = v.success, v.check
         w, slip_growth = self.reward_w, self.slip.now - self.slip.prev
+        overlap_now = np.zeros(self.n) if overlap is None else overlap
+        overlap_growth, self.prev_overlap = overlap_now - self.prev_overlap, overlap_now.copy()
         terms = reward_terms(
-            w, self.prev_depth, s.lead_depth, self.seat_depth, s, self.phase, v.newly, failed, residual, slip_growth
+            w,
+            self.prev_depth,
+            s.lead_depth,
+            self.seat_depth,
+            s,
+            self.phase,
+            v.newly,
+            failed,
+            residual,
+            slip_growth,
+            overlap_growth,
         )
         reward = np.sum(list(terms.values()), axis=0)
         self.prev_depth = s.lead_depth.copy()
         terminated = v.decided | fault | failed
         truncated = (self.steps >= self.max_steps) & ~terminated
         depth, lim = np.nan_to_num(self.releases.depth, nan=-1.0), th.insufficient_depth_release_m
-        mode = classify(success, fault, ends.dropped, ends.grasp_lost, released, depth, check.flags, lim, v.disturbed)
+        mode = classify(
+            success, fault, ends.dropped, ends.grasp_lost, released, depth, check.flags, lim, v.disturbed, v.penetrated
+        )
         obs = self.observe()
         if np.any(fault):  # a blown-up scene must not poison the batch (NaN observation / reward)
             obs = np.where(fault[:, None], np.nan_to_num(obs, nan=0.0, posinf=1.0, neginf=-1.0), obs)

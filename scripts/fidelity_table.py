@@ -6,7 +6,7 @@ Reads RUN_DIR/results/*.csv (protocol runs) or RUN_DIR/results.csv (evaluate) an
 row per file: success rate, per-episode deepest lateral overlap (median / p90 / max), vertical
 overlap (p90 / max) and peak shelf force (median / p90 / max). --first N: only the first N rows
 (the bank's first N conditions), as `eval.n=N` would run them. The last column counts only the
-successes whose deepest lateral overlap stayed within --valid-mm (default: bookrl.evaluation's 0.5 mm fidelity bound):
+successes whose deepest lateral overlap stayed within --valid-mm (default: the task verdict's 0.5 mm, env.success.max_overlap_mm):
 what the success rate would be if a success bought by sinking into a neighbour did not count.
 """
 
@@ -17,8 +17,6 @@ import csv
 from pathlib import Path
 
 import numpy as np
-
-from bookrl.evaluation import FIDELITY_MAX_OVERLAP_MM
 
 
 def stats(rows, key):
@@ -31,7 +29,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--first", type=int, default=None)
-    ap.add_argument("--valid-mm", type=float, default=FIDELITY_MAX_OVERLAP_MM)
+    ap.add_argument("--valid-mm", type=float, default=0.5)
     args = ap.parse_args()
     files = sorted((args.run_dir / "results").glob("*.csv")) or [args.run_dir / "results.csv"]
     print(

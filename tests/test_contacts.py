@@ -204,9 +204,9 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
     assert summary["success_rate_within_overlap"] == pytest.approx(within)
 
 
-def test_env_fidelity_is_the_default_env_with_the_measured_hull_model_levers():
-    """env=fidelity (conf/env/fidelity.yaml) is the model measured in docs/contact_fidelity.md as B at 240 Hz /
-    15 iterations, and nothing else."""
+def test_the_default_physics_is_the_soft_model_with_the_measured_levers():
+    """The default contact model is the soft one (env=soft, every earlier figure) with the levers measured in
+    docs/contact_fidelity.md as B at 240 Hz / 15 iterations, and the stuck release and the overlap penalty."""
     from omegaconf import OmegaConf
 
     levers = [
@@ -218,7 +218,9 @@ def test_env_fidelity_is_the_default_env_with_the_measured_hull_model_levers():
         "env.control.drive.torque_floor_nm=0.5",
         "env.physics_hz=240",
         "env.solver_iterations=15",
+        "env.control.stuck_release.enabled=true",
+        "env.reward.overlap_per_mm=10.0",
     ]
-    named = OmegaConf.to_container(make_cfg("env=fidelity").env, resolve=True)
-    assert named == OmegaConf.to_container(make_cfg(*levers).env, resolve=True)
-    assert named != OmegaConf.to_container(make_cfg().env, resolve=True)
+    default = OmegaConf.to_container(make_cfg().env, resolve=True)
+    assert default == OmegaConf.to_container(make_cfg("env=soft", *levers).env, resolve=True)
+    assert default != OmegaConf.to_container(make_cfg("env=soft").env, resolve=True)

@@ -143,7 +143,7 @@ def test_neighbour_disturbed_ranks_after_the_book_failures_and_before_the_rest()
     assert mode(drop=one) == "dropped" and mode(lost=one) == "grasp_lost" and mode(fault=one) == "physics_fault"
     assert mode() == "neighbour_disturbed" and mode(released=zero) == "neighbour_disturbed"
     assert mode(hit=zero) == "misaligned"
-    assert MODE_INDEX["success"] == 0 and FAILURE_MODES[-1] == "neighbour_disturbed"  # appended: old indices kept
+    assert MODE_INDEX["success"] == 0 and FAILURE_MODES[-2:] == ("neighbour_disturbed", "penetrated")  # appended
 
 
 # ------------------------------------------------------------------ the two verdicts

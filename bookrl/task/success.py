@@ -26,10 +26,18 @@ class SuccessThresholds:
     upright_min_dot: float  # upright-axis dot product at least this
     hold_updates: int  # consecutive control updates all conditions must hold
     insufficient_depth_release_m: float  # failure label: released with the leading face less deep than this
+    # deepest lateral overlap (mm) of the book with anything but the robot that a success may have reached at any
+    # step of its episode (bookrl.task.verdict; None: no bound, the paper's verdict alone)
+    max_overlap_mm: float | None = None
 
     @classmethod
     def from_cfg(cls, cfg) -> "SuccessThresholds":
-        return cls(**{k: (int(cfg[k]) if k == "hold_updates" else float(cfg[k])) for k in cls.__dataclass_fields__})
+        def value(k):
+            if k == "hold_updates":
+                return int(cfg[k])
+            return None if cfg.get(k) is None else float(cfg[k])
+
+        return cls(**{k: value(k) for k in cls.__dataclass_fields__})
 
 
 CRITERIA = ("released", "rear_inside", "lead_deep", "lateral_inside", "vertical_ok", "yaw_ok", "upright_ok")
@@ -76,17 +84,30 @@ FAILURE_MODES = (
     "incomplete_seating",
     "misaligned",
     "neighbour_disturbed",  # appended: the indices above are unchanged
+    "penetrated",  # appended too
 )
 MODE_INDEX = {m: i for i, m in enumerate(FAILURE_MODES)}
 
 
 def classify(
-    success, fault, dropped, grasp_lost, released, release_depth, flags, insufficient_depth_release_m: float, disturbed=None
+    success,
+    fault,
+    dropped,
+    grasp_lost,
+    released,
+    release_depth,
+    flags,
+    insufficient_depth_release_m: float,
+    disturbed=None,
+    penetrated=None,
 ) -> np.ndarray:
     """Index into FAILURE_MODES for finished episodes (vectorised, first matching rule wins, in the order
-    physics_fault, dropped, grasp_lost, neighbour_disturbed, stalled, insufficient_depth, incomplete_seating,
-    misaligned).
+    physics_fault, penetrated, dropped, grasp_lost, neighbour_disturbed, stalled, insufficient_depth,
+    incomplete_seating, misaligned).
 
+    penetrated: the book sank deeper than success.max_overlap_mm into a neighbour or a wall at some step (None =
+    not judged): what followed happened in a world a real shelf does not allow, so it ranks right after a fault,
+    whatever else went wrong afterwards, and a success by the paper's criteria alone is one of them.
     dropped: the book fell (off the shelf or over); grasp_lost: it slid or turned out of the fingers
     before release (typically a jam in the slot while the tool kept moving); neighbour_disturbed: a movable
     neighbour was knocked off the shelf or toppled (bookrl.task.disturbance; None = none was); stalled: still
@@ -101,5 +122,7 @@ def classify(
         mode = np.where(disturbed, MODE_INDEX["neighbour_disturbed"], mode)
     mode = np.where(grasp_lost, MODE_INDEX["grasp_lost"], mode)
     mode = np.where(dropped, MODE_INDEX["dropped"], mode)
+    if penetrated is not None:
+        mode = np.where(penetrated, MODE_INDEX["penetrated"], mode)
     mode = np.where(fault, MODE_INDEX["physics_fault"], mode)
     return np.where(success, MODE_INDEX["success"], mode)

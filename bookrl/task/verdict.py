@@ -4,8 +4,11 @@ success_paper: the paper's seven criteria (bookrl.task.success.evaluate_success,
     the original slot) held for `hold_updates` consecutive control updates at some step of the episode,
     before any fault or failure (the paper's definition).
 success: the task's verdict, what the env reports as "success" and the reward's success bonus pays for.
-    Fixed neighbours (env.neighbours=static, the paper): success_paper itself, identical by construction,
-    and the episode ends when it is reached, as it always did.
+    It also requires that the book never sank deeper than `max_overlap_mm` (env.success; the episode's deepest
+    lateral overlap with anything but the robot, bookrl.sim.contacts) into a neighbour or a wall up to the step it
+    is reached: a book that passed through what holds it is `penetrated`, not seated (null: no bound).
+    Fixed neighbours (env.neighbours=static, the paper): success_paper reached without penetration, and the
+    episode ends when success_paper is reached, as it always did.
     Movable neighbours (dynamic): the same criteria held as long, with lateral containment judged against
     the gap as it ends up, between the slot-side faces of the two books adjacent to the slot in their
     poses now (bookrl.task.disturbance.gap_margin), and no neighbour knocked off or toppled at any step up
@@ -32,9 +35,16 @@ class Verdict(NamedTuple):
     success: np.ndarray  # (N,) bool, the task's verdict reached at this step or before
     newly: np.ndarray  # (N,) bool, the task's verdict reached at this step (what the success bonus pays for)
     success_paper: np.ndarray  # (N,) bool, the paper's verdict reached at this step or before
+    penetrated: np.ndarray  # (N,) bool, the book sank deeper than max_overlap_mm at this step or before
     disturbed: np.ndarray  # (N,) bool, a neighbour knocked off or toppled so far this episode
     decided: np.ndarray  # (N,) bool, both verdicts are known: the episode is over as far as they go
     check: SuccessCheck  # the criteria the task's verdict was judged on this step
+
+
+def needs_contacts(env_cfg) -> bool:
+    """Whether the task itself needs the book's contact measurement (bookrl.sim.contacts): the verdict bounds the
+    overlap (success.max_overlap_mm) or the reward penalises it (reward.overlap_per_mm)."""
+    return env_cfg.success.get("max_overlap_mm") is not None or float(env_cfg.reward.get("overlap_per_mm", 0.0)) > 0.0
 
 
 def with_gap(check: SuccessCheck, margin: np.ndarray) -> SuccessCheck:
@@ -65,10 +75,21 @@ class Verdicts:
         self.disp_max[idx] = self.tilt_max[idx] = self.off_max[idx] = 0.0
         self.lateral_margin[idx] = self.gap_margin[idx] = np.nan
 
-    def update(self, paper: SuccessCheck, s, book_size, now: NeighboursNow, ended) -> Verdict:
+    def penetrated(self, overlap_m) -> np.ndarray:
+        """(N,) bool: the episode's deepest lateral overlap (m, None = not measured) is beyond max_overlap_mm."""
+        bound = self.th.max_overlap_mm
+        if bound is None:
+            return np.zeros(len(self.hold), bool)
+        if overlap_m is None:
+            raise ValueError("success.max_overlap_mm needs the contact measurement (env.contact.metrics=true)")
+        return np.asarray(overlap_m) * 1000.0 > bound
+
+    def update(self, paper: SuccessCheck, s, book_size, now: NeighboursNow, ended, overlap_m=None) -> Verdict:
         """paper: the paper's criteria this step; s: true-slot-frame task state; now: the neighbours after the
-        step (its gap faces unused with fixed ones); ended: a fault or failure this step (no success then)."""
+        step (its gap faces unused with fixed ones); ended: a fault or failure this step (no success then);
+        overlap_m: the episode's deepest lateral overlap so far (m; None when not measured and not bounded)."""
         hold_n = self.th.hold_updates
+        pen = self.penetrated(overlap_m)
         self.hold_paper = np.where(paper.flags["all"], self.hold_paper + 1, 0)
         self.paper_reached |= (self.hold_paper >= hold_n) & ~ended
         self.lateral_margin = paper.values["lateral_margin_m"]
@@ -77,7 +98,8 @@ class Verdicts:
             self.gap_margin = self.lateral_margin
             self.hold = self.hold_paper
             done = self.paper_reached.copy()
-            return Verdict(done, done.copy(), done.copy(), np.zeros_like(ended), done.copy(), paper)
+            ok = done & ~pen
+            return Verdict(ok, ok.copy(), done.copy(), pen, np.zeros_like(ended), done.copy(), paper)
         self.disp_max = np.maximum(self.disp_max, now.disp)
         self.tilt_max = np.maximum(self.tilt_max, now.tilt)
         self.off_max = np.maximum(self.off_max, now.knocked_off)
@@ -85,10 +107,10 @@ class Verdicts:
         check = with_gap(paper, self.gap_margin)
         self.hold = np.where(check.flags["all"], self.hold + 1, 0)
         hit = disturbed(self.tilt_max, self.off_max, self.dist_th, self.disp_max)
-        newly = (self.hold >= hold_n) & ~ended & ~hit & ~self.reached
+        newly = (self.hold >= hold_n) & ~ended & ~hit & ~pen & ~self.reached
         self.reached |= newly
-        decided = (self.reached | hit) & self.paper_reached
-        return Verdict(self.reached.copy(), newly, self.paper_reached.copy(), hit, decided, check)
+        decided = (self.reached | hit | pen) & self.paper_reached
+        return Verdict(self.reached.copy(), newly, self.paper_reached.copy(), pen & ~self.reached, hit, decided, check)
 
     def metrics(self) -> dict:
         """Per scene: the largest neighbour displacement (mm) and tilt (deg) and knocked-off count so far, the last

@@ -1,7 +1,9 @@
 # The insertion task: rates, geometry, contact parameters, shelf and start-state randomisation.
+# The physics is the contact model that holds (docs/physics.md): polyhedral book and neighbour hulls, a stiff book
+# contact spring, a force-limited servo, 240 Hz. The earlier, softer model is env=soft (conf/env/soft.yaml).
 num_envs: 16               # scenes stepped together (one PyBullet client each)
 num_workers: 2             # worker processes holding the scenes (0 = all in this process)
-physics_hz: 120            # paper: 120 Hz physics
+physics_hz: 240            # paper: 120 Hz; 240 Hz halves the one-substep "dives" into a neighbour (docs/physics.md)
 control_hz: 60             # paper: 60 Hz control (deployment evaluation: 20)
 episode_s: 10.0            # paper: 10 s timeout
 clearance_mm: 3.0          # total lateral clearance of the target slot (slot width - book thickness)
@@ -9,7 +11,7 @@ perturbation_scale: 1.0    # multiplies the broad training range below (sweeps: 
 curriculum_stage: broad    # narrow | broad (the training issue switches it mid-run)
 neighbours: static         # static (the paper) | dynamic (movable neighbour books)
 visuals: false             # load the robot's visual meshes (rendering only; ~60 MB per scene in PyBullet)
-solver_iterations: 50      # PyBullet numSolverIterations; more iterations = stiffer contacts
+solver_iterations: 15      # PyBullet numSolverIterations (per 240 Hz substep: 60 per 1/60 s against the soft model's 100)
 
 contact:                   # contact model and its measurement (bookrl/sim/contacts.py, docs/contact_fidelity.md)
   metrics: true            # book overlap + shelf force after every substep (evaluation); training turns it off
@@ -21,10 +23,10 @@ contact:                   # contact model and its measurement (bookrl/sim/conta
   dynamic_maximal: false   # movable neighbours (env.neighbours=dynamic) as rigid bodies (~1.6x env rate) instead of one-link multibodies; NOT the same outcomes (docs/throughput.md)
   book_shape: box          # box (exact, box-box contacts) | hull (convex hull + margin: contacts before touching)
   book_margin_m: 0.001     # hull only: edge rounding and contact margin
-  box_contacts: box        # the book's and the neighbours' boxes (boards stay boxes): box (box-box detector, contacts once penetrating) |
+  box_contacts: sat_hull   # the book's and the neighbours' boxes (boards stay boxes): box (box-box detector, contacts once penetrating) |
                            # sat_hull (hulls with polyhedral features: face-clipped manifolds incl. points about to touch)
-  book_stiffness: null     # per-body contact spring of the book, N/m (null = solver ERP); needs book_damping
-  book_damping: null       # N s/m
+  book_stiffness: 1.0e6    # per-body contact spring of the book, N/m (null = solver ERP); needs book_damping:
+  book_damping: 5.0e3      # N s/m; erp ~0.45 per 240 Hz substep, a sag of 0.05 mm at 50 N
 
 book:                      # target book (SPEC: 156 x 236 x 34 mm box)
   depth_m: 0.156           # along the insertion axis
@@ -137,15 +139,20 @@ control:
                            # advance it (bookrl.control.pipeline; false = the paper's fusion, a_g may release anywhere).
                            # A deployment rule: it costs the Panda fixed-neighbour policy 2.4 points (release_floor.md)
   stuck_release:           # beyond the paper: release a grasped book that is pushed but no longer advances
-    enabled: false         # (bookrl/control/stuck.py; false = the paper's release: at the release depth, aligned)
+    # (bookrl/control/stuck.py; false = the paper's release alone). On contact that holds, a push that gets no
+    # further is held there, and a policy trained on the soft model withholds the release: 61 of its 79 failures
+    # were stalls on 200 conditions; with the rule it seats 89.5 % (docs/physics.md).
+    enabled: true
     window_s: 1.0          # over the last 1 s of control steps ...
     min_push_m: 0.003      # ... the fused forward command added up to >= 3 mm ...
     progress_ratio: 0.2    # ... and the perceived leading face advanced by less than a fifth of it ...
     min_depth_m: 0.100     # ... with that face >= 100 mm deep (a release above 90 mm is insufficient_depth)
   drive:                   # the arm's position servo (PyBullet POSITION_CONTROL at the vendor torque limits)
-    gravity_compensation: false   # add gravity torques (inverse dynamics) so a torque cap limits only the task force
-    wrench_limit: null       # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits)
-    torque_floor_nm: 0.0     # added to every joint's cap (friction, arm inertia)
+    gravity_compensation: true    # add gravity torques (inverse dynamics) so a torque cap limits only the task force
+    # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits, hundreds of newtons at the
+    # tool): a Cartesian impedance controller of a real arm pushes with tens of newtons (docs/physics.md)
+    wrench_limit: [15.0, 15.0, 15.0, 1.0, 1.0, 1.0]
+    torque_floor_nm: 0.5     # added to every joint's cap (friction, arm inertia)
     # false (the paper's simulation): the servo target jumps to the new joints at each control step, and the arm
     # lunges at the start of every step (at 20 Hz, 6 substeps, most of a 1.5 mm step in its first two). true: the
     # target moves linearly over the step's substeps, as the xArm's Servo/velocity layer executes a 20 Hz target
@@ -186,6 +193,13 @@ success:                   # SPEC / paper, for 4 consecutive control updates
   upright_min_dot: 0.85
   hold_updates: 4
   insufficient_depth_release_m: 0.090   # failure label only: released with the leading face less deep than this
+  # Beyond the paper, the task's verdict: a success's book sank at most this deep (mm) into a neighbour or a side
+  # wall at any step of its episode (deepest lateral overlap, bookrl/sim/contacts.py); deeper = `penetrated`.
+  # 0.5 mm: a hardcover's cover gives a few tenths of a millimetre under a hand's push, a rigid neighbour lets
+  # nothing through; it is a sixth of the training clearance, and far above what a contact model that holds
+  # leaves (docs/contact_fidelity.md). null: the paper's criteria alone (success_paper is reported either way).
+  # Needs contact.metrics.
+  max_overlap_mm: 0.5
 
 reward:                    # weights of the named terms in bookrl/task/reward.py
   progress_per_mm: 1.0     # insertion progress, both phases (capped at the seat depth)
@@ -197,3 +211,6 @@ reward:                    # weights of the named terms in bookrl/task/reward.py
   drop_penalty: 50.0
   action_l2: 0.01          # SPEC: residual L2 coefficient
   slip_per_mm: 0.0         # beyond the paper: per mm the book slides further in the hand while grasped (0: the paper's reward)
+  # beyond the paper: per mm the book's deepest overlap with the shelf grows (0: the paper's reward); a policy must not
+  # lean on the contact model's give (IndustReal penalises interpenetration likewise)
+  overlap_per_mm: 10.0
