@@ -32,8 +32,11 @@ def recorded_path(entry: dict, isa: str) -> Path:
 
 
 def overrides(entry: dict) -> list[str]:
-    """The evaluation the test runs: the manifest evaluation's bank, its first RECORDED_ROWS conditions."""
+    """The evaluation the test runs: the manifest evaluation's bank, its first RECORDED_ROWS conditions, on the physics
+    and under the verdict it was recorded with (a policy of the soft model: env=soft and the paper's verdict)."""
+    soft = ["env=soft", "env.success.max_overlap_mm=null"] if entry["physics"] == "soft" else []
     return [
+        *soft,
         f"+experiment={entry.get('experiment', entry['controller'])}",
         f"checkpoint={POLICIES / entry['file']}",
         f"eval.bank={entry['evaluation']['bank']}",

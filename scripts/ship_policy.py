@@ -1,6 +1,7 @@
 """Ship a trained policy: copy a run's last checkpoint into policies/, export it, record it in the manifest.
 
     python scripts/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--experiment NAME] [--note TEXT]
+                                  [--tag recommended] [--parent SHIPPED_NAME]
 
 RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
 chunks (runs/NAME: last.pt, chunks.json; scripts/park_run.py). Writes
@@ -8,7 +9,8 @@ policies/NAME.pt (the resumable checkpoint, loadable with checkpoint=policies/NA
 (policy.pt TorchScript + policy_meta.json, for bookrl.runtime) and NAME's entry in policies/manifest.json:
 every file with its sha256 (bookrl.checkpoint.load verifies it), controller, robot, seed, frames, wall
 time, the commit whose code trained it, its training summary and, with --eval, the summary of an
-evaluation of it (`bookrl.evaluate`'s summary.json). --experiment: the `+experiment=` the policy runs under, for
+evaluation of it (`bookrl.evaluate`'s summary.json), the physics model it was trained on ("physics": stiff, soft
+or custom, read from its configuration) and any --tag. --experiment: the `+experiment=` the policy runs under, for
 its export and in the manifest (default: its controller; `deployment` exports the forward gate with it). Every
 file must stay under 2 MB.
 """
@@ -27,7 +29,51 @@ from bookrl import manifest
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
-EVAL_KEYS = ("bank", "n", "success_rate", "failures", "overlap_mm", "peak_force_n", "cpu_isa")
+EVAL_KEYS = (
+    "bank",
+    "n",
+    "success_rate",
+    "success_rate_paper",
+    "failures",
+    "overlap_mm",
+    "overlap_mm_successes",
+    "peak_force_n",
+    "cpu_isa",
+)
+# the settings that make a physics model (conf/env/default.yaml = "stiff", conf/env/soft.yaml = "soft")
+PHYSICS_KEYS = (
+    "physics_hz",
+    "solver_iterations",
+    "contact.box_contacts",
+    "contact.book_stiffness",
+    "contact.book_damping",
+    "control.drive.gravity_compensation",
+    "control.drive.wrench_limit",
+    "control.drive.torque_floor_nm",
+)
+
+
+def _pick(env: dict) -> dict:
+    out = {}
+    for key in PHYSICS_KEYS:
+        value = env
+        for part in key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        out[key] = list(value) if isinstance(value, (list, tuple)) else value
+    return out
+
+
+def physics_label(env: dict) -> str:
+    """'stiff' (the default model), 'soft' (env=soft) or 'custom': which model a checkpoint's env settings are."""
+    from omegaconf import OmegaConf
+
+    from bookrl.cli import compose_config
+
+    got = _pick(env)
+    for label, overrides in (("stiff", []), ("soft", ["env=soft"])):
+        if got == _pick(OmegaConf.to_container(compose_config(overrides).env, resolve=True)):
+            return label
+    return "custom"
 
 
 def _file_entry(path: Path) -> dict:
@@ -68,6 +114,8 @@ def main():
         "--experiment", default=None, help="the +experiment it runs under (export, manifest; default: its controller)"
     )
     ap.add_argument("--note", default="")
+    ap.add_argument("--tag", action="append", default=[], help="a manifest tag (repeatable), e.g. --tag recommended")
+    ap.add_argument("--parent", default=None, help="the shipped policy it was fine-tuned from (init_from), if any")
     args = ap.parse_args()
     src, summary = _trained(args.run_dir)
     commit = args.commit or summary.get("commit")
@@ -95,10 +143,15 @@ def main():
         "train": {k: config["train"][k] for k in ("total_frames", "num_envs", "rollout_steps", "epochs", "precision")},
         "env": {k: config["env"][k] for k in ("physics_hz", "control_hz", "neighbours")},
         "contact": config["env"]["contact"],
+        "physics": physics_label(config["env"]),
         "commit": commit,
         "training_summary": summary,
         "note": args.note,
     }
+    if args.parent:
+        entry["parent"] = args.parent
+    if args.tag:
+        entry["tags"] = sorted(set(args.tag))
     if args.eval is not None:
         ev = json.loads((args.eval / "summary.json").read_text())
         entry["evaluation"] = {k: ev[k] for k in EVAL_KEYS if k in ev}

@@ -1,5 +1,5 @@
 """Contact fidelity: the probe measures what the geometry says, measuring changes nothing, and the
-physics facts a clearance result rests on (two of them do not hold yet: strict xfail, issue 9)."""
+physics facts a clearance result rests on (one of them does not hold yet: strict xfail)."""
 
 import numpy as np
 import pytest
@@ -128,11 +128,6 @@ def _zero_perturbation_rows(cfg, k=1):
     return take(rows, slice(0, k))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 9: the position servo pushes the book 0.27 mm into a fixed "
-    "neighbour (measured); fails loudly once a contact model keeps it out",
-)
 def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
     """The largest lateral push the controller can command (residual a_y = +1 on the nominal, the
     commanded pose leading by up to max_lead_m) with the book 40 mm deep in a 3 mm slot."""
@@ -154,8 +149,8 @@ def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 9: a book 1 mm thicker than its gap is pushed 146 mm deep and "
-    "counted a success (1.9 mm overlap, 333 N); fails loudly once contacts hold",
+    reason="the hull contacts and the 15 N servo stop a book 1 mm thicker than its gap 18 mm in, not at the "
+    "mouth (1.4 mm overlap, 231 N peak; the soft model let it 146 mm deep); fails loudly once contacts hold",
 )
 def test_book_thicker_than_the_gap_does_not_enter():
     """Interference of 1 mm (gap = thickness - 1 mm), perfectly aligned: rigid neighbours must stop it at
@@ -168,6 +163,22 @@ def test_book_thicker_than_the_gap_does_not_enter():
     try:
         _, _, err = run_to_end(task, rows, max_steps=300)
         assert err["lead_depth_mm"][0] < 10.0
+    finally:
+        task.close()
+
+
+def test_a_book_thicker_than_the_gap_is_never_a_success():
+    """What the physics still lets in (the xfail above), the task verdict refuses: the overlap it needs to get
+    in is far above env.success.max_overlap_mm, so the episode ends as anything but a success."""
+    cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
+    rows = _zero_perturbation_rows(cfg)
+    k = int(rows["slot_index"][0])
+    rows["gaps"][0, k] = rows["book_size"][0, 1] - 0.001
+    task = make_task(cfg, mode="nominal")
+    try:
+        codes, _, err = run_to_end(task, rows, max_steps=300)
+        assert int(codes[0]) != 0
+        assert err["lateral_overlap_mm"][0] > cfg.env.success.max_overlap_mm
     finally:
         task.close()
 

@@ -4,7 +4,7 @@ Captured before the restructuring of issue 10 (the commit is in tests/golden/REA
 later change that is meant to leave behaviour alone must keep these rows identical, to the
 4 decimals of results.csv (0.1 um, 1e-4 deg): any change of physics, control, IK, scenario
 streaming, the PPO path or the evaluation loop shows up here. One set per vector ISA
-(tests/golden/ISA, bookrl.numerics): a CPU of another ISA computes other, equally valid, episodes.
+(tests/golden/PHYSICS/ISA, bookrl.numerics), one per physics model (the default stiff one and env=soft): a CPU of another ISA computes other, equally valid, episodes.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ def _rows(text: str) -> list[dict]:
     return list(csv.DictReader(io.StringIO(text)))
 
 
-def _golden(name: str):
-    path = G.golden_dir() / name
+def _golden(name: str, physics: str):
+    path = G.golden_dir(physics) / name
     if not path.is_file():
         pytest.skip(f"no golden results for this CPU's vector ISA ({path.parent.name}): record them with tests/golden_results.py")
     return path
@@ -38,16 +38,18 @@ def _assert_same(got_text: str, path):
 
 
 @pytest.mark.slow
-def test_nominal_reproduces_golden_results(tmp_path):
-    path = _golden("nominal_controller_3mm_64.csv")
-    _assert_same(G.nominal_csv(tmp_path), path)
+@pytest.mark.parametrize("physics", sorted(G.PHYSICS))
+def test_nominal_reproduces_golden_results(tmp_path, physics):
+    path = _golden("nominal_controller_3mm_64.csv", physics)
+    _assert_same(G.nominal_csv(tmp_path, physics), path)
 
 
 @pytest.mark.slow
-def test_deterministic_tiny_residual_reproduces_golden_results(tmp_path):
-    path = _golden("tiny_residual_controller_3mm_64.csv")
-    ckpt = G.tiny_residual_checkpoint(tmp_path)
-    _assert_same(G.residual_csv(tmp_path, ckpt), path)
+@pytest.mark.parametrize("physics", sorted(G.PHYSICS))
+def test_deterministic_tiny_residual_reproduces_golden_results(tmp_path, physics):
+    path = _golden("tiny_residual_controller_3mm_64.csv", physics)
+    ckpt = G.tiny_residual_checkpoint(tmp_path, physics)
+    _assert_same(G.residual_csv(tmp_path, ckpt, physics), path)
 
 
 def test_the_arithmetic_family_is_a_measured_one_only_for_a_measured_combination(monkeypatch):

@@ -19,7 +19,20 @@ from tests.conftest import make_cfg
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
 MANIFEST = json.loads((POLICIES / "manifest.json").read_text())["policies"]
-REQUIRED = ("file", "sha256", "bytes", "export", "controller", "robot", "seed", "frames", "wall_s", "commit", "training_summary")
+REQUIRED = (
+    "file",
+    "sha256",
+    "bytes",
+    "export",
+    "controller",
+    "robot",
+    "seed",
+    "frames",
+    "wall_s",
+    "commit",
+    "training_summary",
+    "physics",
+)
 
 
 def _files(entry):
