@@ -1,10 +1,9 @@
 """The code reproduces the committed golden per-condition results exactly (tests/golden_results.py).
 
-Captured before the restructuring of issue 10 (the commit is in tests/golden/README.md); every
-later change that is meant to leave behaviour alone must keep these rows identical, to the
-4 decimals of results.csv (0.1 um, 1e-4 deg): any change of physics, control, IK, scenario
-streaming, the PPO path or the evaluation loop shows up here. One set per vector ISA
-(tests/golden/PHYSICS/ISA, bookrl.numerics), one per physics model (the default stiff one and env=soft): a CPU of another ISA computes other, equally valid, episodes.
+Every change that is meant to leave behaviour alone must keep these rows identical, to the 4 decimals of
+results.csv (0.1 um, 1e-4 deg): any change of physics, control, IK, scenario streaming, the PPO path or the
+evaluation loop shows up here. One set per physics model (the default stiff one and env=soft) and vector ISA
+(tests/golden/PHYSICS/ISA, bookrl.numerics): a CPU of another ISA computes other, equally valid, episodes.
 """
 
 from __future__ import annotations
