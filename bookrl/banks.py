@@ -195,28 +195,7 @@ def load(name: str, env_cfg, dof: int) -> tuple[dict, dict]:
     return rows, recipe
 
 
-def main():
-    import argparse
+if __name__ == "__main__":  # python -m bookrl.banks: the listing command lives in bookrl.banks_command
+    from bookrl.banks_command import run
 
-    from omegaconf import OmegaConf
-
-    from bookrl.robot import robot_from_cfg
-
-    ap = argparse.ArgumentParser(description="List, verify or (re)write the frozen scenario banks.")
-    ap.add_argument("--write", action="store_true", help="regenerate all banks and rewrite banks/manifest.json")
-    args = ap.parse_args()
-    env = OmegaConf.load(REPO_ROOT / "conf" / "env" / "default.yaml")
-    dof = robot_from_cfg(OmegaConf.load(REPO_ROOT / "conf" / "robot" / "panda.yaml")).dof
-    if args.write:
-        write_manifest(env, dof)
-    for name, entry in read_manifest().items():
-        print(
-            f"{name:22s} n={entry['n']:5d} clearance={entry['clearance_mm']:.2f} mm "
-            f"scale={entry['perturbation_scale']:.1f} sha256={entry['sha256'][:12]}"
-        )
-
-
-if __name__ == "__main__":
-    from bookrl.errors import cli_guard
-
-    cli_guard(main)()
+    run()

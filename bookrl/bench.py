@@ -25,8 +25,9 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from bookrl.cli import make_env, positive_int, run_main
-from bookrl.errors import cli_guard
+from bookrl.cli import cli_guard, run_main
+from bookrl.errors import positive_int
+from bookrl.factory import make_env
 
 
 def bench_train(cfg) -> dict:

@@ -1,19 +1,18 @@
-"""Shared command-line plumbing: early override checks, building the task/env from a config."""
+"""Shared command-line plumbing of the command modules: early override checks, one-line errors, exit codes.
+
+Only commands (bookrl.<command>, scripts/) import it; what they build comes from bookrl.factory, the config
+from bookrl.config.
+"""
 
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
-from bookrl import config_schema  # noqa: F401  (registers the typed schema before any composition)
-from bookrl.errors import BookRLError, require
-from bookrl.robot import REPO_ROOT, robot_from_cfg
+from bookrl.config import CONF_DIR, compose_config
+from bookrl.errors import BookRLError
 
-CONF_DIR = REPO_ROOT / "conf"
-
-from omegaconf import OmegaConf  # noqa: E402
-
-OmegaConf.register_new_resolver("mul", lambda a, b: a * b, replace=True)
 GROUPS = ("robot", "env", "nominal", "controller", "eval", "train", "logger", "experiment", "protocol")
 
 
@@ -37,13 +36,14 @@ def check_group_overrides(argv=None) -> None:
                 sys.exit(2)
 
 
+EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # the shell's convention for a process ended by SIGINT
 
 
 def run_main(main) -> None:
     """Entry point of every Hydra command: early override checks (group choices, then the whole
     config composed once and validated, so that a bad value is one line before Hydra starts a run),
-    then one-line errors for what the in-function guard (errors.cli_guard) cannot catch."""
+    then one-line errors for what the in-function guard (cli_guard) cannot catch."""
     check_group_overrides()
     try:
         precheck(sys.argv[1:], frozen_bank=getattr(main, "frozen_bank", True))
@@ -56,12 +56,46 @@ def run_main(main) -> None:
         sys.exit(EXIT_INTERRUPTED)
 
 
-def compose_config(overrides=()):
-    """The config the commands compose from conf/ with these overrides, outside a Hydra app (tests, scripts)."""
-    from hydra import compose, initialize_config_dir
+def cli_guard(fn=None, *, frozen_bank: bool = True):
+    """Wrap a command-line entry point: validate the composed config (bookrl.config_schema) before
+    the command runs, then BookRLError -> one line on stderr, exit code 2.
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+    frozen_bank: the command evaluates on eval.bank (see config_schema.validate); `@cli_guard` alone
+    means True.
+    """
+    if fn is None:
+        return functools.partial(cli_guard, frozen_bank=frozen_bank)
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            if args:
+                _validate(args[0], frozen_bank)
+            return fn(*args, **kwargs)
+        except BookRLError as err:
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(EXIT_USAGE)
+
+    wrapper.frozen_bank = frozen_bank
+    return wrapper
+
+
+def _validate(cfg, frozen_bank: bool) -> None:
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.is_config(cfg):
+        return
+    from bookrl.config_schema import validate
+
+    overrides = []
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        overrides = list(HydraConfig.get().overrides.task)
+    except (ValueError, ImportError):  # not inside a Hydra run (called from Python)
+        pass
+    check_override_types(cfg, overrides)
+    validate(cfg, explicit=override_keys(overrides), frozen_bank=frozen_bank)
 
 
 OPTION_FLAGS = ("-m", "--multirun")
@@ -194,49 +228,3 @@ def hydra_output_dir() -> Path:
     from hydra.core.hydra_config import HydraConfig
 
     return Path(HydraConfig.get().runtime.output_dir)
-
-
-def make_task(
-    cfg,
-    num_envs: int | None = None,
-    mode: str | None = None,
-    seed: int | None = None,
-    contact_metrics: bool | None = None,
-    pools=None,
-):
-    """contact_metrics=False turns env.contact.metrics off where nothing but the measurement needs them (training
-    collects without them: they cost time); the task's verdict and reward keep them on when they judge overlap
-    (bookrl.task.verdict.needs_contacts). pools: a bookrl.sim.pool.ScenePools to take the scene pool from (None =
-    the task builds its own)."""
-    from bookrl.insertion import InsertionTask
-    from bookrl.task.verdict import needs_contacts
-
-    robot = robot_from_cfg(cfg.robot)
-    env_cfg = cfg.env.copy()
-    if num_envs is not None:
-        env_cfg.num_envs = int(num_envs)
-    if contact_metrics is not None:
-        env_cfg.contact.metrics = bool(contact_metrics) or needs_contacts(env_cfg)
-    return InsertionTask(
-        robot,
-        env_cfg,
-        cfg.nominal,
-        mode or str(cfg.controller.mode),
-        seed=int(cfg.seed if seed is None else seed),
-        pools=pools,
-    )
-
-
-def make_env(cfg, **kwargs):
-    from bookrl.env import BookInsertionEnv
-
-    return BookInsertionEnv(make_task(cfg, **kwargs))
-
-
-def positive_int(value, name: str) -> int:
-    try:
-        v = int(value)
-    except (TypeError, ValueError):
-        raise BookRLError(f"{name}={value!r} is not an integer; must be a positive integer") from None
-    require(v > 0, f"{name}={v} not allowed; must be a positive integer")
-    return v

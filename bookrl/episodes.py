@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from bookrl.control.fusion import ACTION_DIM
-from bookrl.errors import require
+from bookrl.errors import positive_int, require
 from bookrl.insertion import METRICS
 from bookrl.task.success import FAILURE_MODES
 
@@ -212,7 +212,7 @@ def run_controller(
     wrap_act(act, env) -> act: a controller that sees each step's action before the env does (traces)."""
     from torchrl.envs import TransformedEnv
 
-    from bookrl.cli import make_env
+    from bookrl.factory import make_env
 
     if data is None:
         data = policy_checkpoint(cfg)  # read once; a wrong checkpoint fails before any scene is built
@@ -243,8 +243,6 @@ def run_config(cfg, controller: str, checkpoint):
 def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False, pools=None) -> tuple[list[dict], float]:
     """One episode per row for one controller (and checkpoint); returns (results, wall seconds, the scene
     build included unless `pools` (bookrl.sim.pool.ScenePools) already holds the pool)."""
-    from bookrl.cli import positive_int
-
     run_cfg = run_config(cfg, controller, checkpoint)
     num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), len(rows["index"]))
     t0 = time.time()

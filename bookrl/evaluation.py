@@ -19,9 +19,8 @@ from omegaconf import DictConfig
 from bookrl import banks
 from bookrl import checkpoint as ckpt
 from bookrl.analysis.labels import CONTACT_SUMMARY
-from bookrl.cli import positive_int
 from bookrl.episodes import RESULT_FIELDS, policy_checkpoint, run_controller
-from bookrl.errors import require
+from bookrl.errors import positive_int, require
 from bookrl.numerics import vector_isa
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES

@@ -28,9 +28,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from bookrl.cli import hydra_output_dir, run_main
+from bookrl.cli import cli_guard, hydra_output_dir, run_main
 from bookrl.control.fusion import ACTION_DIM
-from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.errors import BookRLError, require
 from bookrl.policy import TANH_LIM, mean_network
 from bookrl.runtime import META_FORMAT
 from bookrl.task.observation import OBS_DIM

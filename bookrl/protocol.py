@@ -32,8 +32,8 @@ from bookrl import banks
 from bookrl.analysis import paper
 from bookrl.analysis.labels import PROTOCOLS
 from bookrl.analysis.stats import paired_table, seed_aggregate, wilson_interval
-from bookrl.cli import hydra_output_dir, positive_int, run_main
-from bookrl.errors import BookRLError, cli_guard, require
+from bookrl.cli import cli_guard, hydra_output_dir, run_main
+from bookrl.errors import BookRLError, positive_int, require
 from bookrl.scenario import paired_scenarios, take
 from bookrl.task.book_pose import book_pose_of
 

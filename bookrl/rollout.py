@@ -23,8 +23,8 @@ import numpy as np
 from omegaconf import DictConfig, open_dict
 
 from bookrl.analysis.labels import controller_label
-from bookrl.cli import hydra_output_dir, run_main
-from bookrl.errors import cli_guard, require
+from bookrl.cli import cli_guard, hydra_output_dir, run_main
+from bookrl.errors import require
 from bookrl.scenario import take
 from bookrl.task.phase import PHASE_NAMES
 

@@ -14,8 +14,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from bookrl.cli import hydra_output_dir, run_main
-from bookrl.errors import cli_guard
+from bookrl.cli import cli_guard, hydra_output_dir, run_main
 from bookrl.training import train
 
 

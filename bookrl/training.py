@@ -24,8 +24,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bookrl import checkpoint as ckpt
-from bookrl.cli import make_env, positive_int
-from bookrl.errors import require
+from bookrl.errors import positive_int, require
+from bookrl.factory import make_env
 from bookrl.robot import robot_from_cfg
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES

@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 from bookrl.analysis.stats import wilson_interval
-from bookrl.errors import cli_guard, require
+from bookrl.cli import cli_guard
+from bookrl.errors import require
 
 
 def _rates(d: Path) -> dict[tuple, dict]:

@@ -16,7 +16,8 @@ from collections import Counter
 from pathlib import Path
 
 from bookrl.analysis.stats import paired_table, wilson_interval
-from bookrl.errors import cli_guard, require
+from bookrl.cli import cli_guard
+from bookrl.errors import require
 from bookrl.evaluation import distribution, read_results, stuck_releases
 
 # results fields summarised side by side (per-episode maxima or final values)

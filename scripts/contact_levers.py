@@ -16,8 +16,9 @@ import tempfile
 from pathlib import Path
 
 from bookrl import banks
-from bookrl.cli import compose_config, make_task
+from bookrl.config import compose_config
 from bookrl.evaluation import evaluate
+from bookrl.factory import make_task
 from bookrl.scenario import take
 
 

@@ -18,7 +18,8 @@ import numpy as np
 import pybullet as p
 
 from bookrl import banks
-from bookrl.cli import compose_config, make_task
+from bookrl.config import compose_config
+from bookrl.factory import make_task
 from bookrl.scenario import take
 
 

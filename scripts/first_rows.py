@@ -16,7 +16,8 @@ import json
 import sys
 from pathlib import Path
 
-from bookrl.errors import cli_guard, require
+from bookrl.cli import cli_guard
+from bookrl.errors import require
 from bookrl.evaluation import first_rows_summary, write_results
 
 

@@ -23,8 +23,8 @@ import numpy as np
 
 from bookrl import banks
 from bookrl.analysis.grasp import HELD_MAX_SLIP_MM, hold_slip
-from bookrl.cli import compose_config
-from bookrl.errors import cli_guard
+from bookrl.cli import cli_guard
+from bookrl.config import compose_config
 from bookrl.scenario import GRAVITY_M_S2, hold_torque_per_mu, take
 
 

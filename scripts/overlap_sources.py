@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from bookrl.cli import compose_config
+from bookrl.config import compose_config
 from bookrl.evaluation import evaluate
 from bookrl.sim import contacts
 

@@ -26,7 +26,8 @@ import sys
 from pathlib import Path
 
 from bookrl import checkpoint as ckpt
-from bookrl.errors import cli_guard, require
+from bookrl.cli import cli_guard
+from bookrl.errors import require
 from bookrl.manifest import MAX_FILE_BYTES
 from bookrl.training import source_commit
 

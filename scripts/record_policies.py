@@ -48,7 +48,7 @@ def overrides(entry: dict) -> list[str]:
 
 
 def main(argv=None) -> int:
-    from bookrl.cli import compose_config
+    from bookrl.config import compose_config
     from bookrl.errors import require
     from bookrl.evaluation import evaluate
     from bookrl.numerics import vector_isa
@@ -76,6 +76,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from bookrl.errors import cli_guard
+    from bookrl.cli import cli_guard
 
     sys.exit(cli_guard(main)())  # a BookRLError (an unknown policy): one line on stderr, exit code 2

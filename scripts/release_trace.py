@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bookrl.cli import compose_config  # noqa: E402
+from bookrl.config import compose_config  # noqa: E402
 from bookrl.control.fusion import RELEASE_COLUMN, RELEASE_THRESHOLD, fuse  # noqa: E402
 from bookrl.control.nominal import gates  # noqa: E402
 from bookrl.episodes import run_controller  # noqa: E402
@@ -165,6 +165,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from bookrl.errors import cli_guard
+    from bookrl.cli import cli_guard
 
     sys.exit(cli_guard(main)())  # a BookRLError: one line on stderr, exit code 2

@@ -67,7 +67,7 @@ def physics_label(env: dict) -> str:
     """'stiff' (the default model), 'soft' (env=soft) or 'custom': which model a checkpoint's env settings are."""
     from omegaconf import OmegaConf
 
-    from bookrl.cli import compose_config
+    from bookrl.config import compose_config
 
     got = _pick(env)
     for label, overrides in (("stiff", []), ("soft", ["env=soft"])):

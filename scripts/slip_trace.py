@@ -20,9 +20,11 @@ import sys
 import numpy as np
 
 from bookrl import banks
-from bookrl.cli import compose_config, make_env
+from bookrl.cli import cli_guard
+from bookrl.config import compose_config
 from bookrl.episodes import run_config, run_controller, run_episodes
-from bookrl.errors import cli_guard, require
+from bookrl.errors import require
+from bookrl.factory import make_env
 from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
 from bookrl.task.disturbance import book_corners

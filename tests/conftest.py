@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bookrl.cli import compose_config
+from bookrl.config import compose_config
 
 
 def make_cfg(*overrides):

@@ -38,7 +38,7 @@ def golden_dir(physics: str) -> Path:
 
 
 def _cfg(overrides):
-    from bookrl.cli import compose_config
+    from bookrl.config import compose_config
 
     return compose_config(overrides)
 

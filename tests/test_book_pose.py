@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from bookrl.cli import make_task
 from bookrl.config_schema import validate
 from bookrl.errors import BookRLError
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios
 from bookrl.task.book_pose import PerceivedBook, book_in_tcp, book_pose_mode
 from bookrl.task.phase import PHASE_GRASPED, PHASE_POST

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bookrl import banks
-from bookrl.cli import make_task
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios
 from bookrl.task.success import FAILURE_MODES
 from tests.conftest import make_cfg, run_to_end

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from bookrl import banks
-from bookrl.cli import make_task
 from bookrl.configview import ConfigView
+from bookrl.factory import make_task
 from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
 from bookrl.shelf import NEIGHBOUR_DTYPE

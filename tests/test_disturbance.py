@@ -10,10 +10,10 @@ import pytest
 import torch
 
 from bookrl import banks
-from bookrl.cli import make_task
 from bookrl.env import BookInsertionEnv
 from bookrl.episodes import run_episodes
 from bookrl.evaluation import summarise
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.disturbance import (
     DisturbanceThresholds,

@@ -6,7 +6,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from bookrl import banks
-from bookrl.cli import make_env, make_task
+from bookrl.factory import make_env, make_task
 from bookrl.scenario import sample_scenarios, take
 from bookrl.task.success import FAILURE_MODES
 from tests.conftest import make_cfg, run_to_end

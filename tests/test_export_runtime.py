@@ -16,9 +16,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 import bookrl.insertion as insertion_mod
 from bookrl import checkpoint as ckpt
-from bookrl.cli import make_env, make_task
 from bookrl.errors import BookRLError
 from bookrl.export import build_meta, export
+from bookrl.factory import make_env, make_task
 from bookrl.policy import make_actor, obs_normaliser
 from bookrl.runtime import GRIPPER_COMMANDS, ResidualRuntime, RobotState, grasp_transform
 from bookrl.scenario import sample_scenarios
@@ -407,13 +407,13 @@ def test_a_policy_trained_with_the_forward_gate_is_refused_without_it_and_the_re
 
 
 def test_evaluation_refuses_a_mismatched_checkpoint_before_building_any_scene(exported, monkeypatch):
-    import bookrl.cli as cli
+    import bookrl.factory as factory
     from bookrl.episodes import run_controller
 
     def no_scenes(*args, **kwargs):
         raise AssertionError("scenes were built before the checkpoint was checked")
 
-    monkeypatch.setattr(cli, "make_env", no_scenes)
+    monkeypatch.setattr(factory, "make_env", no_scenes)
     cfg = make_cfg("+experiment=residual", f"checkpoint={exported[1]['from_tcp'][0]}", *SMALL)
     rows = sample_scenarios(cfg.env, 0, 1, 0.003, 1.0, "broad", 7)
     with pytest.raises(BookRLError, match="was trained with env.observation.book_pose=from_tcp, not true"):

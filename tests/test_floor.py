@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bookrl.cli import make_task
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios
 from tests.conftest import make_cfg
 

@@ -6,7 +6,7 @@ import pytest
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
-from bookrl.cli import CONF_DIR
+from bookrl.config import CONF_DIR
 from bookrl.kinematics import Kinematics, rotation_error
 from bookrl.robot import robot_from_cfg, tool_rotation
 

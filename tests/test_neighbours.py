@@ -4,7 +4,7 @@ movable bodies of the configured mass that stand still until the book pushes the
 import numpy as np
 import pytest
 
-from bookrl.cli import make_task
+from bookrl.factory import make_task
 from bookrl.scenario import NUM_NEIGHBOURS, sample_scenarios
 from bookrl.task.success import FAILURE_MODES
 from tests.conftest import make_cfg, run_to_end

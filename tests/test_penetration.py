@@ -5,9 +5,9 @@ the paper's criteria alone still count it as success_paper; null keeps the paper
 import numpy as np
 import pytest
 
-from bookrl.cli import make_task
 from bookrl.config_schema import validate
 from bookrl.errors import BookRLError
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios
 from bookrl.task.phase import PHASE_POST
 from bookrl.task.success import FAILURE_MODES

@@ -112,10 +112,10 @@ TRAIN_CASES = [
 
 @pytest.mark.parametrize("args,needle", TRAIN_CASES, ids=[" ".join(c[0]) for c in TRAIN_CASES])
 def test_train_rejects_bad_values_before_building_the_env(args, needle, monkeypatch, capsys, tmp_path):
-    import bookrl.cli
+    import bookrl.factory
 
     built = []
-    monkeypatch.setattr(bookrl.cli, "make_task", lambda *a, **k: built.append(1))
+    monkeypatch.setattr(bookrl.factory, "make_task", lambda *a, **k: built.append(1))
     code, lines = run_cli("bookrl.train", [*TRAIN, *args], monkeypatch, capsys, tmp_path)
     assert code == 2 and len(lines) == 1 and needle in lines[0], lines
     assert not built
@@ -239,7 +239,7 @@ def test_a_checkpoint_without_meta_is_one_line(tiny_checkpoint, tmp_path):
 
 @pytest.fixture(scope="module")
 def env2():
-    from bookrl.cli import make_env
+    from bookrl.factory import make_env
 
     env = make_env(make_cfg("+experiment=residual", "env.num_envs=2", "env.num_workers=0"))
     yield env
@@ -247,7 +247,7 @@ def env2():
 
 
 def test_step_before_reset_is_a_clear_error():
-    from bookrl.cli import make_env
+    from bookrl.factory import make_env
 
     env = make_env(make_cfg("+experiment=residual", "env.num_envs=2", "env.num_workers=0"))
     try:
@@ -481,7 +481,7 @@ def test_an_error_after_the_env_is_built_closes_the_workers(tmp_path):
 
 def test_a_script_that_never_closes_its_env_exits_promptly():
     code = (
-        "from tests.conftest import make_cfg; from bookrl.cli import make_env;"
+        "from tests.conftest import make_cfg; from bookrl.factory import make_env;"
         "env = make_env(make_cfg('+experiment=nominal', 'env.num_envs=2', 'env.num_workers=2')); env.reset();"
         "raise SystemExit(3)"
     )

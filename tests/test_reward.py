@@ -63,7 +63,7 @@ def test_slip_term_is_minus_its_weight_per_mm_of_growth_and_never_rewards_a_shri
 
 
 def test_results_keep_the_largest_in_hand_slip_of_the_episode():
-    from bookrl.cli import make_task
+    from bookrl.factory import make_task
     from bookrl.task.phase import PHASE_GRASPED
     from tests.test_env import rows_for
 

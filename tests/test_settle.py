@@ -5,9 +5,9 @@ and the in-hand slip counts from it; at 0 (the default) the episode starts with 
 import numpy as np
 import pytest
 
-from bookrl.cli import make_task
 from bookrl.config_schema import validate
 from bookrl.errors import BookRLError
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios
 from bookrl.task.book_pose import book_in_tcp
 from bookrl.task.slot_frame import quat_to_rot

@@ -5,8 +5,8 @@ A reset starts the ramp from the reset joints, so outcomes stay free of history.
 
 import numpy as np
 
-from bookrl.cli import make_task
 from bookrl.control.release import GRIP_HOLD
+from bookrl.factory import make_task
 from bookrl.scenario import sample_scenarios, take
 from tests.conftest import make_cfg, run_to_end
 

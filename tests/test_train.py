@@ -9,8 +9,8 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from bookrl import checkpoint as ckpt
-from bookrl.cli import make_env
 from bookrl.episodes import run_episodes
+from bookrl.factory import make_env
 from bookrl.policy import deterministic, make_actor, obs_normaliser
 from bookrl.scenario import sample_scenarios
 from bookrl.training import train

@@ -10,7 +10,7 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import MLP
 
-from bookrl.cli import CONF_DIR
+from bookrl.config import CONF_DIR
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.policy import OBS_KEY, MixedPrecisionMLP, make_actor, make_critic
 from bookrl.task.observation import OBS_DIM

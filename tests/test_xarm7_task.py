@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bookrl.cli import make_task
+from bookrl.factory import make_task
 from bookrl.kinematics import rotation_error
 from bookrl.robot import tool_rotation
 from bookrl.scenario import sample_scenarios

@@ -15,8 +15,8 @@ HELD_MAX_SLIP_MM = 5.0  # a book that moves less than this at rest is held
 def hold_slip(cfg, rows: dict, seconds: float) -> tuple[np.ndarray, np.ndarray]:
     """(slip in m, lever in m) per row: the book's largest displacement while held still, and its centre's
     distance from the finger (closing) axis, TCP y: the lever of its weight."""
-    from bookrl.cli import make_task
     from bookrl.control.release import GRIP_HOLD
+    from bookrl.factory import make_task
 
     n = len(rows["index"])
     task = make_task(cfg, num_envs=n)
