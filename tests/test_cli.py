@@ -34,3 +34,14 @@ def test_bad_input_is_one_line_naming_the_value_and_a_nonzero_exit(args, needle)
     assert proc.returncode != 0
     assert len(lines) == 1, proc.stderr
     assert needle in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_the_banks_command_lists_every_bank_of_the_manifest():
+    """python -m bookrl.banks (bookrl/banks.py hands over to bookrl.banks_command): one line per bank, exit 0."""
+    import json
+    from pathlib import Path
+
+    manifest = json.loads((Path(__file__).resolve().parents[1] / "banks" / "manifest.json").read_text())
+    proc = subprocess.run([sys.executable, "-m", "bookrl.banks"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert [line.split()[0] for line in proc.stdout.splitlines()] == list(manifest)
