@@ -97,6 +97,28 @@ class Releases:
         self.by_rule[cmd.stuck_release] = 1.0
 
 
+class StepReward:
+    """The reward of a control step (bookrl.task.reward): its named terms from what changed since the previous step
+    (insertion depth, the episode's deepest lateral overlap), whose values it keeps per scene."""
+
+    def __init__(self, weights: dict, n: int):
+        self.w, self.prev_depth, self.prev_overlap = weights, np.zeros(n), np.zeros(n)
+
+    def reset(self, idx, lead_depth: np.ndarray) -> None:
+        self.prev_depth = lead_depth.copy()
+        self.prev_overlap[idx] = 0.0  # the contact probe's maxima count from the reset (bookrl.sim.scene)
+
+    def terms(self, s, seat_depth, phase, newly, failed, residual, slip_growth, overlap) -> dict:
+        """overlap: the episode's deepest lateral overlap so far (m, per scene; None when not measured)."""
+        overlap = np.zeros_like(self.prev_overlap) if overlap is None else overlap
+        growth, self.prev_overlap = overlap - self.prev_overlap, overlap.copy()
+        terms = reward_terms(
+            self.w, self.prev_depth, s.lead_depth, seat_depth, s, phase, newly, failed, residual, slip_growth, growth
+        )
+        self.prev_depth = s.lead_depth.copy()
+        return terms
+
+
 def episode_metrics(s, releases: Releases, verdicts: dict, contact, max_slip) -> dict:
     """METRICS per scene from the true-frame task state, the releases,
     Verdicts.metrics (the neighbours, the lateral margins), the contact maxima (N, 3: lateral / vertical
@@ -150,7 +172,7 @@ class InsertionTask:
         self.thresholds = SuccessThresholds.from_cfg(env_cfg.success)
         self.faults = FaultThresholds.from_cfg(env_cfg.fault)
         self.verdicts = Verdicts.for_env(n, env_cfg, self.thresholds)
-        self.reward_w = dict(env_cfg.reward)
+        self.reward = StepReward(dict(env_cfg.reward), n)
         self.kin = Kinematics(robot, float(c.ik_damping))
         self.stream = ScenarioStream(self.cfg, seed, robot.dof)  # training conditions (seeded)
         self.start_pose = StartPosePlanner(robot, self.kin, self.cfg)
@@ -176,7 +198,6 @@ class InsertionTask:
         self.slot_index = np.zeros(n, int)
         self.ready = False  # a first reset has placed every scene
         self.prev_book_pos = z(3)  # book centre at the previous control step (speed check)
-        self.prev_overlap = z()  # the episode's deepest lateral overlap at the previous control step (m)
 
     # ------------------------------------------------------------------ reset
     def reset(self, mask: np.ndarray | None = None, rows: dict | None = None) -> np.ndarray:
@@ -209,9 +230,8 @@ class InsertionTask:
         self.ready = True
         self._kinematics(reset_idx=idx)
         self.tgt_pos[idx], self.tgt_rot[idx] = self.tcp_pos[idx], self.tcp_rot[idx]
-        self.prev_depth = self.true_state.lead_depth.copy()
+        self.reward.reset(idx, self.true_state.lead_depth)
         self.prev_book_pos[idx] = self.true_state.book_pos[idx]
-        self.prev_overlap[idx] = 0.0  # the contact probe's maxima count from the reset (bookrl.sim.scene)
         offset = None if settle_substeps(env) else start.book_in_tcp  # settled: slip from where it sits
         self.slip.reset(idx, offset, self.true_state, self.tcp_rot, self.phase == PHASE_GRASPED)
         self.timers["reset"] += time.perf_counter() - t_reset
@@ -302,24 +322,9 @@ class InsertionTask:
         if self.verdicts.dynamic and v.newly.any():  # fixed neighbours freeze nothing: no metrics to compute
             self.verdicts.freeze(v.newly, self._live_metrics(), self.steps)
         success, check = v.success, v.check
-        w, slip_growth = self.reward_w, self.slip.now - self.slip.prev
-        overlap_now = np.zeros(self.n) if overlap is None else overlap
-        overlap_growth, self.prev_overlap = overlap_now - self.prev_overlap, overlap_now.copy()
-        terms = reward_terms(
-            w,
-            self.prev_depth,
-            s.lead_depth,
-            self.seat_depth,
-            s,
-            self.phase,
-            v.newly,
-            failed,
-            residual,
-            slip_growth,
-            overlap_growth,
-        )
+        slip_growth = self.slip.now - self.slip.prev
+        terms = self.reward.terms(s, self.seat_depth, self.phase, v.newly, failed, residual, slip_growth, overlap)
         reward = np.sum(list(terms.values()), axis=0)
-        self.prev_depth = s.lead_depth.copy()
         terminated = v.decided | fault | failed
         truncated = (self.steps >= self.max_steps) & ~terminated
         depth, lim = np.nan_to_num(self.releases.depth, nan=-1.0), th.insufficient_depth_release_m

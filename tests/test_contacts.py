@@ -113,14 +113,25 @@ def _states(*overrides, steps=150):
         task.close()
 
 
-def test_measuring_contacts_changes_nothing_and_static_maximal_bodies_are_bit_identical():
-    on, err_on = _states()
-    off, err_off = _states("env.contact.metrics=false", "env.contact.static_maximal=false")
+def test_measuring_contacts_changes_nothing():
+    # the measurement alone: the paper's verdict and no overlap reward, which would need it
+    paper = ("env.success.max_overlap_mm=null", "env.reward.overlap_per_mm=0")
+    on, err_on = _states(*paper)
+    off, err_off = _states(*paper, "env.contact.metrics=false")
     L = slice(0, on.shape[2] - 3)  # everything but the contact maxima
     np.testing.assert_array_equal(on[:, :, L], off[:, :, L])
     assert np.all(np.isfinite(err_on["lateral_overlap_mm"])) and np.all(np.isnan(err_off["lateral_overlap_mm"]))
     # at 1 mm clearance the nominal touches the neighbours within 150 steps: the maxima are measured
     assert err_on["lateral_overlap_mm"].max() > 0.0 and err_on["peak_force_n"].max() > 0.0
+
+
+def test_static_maximal_bodies_are_bit_identical_with_box_contacts():
+    """The fixed shelf as rigid bodies instead of multibodies changes nothing with box contacts (the soft model; with
+    sat_hull hulls the two body kinds take different contact paths in Bullet, and the trajectories differ)."""
+    soft = ("env=soft", "env.success.max_overlap_mm=null")
+    a, _ = _states(*soft)
+    b, _ = _states(*soft, "env.contact.static_maximal=false")
+    np.testing.assert_array_equal(a, b)
 
 
 def _zero_perturbation_rows(cfg, k=1):
@@ -211,8 +222,11 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
     assert summary["overlap_mm"]["median"] == pytest.approx(overlaps[1], abs=1e-3)
     assert set(summary["peak_force_n"]) == {"median", "p90", "max"} and summary["peak_force_n"]["max"] > 0
     assert "vertical_overlap_mm" in summary and all(float(r["peak_force_n"]) >= 0 for r in rows)
-    within = sum(r["success"] == "True" and float(r["lateral_overlap_mm"]) <= 0.5 for r in rows) / len(rows)
-    assert summary["success_rate_within_overlap"] == pytest.approx(within)
+    # the task's verdict: no success deeper than the bound; the paper's verdict beside it
+    assert all(float(r["lateral_overlap_mm"]) <= 0.5 for r in rows if r["success"] == "True")
+    assert summary["success_rate"] == pytest.approx(sum(r["success"] == "True" for r in rows) / len(rows))
+    assert summary["success_rate_paper"] == pytest.approx(sum(r["success_paper"] == "True" for r in rows) / len(rows))
+    assert summary["success_rate"] <= summary["success_rate_paper"]
 
 
 def test_the_default_physics_is_the_soft_model_with_the_measured_levers():

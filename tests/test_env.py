@@ -187,9 +187,9 @@ def test_reward_is_the_sum_of_its_named_terms_and_progress_grows_while_inserting
             assert np.isclose(reward[0], sum(v[0] for v in terms.values()))
             for k, v in terms.items():
                 total[k] = total.get(k, 0.0) + v[0]
-        assert set(total) == {"progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2", "slip"}
+        assert set(total) == {"progress", "lateral", "vertical", "yaw", "success", "drop", "action_l2", "slip", "overlap"}
         assert total["progress"] > 10.0  # tens of mm inserted at 1 per mm
-        assert total["slip"] <= 0.0  # a penalty only (bookrl/task/reward.py; tests/test_reward.py)
+        assert total["slip"] <= 0.0 and total["overlap"] <= 0.0  # penalties only (bookrl/task/reward.py; tests/test_reward.py)
     finally:
         task.close()
 

@@ -51,7 +51,7 @@ EVAL_CASES = [
     (["eval.n=true"], "eval.n=true not allowed; must be an integer"),
     (["env.control_hz=60.5"], "env.control_hz=60.5 not allowed; must be an integer"),
     (["env.control_hz=abc"], "env.control_hz='abc' not allowed; must be an integer"),
-    (["env.control_hz=7"], "env.control_hz=7 not allowed with env.physics_hz=120"),
+    (["env.control_hz=7"], "env.control_hz=7 not allowed with env.physics_hz=240"),
     (["env.clearance_mm=abc"], "env.clearance_mm='abc' not allowed; must be a number"),
     (["env.episode_s=0"], "env.episode_s=0 not allowed"),
     (["env.episode_s=0.001"], "at least one control step"),
@@ -182,7 +182,7 @@ def test_contact_and_drive_keys_are_typed_and_range_checked():
     with pytest.raises(BookRLError, match="env.control.drive.wrench_limit=.* must be a list of 6"):
         precheck(["env.control.drive.wrench_limit=[1,2]"])
     with pytest.raises(BookRLError, match="env.contact.book_stiffness=3000 with env.contact.book_damping=null not allowed"):
-        precheck(["env.contact.book_stiffness=3000"])
+        precheck(["env.contact.book_stiffness=3000", "env.contact.book_damping=null"])
     with pytest.raises(BookRLError, match="env.contact.book_shape='ball' not allowed; allowed: box, hull"):
         precheck(["env.contact.book_shape=ball"])
 

@@ -14,7 +14,8 @@ visuals: false             # load the robot's visual meshes (rendering only; ~60
 solver_iterations: 15      # PyBullet numSolverIterations (per 240 Hz substep: 60 per 1/60 s against the soft model's 100)
 
 contact:                   # contact model and its measurement (bookrl/sim/contacts.py, docs/contact_fidelity.md)
-  metrics: true            # book overlap + shelf force after every substep (evaluation); training turns it off
+  metrics: true            # book overlap + shelf force after every substep (evaluation); training measures it only when
+                           # the verdict (success.max_overlap_mm) or the reward (reward.overlap_per_mm) needs it
   erp: 0.2                 # PyBullet erp (non-contact constraints); pybullet's default
   contact_erp: 0.08        # PyBullet contactERP: share of a multibody contact's depth corrected per step (default)
   solver_residual_threshold: 1.0e-7   # PyBullet default
@@ -197,7 +198,7 @@ success:                   # SPEC / paper, for 4 consecutive control updates
   # wall at any step of its episode (deepest lateral overlap, bookrl/sim/contacts.py); deeper = `penetrated`.
   # 0.5 mm: a hardcover's cover gives a few tenths of a millimetre under a hand's push, a rigid neighbour lets
   # nothing through; it is a sixth of the training clearance, and far above what a contact model that holds
-  # leaves (docs/contact_fidelity.md). null: the paper's criteria alone (success_paper is reported either way).
+  # leaves (docs/physics.md). null: the paper's criteria alone (success_paper is reported either way).
   # Needs contact.metrics.
   max_overlap_mm: 0.5
 
