@@ -1,7 +1,7 @@
 """Ship a trained policy: copy a run's last checkpoint into policies/, export it, record it in the manifest.
 
     python scripts/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--experiment NAME] [--note TEXT]
-                                  [--tag recommended] [--parent SHIPPED_NAME]
+                                  [--tag recommended] [--parent SHIPPED_NAME] [--checkpoint RUN_DIR/checkpoints/frames_N.pt]
 
 RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
 chunks (runs/NAME: last.pt, chunks.json; scripts/park_run.py). Writes
@@ -115,9 +115,14 @@ def main():
     )
     ap.add_argument("--note", default="")
     ap.add_argument("--tag", action="append", default=[], help="a manifest tag (repeatable), e.g. --tag recommended")
+    ap.add_argument(
+        "--checkpoint", type=Path, default=None, help="a checkpoint of the run to ship instead of its last (e.g. frames_*.pt)"
+    )
     ap.add_argument("--parent", default=None, help="the shipped policy it was fine-tuned from (init_from), if any")
     args = ap.parse_args()
     src, summary = _trained(args.run_dir)
+    if args.checkpoint is not None:  # an earlier checkpoint of the run: its own frame count, the run's summary beside it
+        src = args.checkpoint
     commit = args.commit or summary.get("commit")
     if not commit:
         raise SystemExit(f"{args.run_dir}: its training summary records no commit; pass --commit SHA")

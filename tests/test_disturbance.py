@@ -194,8 +194,8 @@ def test_static_verdicts_are_one_and_dynamic_ones_see_the_gap_and_the_neighbours
     hold = SUCCESS_TH.hold_updates
     zero, no = np.zeros(2), np.zeros(2, bool)
     static = Verdicts(2, False, SUCCESS_TH, DIST_TH)
-    for _ in range(hold):
-        v = static.update(_check([True, False], [0.001, -0.001]), s, size, NeighboursNow(zero, zero, zero, None), no)
+    for _ in range(hold):  # no overlap: the task's bound (env.success.max_overlap_mm) never binds here
+        v = static.update(_check([True, False], [0.001, -0.001]), s, size, NeighboursNow(zero, zero, zero, None), no, zero)
     np.testing.assert_array_equal(v.success, [True, False])
     np.testing.assert_array_equal(v.success, v.success_paper)
     # Dynamic: the book is outside the original slot but inside the moved gap (scene 0), or seated while a
@@ -204,7 +204,7 @@ def test_static_verdicts_are_one_and_dynamic_ones_see_the_gap_and_the_neighbours
     now = NeighboursNow(zero, np.radians([0.0, 45.0]), zero, original_faces(np.array([0.2, 0.2])))  # a wide gap
     paid = np.zeros(2, int)
     for step in range(hold):
-        v = dyn.update(_check([False, True], [-0.001, 0.001]), s, size, now, no)
+        v = dyn.update(_check([False, True], [-0.001, 0.001]), s, size, now, no, zero)
         paid += v.newly
         dyn.freeze(v.newly, {"x": np.full(2, float(step))}, np.full(2, step))
     np.testing.assert_array_equal(v.success, [True, False])
@@ -213,7 +213,7 @@ def test_static_verdicts_are_one_and_dynamic_ones_see_the_gap_and_the_neighbours
     # scene 0 runs on for the paper's verdict; scene 1 cannot succeed any more and its paper verdict is in
     np.testing.assert_array_equal(v.decided, [False, True])
     for _ in range(hold):  # now scene 0 meets the paper's criteria too
-        v = dyn.update(_check([True, True], [0.001, 0.001]), s, size, now, no)
+        v = dyn.update(_check([True, True], [0.001, 0.001]), s, size, now, no, zero)
         paid += v.newly
         assert v.success[0]  # reached once, stays reached
     assert v.success_paper[0] and v.decided[0]

@@ -125,7 +125,7 @@ def test_export_writes_the_policy_and_meta_with_mode_rates_units_release_and_nor
     _, out = exported
     meta = json.loads((out["late"][1] / "policy_meta.json").read_text())
     assert meta["controller_mode"] == "residual" and meta["robot"] == "panda" and meta["frames_trained"] == 60
-    assert meta["action"]["release_threshold"] == 0.5 and meta["rates"] == {"control_hz": 60, "physics_hz": 120}
+    assert meta["action"]["release_threshold"] == 0.5 and meta["rates"] == {"control_hz": 60, "physics_hz": 240}
     np.testing.assert_allclose(meta["action"]["unit"][:3], [0.002, 0.001, 0.0015])
     assert meta["release"]["open_steps"] == 9 and meta["release"]["retreat_steps"] == 15
     assert len(meta["normalisation"]["mean"]) == 12 and min(meta["normalisation"]["std"]) >= np.float32(1e-4)

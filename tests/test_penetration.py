@@ -102,6 +102,11 @@ def test_training_keeps_the_contact_measurement_that_the_verdict_needs():
         task.close()
     task = make_task(make_cfg(*SMALL, "env.success.max_overlap_mm=null"), contact_metrics=False)
     try:
-        assert not task.cfg.contact.metrics  # the paper's verdict alone: training does without it
+        assert task.cfg.contact.metrics  # the overlap reward needs it too
+    finally:
+        task.close()
+    task = make_task(make_cfg(*SMALL, "env.success.max_overlap_mm=null", "env.reward.overlap_per_mm=0"), contact_metrics=False)
+    try:
+        assert not task.cfg.contact.metrics  # the paper's verdict and reward alone: training does without it
     finally:
         task.close()
