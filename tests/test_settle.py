@@ -69,7 +69,7 @@ def test_deployment_margin_is_deployment_with_a_settled_grasp_a_5_mm_hover_the_p
     assert (margin.env.grasp.settle_s, margin.env.grasp.hover_m) == (0.25, 0.005) and base.env.grasp.settle_s == 0.0
     assert not margin.env.control.forward_gate and margin.env.control.stuck_release.enabled
     assert margin.env.control.release_floor and not base.env.control.release_floor
-    assert base.env.control.forward_gate and not base.env.control.stuck_release.enabled
+    assert base.env.control.forward_gate and base.env.control.stuck_release.enabled  # the default physics' own
     for key in ("robot", "controller", "eval"):
         assert margin[key] == base[key]
     same = ("control_hz", "neighbours", "book", "observation", "shelf", "perturbation")

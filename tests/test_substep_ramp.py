@@ -16,8 +16,10 @@ JOINT_STEP_RAD = 0.01  # each joint's target advances this much per control step
 
 def _substep_advance(ramp: bool) -> tuple[np.ndarray, int]:
     """The first joint's advance in each substep of three control steps ((3 * substeps,), in units of the per-step
-    target advance, from a scene at rest), and the substeps per step."""
-    task = make_task(make_cfg(*XARM_20HZ, "env.num_envs=1", f"env.control.drive.substep_ramp={ramp}"))
+    target advance, from a scene at rest), and the substeps per step. Measured on the soft model's servo (120 Hz, 6
+    substeps, the vendor torque limits), where the lunge was found."""
+    soft = ("env=soft", "env.success.max_overlap_mm=null")
+    task = make_task(make_cfg(*soft, *XARM_20HZ, "env.num_envs=1", f"env.control.drive.substep_ramp={ramp}"))
     try:
         task.reset(None, sample_scenarios(task.cfg, 11, 1, 0.003, 1.0, "broad", task.robot.dof))
         scene = task.pool.local.scenes[0]
