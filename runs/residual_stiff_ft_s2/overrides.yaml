@@ -1,0 +1,7 @@
+- +experiment=residual
+- train=finetune
+- init_from=policies/residual_ppo10M_s2.pt
+- seed=2
+- train.total_frames=3000000
+- train.eval_every_frames=500000
+- train.checkpoint_every_frames=500000
