@@ -6,6 +6,9 @@
 #   scripts/reproduce.sh [OUT_DIR]                     (default outputs/reproduce)
 # RESIDUAL / PPO_ONLY / RESIDUAL_30M (comma-separated names in policies/manifest.json; empty = skip) replace
 # the default set, e.g.  RESIDUAL=residual_ppo10M_s0 PPO_ONLY= RESIDUAL_30M= scripts/reproduce.sh outputs/s0
+# PHYSICS: the overrides of the physics and verdict the policies are evaluated on (default: the soft model under the
+# paper's verdict, on which the default set was trained and the README's soft-model tables were measured; PHYSICS=
+# for the default physics and the task's verdict).
 # The last line is the wall time; the committed tables were made with it (README, "Measured results").
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,6 +16,8 @@ OUT=${1:-outputs/reproduce}
 RESIDUAL=${RESIDUAL-residual_ppo10M_s0,residual_ppo10M_s1,residual_ppo10M_s2}
 PPO_ONLY=${PPO_ONLY-ppo_only_ppo10M_s0}
 RESIDUAL_30M=${RESIDUAL_30M-residual_ppo30M_s0}
+PHYSICS=${PHYSICS-env=soft env.success.max_overlap_mm=null}
+export EXTRA_ARGS="$PHYSICS ${EXTRA_ARGS:-}"
 ckpts() {   # names -> policies/NAME.pt, comma-separated; a name missing from policies/ is an error
     local out=() name names
     [ -n "$1" ] || return 0
