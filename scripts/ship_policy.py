@@ -102,7 +102,7 @@ def _trained(run_dir: Path) -> tuple[Path, dict]:
     return run_dir / "last.pt", summary
 
 
-def main():
+def _args():
     ap = argparse.ArgumentParser()
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("name")
@@ -119,7 +119,11 @@ def main():
         "--checkpoint", type=Path, default=None, help="a checkpoint of the run to ship instead of its last (e.g. frames_*.pt)"
     )
     ap.add_argument("--parent", default=None, help="the shipped policy it was fine-tuned from (init_from), if any")
-    args = ap.parse_args()
+    return ap.parse_args()
+
+
+def main():
+    args = _args()
     src, summary = _trained(args.run_dir)
     if args.checkpoint is not None:  # an earlier checkpoint of the run: its own frame count, the run's summary beside it
         src = args.checkpoint
