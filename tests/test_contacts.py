@@ -158,29 +158,9 @@ def test_book_pushed_sideways_into_a_neighbour_overlaps_it_by_at_most_0p2_mm():
         task.close()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the hull contacts and the 15 N servo stop a book 1 mm thicker than its gap 18 mm in, not at the "
-    "mouth (1.4 mm overlap, 231 N peak; the soft model let it 146 mm deep); fails loudly once contacts hold",
-)
-def test_book_thicker_than_the_gap_does_not_enter():
-    """Interference of 1 mm (gap = thickness - 1 mm), perfectly aligned: rigid neighbours must stop it at
-    the mouth (the 4 mm rounded spines let the leading edge just start in)."""
-    cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
-    rows = _zero_perturbation_rows(cfg)
-    k = int(rows["slot_index"][0])
-    rows["gaps"][0, k] = rows["book_size"][0, 1] - 0.001
-    task = make_task(cfg, mode="nominal")
-    try:
-        _, _, err = run_to_end(task, rows, max_steps=300)
-        assert err["lead_depth_mm"][0] < 10.0
-    finally:
-        task.close()
-
-
-def test_a_book_thicker_than_the_gap_is_never_a_success():
-    """What the physics still lets in (the xfail above), the task verdict refuses: the overlap it needs to get
-    in is far above env.success.max_overlap_mm, so the episode ends as anything but a success."""
+def _thicker_book_episode():
+    """The nominal on a book 1 mm thicker than its gap (gap = thickness - 1 mm), perfectly aligned, 300 steps:
+    (cfg, failure-mode index, final metrics)."""
     cfg = make_cfg("env.num_envs=1", "env.num_workers=0")
     rows = _zero_perturbation_rows(cfg)
     k = int(rows["slot_index"][0])
@@ -188,10 +168,29 @@ def test_a_book_thicker_than_the_gap_is_never_a_success():
     task = make_task(cfg, mode="nominal")
     try:
         codes, _, err = run_to_end(task, rows, max_steps=300)
-        assert int(codes[0]) != 0
-        assert err["lateral_overlap_mm"][0] > cfg.env.success.max_overlap_mm
     finally:
         task.close()
+    return cfg, int(codes[0]), err
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the hull contacts and the 15 N servo stop a book 1 mm thicker than its gap 18 mm in, not at the "
+    "mouth (1.4 mm overlap, 231 N peak; the soft model let it 146 mm deep); fails loudly once contacts hold",
+)
+def test_book_thicker_than_the_gap_does_not_enter():
+    """Interference of 1 mm, perfectly aligned: rigid neighbours must stop it at the mouth (the 4 mm rounded
+    spines let the leading edge just start in)."""
+    _, _, err = _thicker_book_episode()
+    assert err["lead_depth_mm"][0] < 10.0
+
+
+def test_a_book_thicker_than_the_gap_is_never_a_success():
+    """What the physics still lets in (the xfail above), the task verdict refuses: the overlap it needs to get
+    in is far above env.success.max_overlap_mm, so the episode ends as anything but a success."""
+    cfg, code, err = _thicker_book_episode()
+    assert code != 0
+    assert err["lateral_overlap_mm"][0] > cfg.env.success.max_overlap_mm
 
 
 def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
