@@ -27,7 +27,7 @@ MANIFEST = REPO_ROOT / "banks" / "manifest.json"
 CACHE_DIR = REPO_ROOT / "outputs" / "banks"
 
 # The largest gravity torque per unit friction (N m) of a book the xArm7 gripper (40 N per finger) holds at rest:
-# measured (scripts/grasp_hold.py, first 200 of the unrestricted deployment draw), every book under it held, the
+# measured (experiments/grasp/grasp_hold.py, first 200 of the unrestricted deployment draw), every book under it held, the
 # smallest that slipped at 0.873. conf/experiment/deployment.yaml trains on the same limit (tested).
 XARM7_HOLD_LIMIT_NM = 0.85
 

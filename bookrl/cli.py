@@ -1,6 +1,6 @@
 """Shared command-line plumbing of the command modules: early override checks, one-line errors, exit codes.
 
-Only commands (bookrl.<command>, scripts/) import it; what they build comes from bookrl.factory, the config
+Only commands (bookrl.<command>, tools/, experiments/) import it; what they build comes from bookrl.factory, the config
 from bookrl.config.
 """
 

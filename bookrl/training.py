@@ -538,7 +538,7 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str)
         evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
     summary = {
         "frames": run.frames,
-        "frames_start": progress.frames_start,  # > 0 for a resumed chunk (scripts/park_run.py sums chunks)
+        "frames_start": progress.frames_start,  # > 0 for a resumed chunk (tools/park_run.py sums chunks)
         "wall_s": round(time.time() - progress.t_start, 1),
         "transitions_per_s": round(progress.tps, 1),
         "commit": commit,  # the code that ran this run (or chunk of it)

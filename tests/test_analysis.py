@@ -470,7 +470,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
     write_results(tmp_path / "a.csv", rows(a_ok, 1.0, stuck=3))
     write_results(tmp_path / "b.csv", rows(b_ok, 3.0)[::-1])  # another row order: paired by id
     out = subprocess.run(
-        [sys.executable, str(REPO / "scripts" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "b.csv", "--names", "x,y"],
+        [sys.executable, str(REPO / "tools" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "b.csv", "--names", "x,y"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -484,7 +484,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
     assert "max_slip_mm median / p90: x 1.00 / 1.00 (max 1.00); y 3.00 / 3.00 (max 3.00)" in text
     assert "released by the stuck rule: x 3, y 0" in text
     bad = subprocess.run(
-        [sys.executable, str(REPO / "scripts" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "none.csv"],
+        [sys.executable, str(REPO / "tools" / "compare_results.py"), tmp_path / "a.csv", tmp_path / "none.csv"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -494,7 +494,7 @@ def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_phys
 
 
 def test_compare_reproduce_lists_every_rate_of_two_runs_and_a_run_against_itself_differs_nowhere(capsys):
-    from scripts.compare_reproduce import main
+    from tools.compare_reproduce import main
 
     committed = Path(__file__).resolve().parents[1] / "docs" / "results" / "reproduce"
     assert main([str(committed), str(committed), "--names", "x,y"]) == 0
@@ -508,7 +508,7 @@ def test_compare_reproduce_lists_every_rate_of_two_runs_and_a_run_against_itself
 
 def test_compare_reproduce_of_a_missing_dir_is_one_line_error(tmp_path):
     root = Path(__file__).resolve().parents[1]
-    cmd = [sys.executable, str(root / "scripts" / "compare_reproduce.py"), str(tmp_path / "no"), str(tmp_path)]
+    cmd = [sys.executable, str(root / "tools" / "compare_reproduce.py"), str(tmp_path / "no"), str(tmp_path)]
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     assert out.returncode == 2
     assert out.stderr.strip() == f"error: {tmp_path / 'no'} is not a directory (a reproduce or protocol output dir)"
@@ -518,7 +518,7 @@ def test_compare_reproduce_refuses_two_runs_of_the_same_policy_in_one_dir(tmp_pa
     import shutil
 
     from bookrl.errors import BookRLError
-    from scripts.compare_reproduce import main
+    from tools.compare_reproduce import main
 
     src = Path(__file__).resolve().parents[1] / "docs" / "results" / "reproduce" / "books_nominal"
     shutil.copytree(src, tmp_path / "books_nominal")

@@ -1,5 +1,6 @@
 """House rules a reader relies on: no class longer than 200 lines, no function longer than 60 (docstrings
-and comments included), in the library, the scripts and the generators."""
+and comments included), in the library, the supported tools (tools/) and the generators. The one-off investigations
+of experiments/ are not held to it."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ MAX_CLASS_LINES, MAX_FUNCTION_LINES = 200, 60
 
 def _too_long():
     over = []
-    for folder in ("bookrl", "scripts", "urdf"):
+    for folder in ("bookrl", "tools", "urdf"):
         for path in sorted((REPO / folder).rglob("*.py")):
             for node in ast.walk(ast.parse(path.read_text())):
                 limit = (

@@ -151,7 +151,7 @@ SIM_STEPS = dict.fromkeys(DEPLOYED, 110)
 
 @pytest.mark.parametrize("variant", ["late", "eager", "from_tcp", "gated", *DEPLOYED])
 def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatch, tmp_path):
-    """ "shipped": the deployment policy as shipped (policies/, its export written by scripts/ship_policy.py), in its
+    """ "shipped": the deployment policy as shipped (policies/, its export written by tools/ship_policy.py), in its
     own conditions: xArm7, 20 Hz, movable neighbours, varied books, from_tcp, the forward gate. "margin": the same
     policy exported and run under +experiment=deployment_margin (a settled grasp, which the runtime gets as its grasp
     calibration; a 5 mm hover; the paper's fusion; the stuck release and the release floor). "margin_shipped": the

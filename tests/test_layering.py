@@ -1,9 +1,10 @@
 """Layering: command modules (a Hydra or argparse `main` run as python -m bookrl.<command>) sit on top.
 
-No library module, no other command, no script and no test helper imports a command module; what a
-command does lives in a library module (bookrl.training, bookrl.evaluation, bookrl.episodes, ...)
-that they all import instead. Test files (tests/test_*.py) test the commands themselves and may
-import the command they exercise (or run it as a subprocess, which imports nothing).
+No library module, no other command, no script (a tool of tools/ or an investigation of experiments/) and no
+test helper imports a command module; what a command does lives in a library module (bookrl.training,
+bookrl.evaluation, bookrl.episodes, ...) that they all import instead. Test files (tests/test_*.py) test the
+commands themselves and may import the command they exercise (or run it as a subprocess, which imports nothing).
+No test imports an investigation of experiments/: what a test needs of one lives in the library.
 
 bookrl.cli is the commands' plumbing (override checks, cli_guard, run_main): only a command, a script (a
 command of its own) or a test file imports it; what everything else needs lives below it (bookrl.factory
@@ -24,7 +25,8 @@ REPO = Path(__file__).resolve().parent.parent
 # banks_command: the argparse command run as python -m bookrl.banks
 COMMANDS = ("train", "evaluate", "protocol", "report", "rollout", "bench", "export", "banks_command")
 CLI = "bookrl.cli"
-SCANNED = ("bookrl", "scripts", "tests")
+SCRIPTS = ("tools", "experiments")  # the supported tools and the one-off investigations
+SCANNED = ("bookrl", *SCRIPTS, "tests")
 
 
 def python_files():
@@ -113,6 +115,18 @@ def test_the_layering_check_sees_every_form_of_import():
         for line, cmd in [(1, "train"), (2, "evaluate"), (3, "protocol"), (4, "rollout"), (5, "bench")]
     ]
     assert command_imports(REPO / "bookrl" / "export.py", "from bookrl.export import main\n") == []  # its own
+
+
+def test_no_test_imports_an_investigation():
+    """experiments/ holds one-off investigations; what a test needs of one lives in the library (bookrl)."""
+    offences = [
+        f"{f.relative_to(REPO)}:{node.lineno} imports {name}"
+        for f in sorted((REPO / "tests").rglob("*.py"))
+        for node in import_statements(ast.parse(f.read_text(), filename=str(f)))
+        for name in imported(node, None)
+        if name.split(".")[0] in ("experiments", "scripts")
+    ]
+    assert not offences, "tests importing an investigation (move what they need into bookrl):\n" + "\n".join(offences)
 
 
 # ------------------------------------------------------------------ bookrl.cli and import cycles
@@ -208,7 +222,7 @@ def may_import_cli(path: Path) -> bool:
     name = module_name(path)
     if name is not None:
         return name == CLI or command_of(name) is not None
-    return path.parts[-2] == "scripts" or is_test_file(path)
+    return path.relative_to(REPO).parts[0] in SCRIPTS or is_test_file(path)
 
 
 def test_nothing_below_the_commands_imports_bookrl_cli():

@@ -13,8 +13,8 @@ from bookrl.errors import BookRLError
 from bookrl.evaluation import evaluate
 from bookrl.manifest import sha256
 from bookrl.numerics import vector_isa
-from scripts.record_policies import RECORDED_ROWS, overrides, recorded_path
 from tests.conftest import make_cfg
+from tools.record_policies import RECORDED_ROWS, overrides, recorded_path
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
@@ -74,10 +74,10 @@ def test_a_shipped_policy_evaluates_as_recorded(entry, tmp_path):
     """The first 16 conditions of the recorded evaluation (run with the default 16 scenes) give the same
     outcomes now. (With another number of scenes the policy's batched matrix products round differently,
     and contact-rich episodes can end a few steps apart; on a CPU of another vector ISA, too: the
-    recording of this machine's ISA is the reference, scripts/record_policies.py.)"""
+    recording of this machine's ISA is the reference, tools/record_policies.py.)"""
     path = recorded_path(entry, vector_isa())
     if not path.is_file():
-        pytest.skip(f"no recorded evaluation of {entry['file']} on this CPU's vector ISA: scripts/record_policies.py")
+        pytest.skip(f"no recorded evaluation of {entry['file']} on this CPU's vector ISA: tools/record_policies.py")
     with open(path) as f:
         want = list(csv.DictReader(f))[:RECORDED_ROWS]
     cfg = make_cfg(*overrides(entry))
@@ -109,7 +109,7 @@ def test_the_reproduce_command_refuses_a_policy_not_shipped_in_one_line(tmp_path
 
     env = {**os.environ, "RESIDUAL": "residual_quick_s0,no_such_policy", "PPO_ONLY": ""}
     out = subprocess.run(
-        ["bash", str(ROOT / "scripts" / "reproduce.sh"), str(tmp_path / "out")], env=env, capture_output=True, text=True
+        ["bash", str(ROOT / "tools" / "reproduce.sh"), str(tmp_path / "out")], env=env, capture_output=True, text=True
     )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "policies/no_such_policy.pt not found" in out.stderr
@@ -127,7 +127,7 @@ def test_recording_an_unknown_policy_is_one_line_error():
     import sys
 
     out = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "record_policies.py"), "no_such_policy"], capture_output=True, text=True, cwd=ROOT
+        [sys.executable, str(ROOT / "tools" / "record_policies.py"), "no_such_policy"], capture_output=True, text=True, cwd=ROOT
     )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("error: policy 'no_such_policy' has no evaluation")

@@ -191,7 +191,7 @@ def test_first_rows_of_a_protocol_run_are_what_an_evaluation_of_those_rows_gives
 
 def test_first_rows_script_without_a_protocol_dir_is_one_line_error(tmp_path):
     proc = subprocess.run(
-        [sys.executable, str(REPO_ROOT / "scripts" / "first_rows.py"), str(tmp_path), "200", str(tmp_path)],
+        [sys.executable, str(REPO_ROOT / "tools" / "first_rows.py"), str(tmp_path), "200", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -221,7 +221,7 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     # under the margin conditions: every command runs under EXPERIMENT (the default, deployment, is the same line)
     env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1", "EXPERIMENT": "deployment_margin"}
     res = subprocess.run(
-        ["bash", str(REPO_ROOT / "scripts" / "deployment_results.sh"), deploy, ckpt, str(out)],
+        ["bash", str(REPO_ROOT / "tools" / "deployment_results.sh"), deploy, ckpt, str(out)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -250,7 +250,7 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     # a video only where the nominal fails a condition that the policy seats; otherwise a note says so
     assert list((out / "video").glob("*.mp4")) or "no video" in res.stderr
     bad = subprocess.run(
-        ["bash", str(REPO_ROOT / "scripts" / "deployment_results.sh"), deploy, ckpt, str(tmp_path / "bad")],
+        ["bash", str(REPO_ROOT / "tools" / "deployment_results.sh"), deploy, ckpt, str(tmp_path / "bad")],
         capture_output=True,
         text=True,
         timeout=60,
@@ -270,7 +270,7 @@ def test_run_protocols_script_runs_every_protocol_extras_and_headline_runs_in_la
     out = tmp_path / "out"
     env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1", "HEADLINE": ckpt, "LANES": "2", "EXTRA_ARGS": "env.episode_s=1.0"}
     res = subprocess.run(
-        ["bash", str(REPO_ROOT / "scripts" / "run_protocols.sh"), ckpt, "", str(out)],
+        ["bash", str(REPO_ROOT / "tools" / "run_protocols.sh"), ckpt, "", str(out)],
         capture_output=True,
         text=True,
         timeout=900,
@@ -516,12 +516,12 @@ sys.exit(int(args.get("fail", "0")))
 
 
 def _lanes(tmp_path, lanes: int, fail_at: int | None = None):
-    """Five fake commands through scripts/lib.sh's `lane`; (exit code, stderr, [(event, name, time, workers)])."""
+    """Five fake commands through tools/lib.sh's `lane`; (exit code, stderr, [(event, name, time, workers)])."""
     import os
 
     (tmp_path / "fake_command.py").write_text(FAKE_COMMAND)
     script = (
-        f"set -euo pipefail; OUT={tmp_path / 'out'}; N=1; source {REPO_ROOT / 'scripts' / 'lib.sh'}; "
+        f"set -euo pipefail; OUT={tmp_path / 'out'}; N=1; source {REPO_ROOT / 'tools' / 'lib.sh'}; "
         f"for job in {' '.join(f'j{k}' for k in range(5))}; do "
         f'extra=""; [ "$job" = "j{fail_at}" ] && extra=fail=1; lane "$job" fake_command name="$job" $extra; done; '
         "lanes_wait; echo all-done"

@@ -74,7 +74,7 @@ def test_a_bank_row_keeps_its_outcome_under_sampled_release_alone_or_among_other
 
 
 def test_the_traced_release_chance_is_near_one_just_under_the_threshold_and_nil_well_under_it():
-    from scripts.release_trace import release_chance
+    from bookrl.analysis.release import release_chance
 
     steps = 60
     ones, zeros = np.ones(steps), np.zeros(steps)

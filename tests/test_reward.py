@@ -89,7 +89,7 @@ def test_slip_trace_script_prints_each_condition_with_its_largest_slip_and_refus
     from bookrl.banks import REPO_ROOT
 
     def run(*args):
-        cmd = [sys.executable, str(REPO_ROOT / "scripts" / "slip_trace.py"), *args]
+        cmd = [sys.executable, str(REPO_ROOT / "tools" / "slip_trace.py"), *args]
         return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
 
     # the nominal Panda with fixed neighbours (the cheapest scene) on two conditions it seats (tests/golden, every
@@ -116,7 +116,7 @@ def test_slip_trace_lowest_corner_is_zero_for_a_book_on_the_board_and_drops_with
 
     from scipy.spatial.transform import Rotation
 
-    from scripts.slip_trace import lowest_corner_z
+    from bookrl.task.disturbance import lowest_corner_z
 
     size = np.array([[0.156, 0.03, 0.23], [0.156, 0.03, 0.23]])  # depth, thickness, height
     theta = np.radians(3.0)  # leading end down

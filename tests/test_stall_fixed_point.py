@@ -1,4 +1,5 @@
-"""scripts/stall_fixed_point.py: its scene fingerprint is the same for the same world and sees any motion."""
+"""bookrl.sim.fingerprint (experiments/stalls/stall_fixed_point.py): the same world, the same fingerprint; any
+motion changes it."""
 
 import pybullet as p
 from pybullet_utils import bullet_client
@@ -13,7 +14,7 @@ def _world():
 
 
 def test_the_same_world_gives_the_same_fingerprint_and_a_falling_box_changes_it():
-    from scripts.stall_fixed_point import scene_fingerprint
+    from bookrl.sim.fingerprint import scene_fingerprint
 
     (a, box), (b, _) = _world(), _world()
     try:

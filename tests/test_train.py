@@ -244,7 +244,7 @@ def test_a_parked_run_resumes_from_a_clean_dir_with_continuous_logs(trained, tmp
     import csv
     import json
 
-    from scripts.park_run import park, unpark
+    from tools.park_run import park, unpark
 
     cfg, run, path = trained
     parked = tmp_path / "runs" / "tiny"
@@ -266,7 +266,7 @@ def test_parking_keeps_the_periodic_checkpoints_asked_for_where_git_keeps_them(t
     import subprocess
 
     from bookrl.errors import BookRLError
-    from scripts.park_run import park
+    from tools.park_run import park
 
     cfg, run, path = trained
     parked = tmp_path / "runs" / "tiny"
@@ -284,7 +284,7 @@ def test_parking_keeps_the_periodic_checkpoints_asked_for_where_git_keeps_them(t
 
 def test_parking_refuses_a_checkpoint_without_its_summary(trained, tmp_path):
     from bookrl.errors import BookRLError
-    from scripts.park_run import park
+    from tools.park_run import park
 
     cfg, run, path = trained
     bare = tmp_path / "bare"

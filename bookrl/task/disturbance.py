@@ -9,6 +9,8 @@ final-gap containment: every corner of the book lies on the gap side of the slot
     books adjacent to the slot, in their poses now, within the paper's lateral tolerance
     (env.success.lateral_tolerance_m). With fixed neighbours those planes are the original slot bounds
     y = +-slot_width / 2, and the margin is the paper's lateral margin (tested).
+The book's corners (book_corners) also give the height of its lowest corner above the base board (lowest_corner_z,
+printed per step by tools/slip_trace.py: below zero in front of the board, the book can catch the board's edge).
 """
 
 from __future__ import annotations
@@ -60,6 +62,11 @@ def disturbed(
 def book_corners(s: TaskState, book_size: np.ndarray) -> np.ndarray:
     """(N, 8, 3) the corners of each book in the frame of s (book_size (N, 3): depth, thickness, height)."""
     return s.book_pos[:, None, :] + np.einsum("nij,nkj->nki", s.book_rot, _CORNERS * (0.5 * book_size[:, None, :]))
+
+
+def lowest_corner_z(s: TaskState, book_size: np.ndarray) -> np.ndarray:
+    """(N,) height of each book's lowest corner in the true slot frame (z = 0 on the base board's top), m."""
+    return book_corners(s, book_size)[:, :, 2].min(axis=1)
 
 
 def gap_margin(s: TaskState, book_size: np.ndarray, faces: np.ndarray, tolerance_m: float) -> np.ndarray:

@@ -40,7 +40,7 @@ book:                      # target book (SPEC: 156 x 236 x 34 mm box)
   # Books the gripper can hold: a drawn book whose weight turns it about the grasp harder than this is drawn again
   # (gravity torque about the fingers / the book's friction coefficient, N m; null = every book of the ranges).
   # A parallel gripper holds a book by its rear edge through pad friction, and a heavy, slippery book with its
-  # centre far ahead of the fingers slips out at rest (scripts/grasp_hold.py; docs/results/deployment/grasp_hold.md).
+  # centre far ahead of the fingers slips out at rest (experiments/grasp/grasp_hold.py; docs/results/deployment/grasp_hold.md).
   max_hold_torque_per_mu_nm: null
   ranges:                  # uniform per condition; common hardcovers (trade 8.25-9.5 in tall, 5.5-6.75 in wide)
     depth_m: [0.140, 0.175]      # cover width = insertion axis

@@ -1,6 +1,6 @@
 """Two runs of the reproduce command (or of any protocols), rate by rate: the same protocol, bank and policy in both.
 
-    python scripts/compare_reproduce.py A_DIR B_DIR [--names A,B]
+    python tools/compare_reproduce.py A_DIR B_DIR [--names A,B]
 
 Reads every protocol_summary.json and summary.json under A_DIR and B_DIR and prints a markdown table
 of each (protocol, bank, controller and checkpoint) both hold: n, the two success rates, their difference and the Wilson 95 %

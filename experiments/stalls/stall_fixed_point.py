@@ -7,7 +7,7 @@ every joint's state, every link's state and every contact point PyBullet reports
 TCP target and the policy's action. For each row that ends `stalled`, it prints the last step at which that
 fingerprint changed. It also prints how far the action and the target still move over the last second.
 Usage (the last stdout line is a JSON summary):
-  python scripts/stall_fixed_point.py policies/ppo_only_ppo10M_s0.pt --first 16
+  python experiments/stalls/stall_fixed_point.py policies/ppo_only_ppo10M_s0.pt --first 16
 PyBullet's contact caches (warm-start impulses) are not visible through its API. A repeated fingerprint is
 therefore necessary for a fixed point but not proof of one, so a row with no change at the end would still need
 checking. A row whose fingerprint still changes at its last step is certainly not at a fixed point.
@@ -16,34 +16,20 @@ checking. A row whose fingerprint still changes at its last step is certainly no
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
 
 from bookrl.config import compose_config  # noqa: E402
 from bookrl.episodes import run_controller  # noqa: E402
 from bookrl.errors import require  # noqa: E402
 from bookrl.evaluation import scenario_rows  # noqa: E402
 from bookrl.scenario import take  # noqa: E402
-
-
-def scene_fingerprint(c) -> bytes:
-    """Digest of everything PyBullet reports about one client's world (c: its client handle)."""
-    h = hashlib.sha1()
-    for b in range(c.getNumBodies()):
-        body = c.getBodyUniqueId(b)
-        h.update(repr((c.getBasePositionAndOrientation(body), c.getBaseVelocity(body))).encode())
-        joints = list(range(c.getNumJoints(body)))
-        if joints:
-            h.update(repr(c.getJointStates(body, joints)).encode())
-            h.update(repr(c.getLinkStates(body, joints, computeLinkVelocity=1)).encode())
-    h.update(repr(c.getContactPoints()).encode())
-    return h.digest()
+from bookrl.sim.fingerprint import scene_fingerprint  # noqa: E402
 
 
 def trace(cfg, rows, data):

@@ -1,6 +1,6 @@
 """Record what the shipped policies give on this machine's vector ISA: the reference of tests/test_policies.py.
 
-    python scripts/record_policies.py [NAME ...]     (default: every policy in policies/manifest.json with an evaluation)
+    python tools/record_policies.py [NAME ...]     (default: every policy in policies/manifest.json with an evaluation)
 
 Per-episode results reproduce only on CPUs of the vector ISA they were computed on (bookrl.numerics). A
 policy's manifest evaluation (docs/results/policies/NAME/BANK_N.csv, its `cpu_isa`) is the reference on

@@ -5,9 +5,9 @@
 # Panda 60 Hz fixed-neighbour policy transferred (what transfer costs), the paired protocol with a shelf and a
 # book per condition and drawn slot errors (docs/results/deployment/paired_regime.md), a side-by-side video of the
 # first condition of deploy_xarm7_3mm that the nominal fails and the policy seats, and the report. Usage:
-#   scripts/deployment_results.sh DEPLOY_CKPT [PANDA_CKPT] [OUT_DIR]
+#   tools/deployment_results.sh DEPLOY_CKPT [PANDA_CKPT] [OUT_DIR]
 # PANDA_CKPT defaults to policies/residual_ppo30M_s0.pt ('' = skip); OUT_DIR to outputs/deployment;
-# NUM_ENVS (default 64) sets env.num_envs, LANES (default 2) how many commands run at once (scripts/lib.sh);
+# NUM_ENVS (default 64) sets env.num_envs, LANES (default 2) how many commands run at once (tools/lib.sh);
 # EVAL_N (a smoke run) the conditions per bank and per paired level; EXPERIMENT (default deployment, the conditions
 # the policy was trained in) the experiment every command runs under, e.g. EXPERIMENT=deployment_margin
 # (docs/results/deployment/settle.md, release_floor.md). The last line is the wall time.
@@ -27,7 +27,7 @@ EXP=${EXPERIMENT:-deployment}
 [ -f "conf/experiment/$EXP.yaml" ] || { echo "error: EXPERIMENT=$EXP is not an experiment (conf/experiment: $(ls conf/experiment | sed -n 's/\.yaml$//p' | xargs))" >&2; exit 2; }
 X=+experiment=$EXP
 mkdir -p "$OUT"
-source scripts/lib.sh   # run / lane NAME MODULE ARGS...
+source tools/lib.sh   # run / lane NAME MODULE ARGS...
 t0=$SECONDS
 for bank in deploy_xarm7_3mm deploy_xarm7_3p84mm; do
     lane "nominal_$bank"    bookrl.evaluate $X controller=nominal eval.bank="$bank" $EN

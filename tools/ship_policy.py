@@ -1,10 +1,10 @@
 """Ship a trained policy: copy a run's last checkpoint into policies/, export it, record it in the manifest.
 
-    python scripts/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--experiment NAME] [--note TEXT]
+    python tools/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--experiment NAME] [--note TEXT]
                                   [--tag recommended] [--parent SHIPPED_NAME] [--checkpoint RUN_DIR/checkpoints/frames_N.pt]
 
 RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
-chunks (runs/NAME: last.pt, chunks.json; scripts/park_run.py). Writes
+chunks (runs/NAME: last.pt, chunks.json; tools/park_run.py). Writes
 policies/NAME.pt (the resumable checkpoint, loadable with checkpoint=policies/NAME.pt), policies/NAME/
 (policy.pt TorchScript + policy_meta.json, for bookrl.runtime) and NAME's entry in policies/manifest.json:
 every file with its sha256 (bookrl.checkpoint.load verifies it), controller, robot, seed, frames, wall
@@ -84,7 +84,7 @@ def _file_entry(path: Path) -> dict:
 
 
 def _trained(run_dir: Path) -> tuple[Path, dict]:
-    """(last checkpoint, training summary) of a run dir, or of a run parked in chunks (scripts/park_run.py:
+    """(last checkpoint, training summary) of a run dir, or of a run parked in chunks (tools/park_run.py:
     runs/NAME/last.pt + chunks.json, whose wall time is the sum of its chunks')."""
     chunks = run_dir / "chunks.json"
     if not chunks.is_file():

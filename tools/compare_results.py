@@ -1,7 +1,7 @@
 """Two evaluations of the same bank rows, condition by condition: success with Wilson intervals, the paired 2x2
 table and exact McNemar p, failure modes, and the physical quantities of each (median / p90 of per-episode maxima).
 
-    python scripts/compare_results.py A/results.csv B/results.csv [--names A,B] [--n N]
+    python tools/compare_results.py A/results.csv B/results.csv [--names A,B] [--n N]
 
 A and B are results.csv files of `bookrl.evaluate` (or of a protocol run) on the same bank; only the condition
 ids both hold are compared (--n: the first N of them). Typical uses: two controllers, two checkpoints, or one

@@ -10,8 +10,8 @@ which the book is grasped at or past the nominal's release depth:
     tanh(mean + std * N(0, 1)) with the policy's learned std (the evaluation uses the mean);
   - perceived and true lateral error, and the fused lateral and forward commands (in per-step limits).
 Usage (the last stdout line is a JSON summary):
-  python scripts/release_trace.py policies/residual_ppo10M_s0.pt --results docs/results/stalls_10M/s0_paper_release.csv
-  python scripts/release_trace.py policies/residual_ppo10M_s1.pt --first 200        (every row of the first 200)
+  python experiments/stalls/release_trace.py policies/residual_ppo10M_s0.pt --results docs/results/stalls_10M/s0_paper_release.csv
+  python experiments/stalls/release_trace.py policies/residual_ppo10M_s1.pt --first 200        (every row of the first 200)
 The book pose the robot has is the perceived one (bookrl.task.book_pose); the gates are conf/nominal/*.yaml's.
 """
 
@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
 
+from bookrl.analysis.release import release_chance  # noqa: E402
 from bookrl.config import compose_config  # noqa: E402
 from bookrl.control.fusion import RELEASE_COLUMN, RELEASE_THRESHOLD, fuse  # noqa: E402
 from bookrl.control.nominal import gates  # noqa: E402
@@ -81,18 +82,6 @@ def trace(cfg, rows, data):
 
     results = run_controller(cfg, rows, len(rows["index"]), data=data, wrap_act=wrap)
     return {k: np.stack(v) for k, v in log.items()}, results, got["gains"], got["std"]
-
-
-def release_chance(pol_ag, nom_ag, mode: str, std: float, steps: int) -> float:
-    """P(the sampled release fires within `steps` control steps), from the per-step means on the stall."""
-    from scipy.stats import norm
-
-    loc = np.arctanh(np.clip(pol_ag, -1 + 1e-7, 1 - 1e-7))
-    need = RELEASE_THRESHOLD - (nom_ag if mode == "residual" else np.zeros_like(pol_ag))  # the squashed a_g must exceed it
-    z = np.arctanh(np.clip(need, -1.0, 1.0))  # +-inf where no a_g (or every a_g) releases
-    p = norm.sf((z - loc) / std)
-    p = p[-steps:] if len(p) > steps else p
-    return float(1.0 - np.prod(1.0 - p))
 
 
 def stall_rows(log, results, ids, g, mode: str, std: float, hz: float) -> list[dict]:

@@ -2,8 +2,8 @@
 squeezing, for --seconds; the book's largest displacement is its slip. A book that slips out at rest fails
 whatever the controller does (its episode ends `grasp_lost`).
 
-    python scripts/grasp_hold.py --bank deploy_xarm7_3mm --n 200 [--results RESULTS_CSV] [Hydra overrides...]
-    python scripts/grasp_hold.py --bank books_3mm --n 200 +experiment=residual
+    python experiments/grasp/grasp_hold.py --bank deploy_xarm7_3mm --n 200 [--results RESULTS_CSV] [Hydra overrides...]
+    python experiments/grasp/grasp_hold.py --bank books_3mm --n 200 +experiment=residual
 
 Default overrides: +experiment=deployment (xArm7, movable neighbours, varied books). Writes --out (CSV, one row
 per condition: book mass, friction, the horizontal lever from the fingers to the book's centre, the gravity

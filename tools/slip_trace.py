@@ -1,7 +1,7 @@
 """When does the book slide in the hand? Per-step in-hand slip and insertion depth of chosen conditions of a bank.
 
-    python scripts/slip_trace.py --bank deploy_xarm7_3mm --ids 11,44,88 [--checkpoint PATH] [--every 5] [overrides...]
-    python scripts/slip_trace.py --ids 11,44 --push 1,0,0,0,0,0 --push-steps 10      # a scripted residual
+    python tools/slip_trace.py --bank deploy_xarm7_3mm --ids 11,44,88 [--checkpoint PATH] [--every 5] [overrides...]
+    python tools/slip_trace.py --ids 11,44 --push 1,0,0,0,0,0 --push-steps 10      # a scripted residual
 
 Runs the conditions once (nominal, the residual of --checkpoint, or the nominal plus the constant residual --push,
 in action units, for the first --push-steps control steps and zero after) and prints, per condition, its outcome and
@@ -27,7 +27,7 @@ from bookrl.errors import require
 from bookrl.factory import make_env
 from bookrl.robot import robot_from_cfg
 from bookrl.scenario import take
-from bookrl.task.disturbance import book_corners
+from bookrl.task.disturbance import lowest_corner_z
 
 
 def scripted_residual(env, push, steps: int):
@@ -39,11 +39,6 @@ def scripted_residual(env, push, steps: int):
         return td.set("action", torch.as_tensor(np.where(early[:, None], push[None, :], 0.0), dtype=torch.float32))
 
     return act
-
-
-def lowest_corner_z(s, book_size) -> np.ndarray:
-    """(N,) height of each book's lowest corner in the true slot frame (z = 0 on the base board's top), m."""
-    return book_corners(s, book_size)[:, :, 2].min(axis=1)
 
 
 def trace(cfg, bank: str, ids: list[int], checkpoint: str | None, push=None, push_steps: int = 0):

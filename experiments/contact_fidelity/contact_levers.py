@@ -1,6 +1,6 @@
 """Measure contact-model levers: overlap, shelf force, success and wall time per override set.
 
-    python scripts/contact_levers.py --bank clearance_1mm --n 32 \
+    python experiments/contact_fidelity/contact_levers.py --bank clearance_1mm --n 32 \
         "" "env.contact.contact_erp=0.3" "env.solver_iterations=100"
 
 Each argument is one lever setting (space-separated Hydra overrides, "" = the configuration as it

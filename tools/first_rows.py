@@ -1,11 +1,11 @@
 """The first N rows of a protocol's bank, as `bookrl.evaluate` would summarise an N-row run of them, taken from
 the protocol's results instead of running them again (bookrl.evaluation.first_rows_summary).
 
-    python scripts/first_rows.py PROTOCOL_DIR N OUT_DIR [--prefix NAME] [--controllers nominal,residual]
+    python tools/first_rows.py PROTOCOL_DIR N OUT_DIR [--prefix NAME] [--controllers nominal,residual]
 
 For each run of PROTOCOL_DIR/protocol_summary.json whose controller is listed, writes OUT_DIR/NAME_TAG/
-(summary.json, results.csv), TAG being `nominal` or CONTROLLER_<checkpoint file stem> (scripts/run_protocols.sh
-names its per-policy runs so). scripts/run_protocols.sh takes the fixed-neighbour Panda reference of its extras
+(summary.json, results.csv), TAG being `nominal` or CONTROLLER_<checkpoint file stem> (tools/run_protocols.sh
+names its per-policy runs so). tools/run_protocols.sh takes the fixed-neighbour Panda reference of its extras
 (first 200 rows of controller_3mm) from controller_comparison this way.
 """
 

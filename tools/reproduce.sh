@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The README's results from the policies shipped in policies/: every protocol at full size for the three
-# residual seeds and ppo_only at one budget (scripts/run_protocols.sh), the paper's two headline protocols for
+# residual seeds and ppo_only at one budget (tools/run_protocols.sh), the paper's two headline protocols for
 # the 30M-transition policy, the training-dynamics figure over the seeds' logs (runs/NAME/logs) and
 # `python -m bookrl.report` of it all beside the paper's numbers. Usage:
-#   scripts/reproduce.sh [OUT_DIR]                     (default outputs/reproduce)
+#   tools/reproduce.sh [OUT_DIR]                     (default outputs/reproduce)
 # RESIDUAL / PPO_ONLY / RESIDUAL_30M (comma-separated names in policies/manifest.json; empty = skip) replace
-# the default set, e.g.  RESIDUAL=residual_ppo10M_s0 PPO_ONLY= RESIDUAL_30M= scripts/reproduce.sh outputs/s0
+# the default set, e.g.  RESIDUAL=residual_ppo10M_s0 PPO_ONLY= RESIDUAL_30M= tools/reproduce.sh outputs/s0
 # PHYSICS: the overrides of the physics and verdict the policies are evaluated on (default: the soft model under the
 # paper's verdict, on which the default set was trained and the README's soft-model tables were measured; PHYSICS=
 # for the default physics and the task's verdict).
@@ -33,7 +33,7 @@ P=$(ckpts "$PPO_ONLY")
 R30=$(ckpts "$RESIDUAL_30M")
 [ -n "$R" ] || { echo "error: RESIDUAL names no policy" >&2; exit 2; }
 t0=$SECONDS
-HEADLINE="$R30" scripts/run_protocols.sh "$R" "$P" "$OUT"   # the 30M policy: the two headline protocols
+HEADLINE="$R30" tools/run_protocols.sh "$R" "$P" "$OUT"   # the 30M policy: the two headline protocols
 logs=()
 IFS=, read -ra names <<< "$RESIDUAL"
 for name in "${names[@]}"; do [ -d "runs/$name/logs" ] && logs+=("runs/$name"); done

@@ -1,6 +1,6 @@
 """Success beside contact fidelity for every results CSV of a protocol or evaluation run.
 
-    python scripts/fidelity_table.py outputs/.../clearance [--first 100]
+    python experiments/contact_fidelity/fidelity_table.py outputs/.../clearance [--first 100]
 
 Reads RUN_DIR/results/*.csv (protocol runs) or RUN_DIR/results.csv (evaluate) and prints one markdown
 row per file: success rate, per-episode deepest lateral overlap (median / p90 / max), vertical

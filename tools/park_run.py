@@ -1,8 +1,8 @@
 """Park a training run in git between working sessions, and take it up again from a clean clone.
 
-    python scripts/park_run.py park RUN_DIR runs/NAME      # after stopping training with Ctrl-C / SIGINT
-    python scripts/park_run.py park RUN_DIR runs/NAME --keep 507904 753664   # and periodic checkpoints to evaluate
-    python scripts/park_run.py unpark runs/NAME RUN_DIR    # in a fresh clone; prints the command that resumes
+    python tools/park_run.py park RUN_DIR runs/NAME      # after stopping training with Ctrl-C / SIGINT
+    python tools/park_run.py park RUN_DIR runs/NAME --keep 507904 753664   # and periodic checkpoints to evaluate
+    python tools/park_run.py unpark runs/NAME RUN_DIR    # in a fresh clone; prints the command that resumes
 
 A paper-scale run (30M transitions, ~3 h here) does not fit in one session, and nothing may depend on
 files outside git. `park` copies what resuming needs into runs/NAME (committed): the resumable

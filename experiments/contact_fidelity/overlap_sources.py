@@ -1,6 +1,6 @@
 """Where each episode's deepest lateral overlap happens (the diagnosis behind docs/contact_fidelity.md).
 
-    python scripts/overlap_sources.py --bank clearance_1mm --n 32 [--experiment residual --checkpoint CKPT] \
+    python experiments/contact_fidelity/overlap_sources.py --bank clearance_1mm --n 32 [--experiment residual --checkpoint CKPT] \
         [Hydra overrides...]
 
 Runs the first n conditions in-process and, for every episode, records the contact that set its

@@ -1,6 +1,6 @@
 """Benchmark: the arithmetic floor of the PPO update at the paper's sizes on this machine.
 
-    python scripts/update_floor.py [--threads 2] [--batch 8192] [--epochs 10] [--precision fp32|bf16]
+    python experiments/throughput/update_floor.py [--threads 2] [--batch 8192] [--epochs 10] [--precision fp32|bf16]
 
 Forward + backward + Adam step of two plain MLPs of the policy's sizes (12-256-256-6 actor mean and
 12-256-256-1 critic, ReLU), one minibatch of `batch` samples per epoch, nothing else: what any PPO

@@ -1,6 +1,6 @@
 """Trace one episode's book contacts substep by substep (the tool behind docs/contact_fidelity.md).
 
-    python scripts/contact_trace.py --bank clearance_1mm --row 2 [--window 12] [Hydra overrides...]
+    python experiments/contact_fidelity/contact_trace.py --bank clearance_1mm --row 2 [--window 12] [Hydra overrides...]
 
 Runs the nominal controller on one bank row in-process and records, after every physics substep:
 the deepest lateral overlap and its contact-point count and normal force, the book's velocity along

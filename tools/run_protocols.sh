@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Every protocol at full size, as docs/results were made. Usage:
-#   scripts/run_protocols.sh RESIDUAL_CKPTS [PPO_ONLY_CKPTS] [OUT_DIR]
+#   tools/run_protocols.sh RESIDUAL_CKPTS [PPO_ONLY_CKPTS] [OUT_DIR]
 # RESIDUAL_CKPTS / PPO_ONLY_CKPTS: one checkpoint, or several separated by commas (one per training
 # seed: the paper's protocols then report mean +- sample SD over them).
 # Each command's last stdout line is its JSON summary (wall_s included); logs go to OUT_DIR/*.log, and
 # each protocol's outputs to OUT_DIR/<protocol name>. NUM_ENVS (default 64) sets env.num_envs. The commands run
-# LANES (default 2) at a time, longest first (scripts/lib.sh). HEADLINE: checkpoint(s), comma-separated, run
+# LANES (default 2) at a time, longest first (tools/lib.sh). HEADLINE: checkpoint(s), comma-separated, run
 # on the paper's two headline protocols only (comparison, deployment-matched), without nominal again, in
-# OUT_DIR/30M/ (scripts/reproduce.sh: the policy at the paper's full budget). EVAL_N (a smoke run): the first
+# OUT_DIR/30M/ (tools/reproduce.sh: the policy at the paper's full budget). EVAL_N (a smoke run): the first
 # EVAL_N conditions of every bank (of every paired level) instead of the full sizes.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
@@ -26,7 +26,7 @@ for ck in "${RS[@]}" "${PS[@]}"; do
     [ -f "$ck" ] || { echo "error: checkpoint not found: $ck" >&2; exit 2; }
 done
 mkdir -p "$OUT"
-source scripts/lib.sh   # run / lane NAME MODULE ARGS...
+source tools/lib.sh   # run / lane NAME MODULE ARGS...
 PPO=(${P:+"protocol.ppo_only=[$P]"})   # used by the protocols whose runs include ppo_only (controller_comparison)
 # The paper's protocols (bookrl/analysis/labels.py), one run dir OUT_DIR/NAME each.
 PROTOCOLS=$(python -c 'from bookrl.analysis.labels import PROTOCOLS; print(*PROTOCOLS)')
@@ -57,4 +57,4 @@ for k in "${!tags[@]}"; do
     lane "xarm7_${tags[k]}"    bookrl.evaluate "${CTL[@]}" eval.bank=controller_3mm eval.n="$N200" robot=xarm7
 done
 lanes_wait
-python scripts/first_rows.py "$OUT/controller_comparison" "$N200" "$OUT" --prefix static200 --controllers nominal,residual
+python tools/first_rows.py "$OUT/controller_comparison" "$N200" "$OUT" --prefix static200 --controllers nominal,residual
