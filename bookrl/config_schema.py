@@ -45,6 +45,7 @@ class RobotConfig:
     arm_joints: List[str] = MISSING
     finger_joints: List[str] = MISSING
     finger_max_m: float = MISSING
+    fingertip_ahead_m: float = MISSING
     finger_force_n: float = MISSING
     joint_lower: List[float] = MISSING
     joint_upper: List[float] = MISSING
@@ -163,6 +164,12 @@ class DriveConfig:
 
 
 @dataclass
+class ReleaseCeilingConfig:
+    enabled: bool = False  # configs written before it: no ceiling
+    margin_m: float = 0.010
+
+
+@dataclass
 class StuckReleaseConfig:
     enabled: bool = MISSING
     window_s: float = MISSING
@@ -183,6 +190,8 @@ class ControlConfig:
     forward_gate: bool = MISSING
     release_floor: bool = MISSING
     stuck_release: StuckReleaseConfig = field(default_factory=StuckReleaseConfig)
+    release_ceiling: ReleaseCeilingConfig = field(default_factory=lambda: ReleaseCeilingConfig())
+    release_at_rest: bool = False  # configs written before it: the release starts from the push's lead
     release: ReleaseConfig = field(default_factory=ReleaseConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)
 
@@ -728,6 +737,7 @@ def _check_env_grasp_control(c: _Checker, e: str) -> None:
         c.positive(f"{k}stuck_release.{name}")
     c.number(k + "stuck_release.progress_ratio", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     c.nonneg(k + "stuck_release.min_depth_m")
+    c.nonneg(k + "release_ceiling.margin_m")
 
 
 def _check_env_contact(c: _Checker, e: str) -> None:

@@ -19,6 +19,7 @@ from omegaconf import DictConfig
 from bookrl import banks
 from bookrl import checkpoint as ckpt
 from bookrl.analysis.labels import CONTACT_SUMMARY
+from bookrl.control.pipeline import RELEASED_BY_CEILING, RELEASED_BY_STUCK_RULE
 from bookrl.episodes import RESULT_FIELDS, policy_checkpoint, run_controller
 from bookrl.errors import positive_int, require
 from bookrl.numerics import vector_isa
@@ -50,6 +51,8 @@ SETTING_KEYS = (
     "forward_gate",
     "release_floor",
     "stuck_release",
+    "release_ceiling",
+    "release_at_rest",
     "settle_s",
     "hover_mm",
     "substep_ramp",
@@ -67,6 +70,8 @@ def setting(cfg) -> dict:
         "forward_gate": bool(cfg.env.control.forward_gate),
         "release_floor": bool(cfg.env.control.release_floor),
         "stuck_release": bool(cfg.env.control.stuck_release.enabled),
+        "release_ceiling": bool(cfg.env.control.release_ceiling.enabled),
+        "release_at_rest": bool(cfg.env.control.release_at_rest),
         "settle_s": float(cfg.env.grasp.settle_s),
         "hover_mm": round(float(cfg.env.grasp.hover_m) * 1000.0, 3),
         "substep_ramp": bool(cfg.env.control.drive.substep_ramp),
@@ -97,6 +102,8 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
         "failures": failures,
         # episodes whose release the stuck rule made (env.control.stuck_release; None: rows written before it)
         "stuck_releases": stuck_releases(results),
+        # ... and the release ceiling (env.control.release_ceiling)
+        "ceiling_releases": rule_releases(results, RELEASED_BY_CEILING),
         # rows without a field (results.csv written before it existed) summarise to None, like unmeasured ones
         **{key: distribution([r.get(field, float("nan")) for r in results]) for key, (field, _) in CONTACT_SUMMARY.items()},
         # the deepest lateral overlap over the task's successes alone (None: no success, or not measured)
@@ -108,9 +115,15 @@ def summarise(results, controller, robot, bank, clearance_mm, scale, wall_s, res
 
 
 def stuck_releases(results) -> int | None:
-    """How many of these rows the stuck rule released (their `released_stuck`); None if a row predates the field."""
+    """How many of these rows the stuck rule released; None if a row predates the field."""
+    return rule_releases(results, RELEASED_BY_STUCK_RULE)
+
+
+def rule_releases(results, code: float) -> int | None:
+    """How many of these rows a controller rule released (their `released_stuck` equals the rule's code,
+    bookrl.insertion.RELEASED_BY_*); None if a row predates the field."""
     flags = [r.get("released_stuck") for r in results]
-    return None if any(f is None for f in flags) else int(sum(float(f) >= 0.5 for f in flags))
+    return None if any(f is None for f in flags) else int(sum(abs(float(f) - code) < 0.5 for f in flags))
 
 
 def distribution(values) -> dict | None:

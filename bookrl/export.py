@@ -143,7 +143,8 @@ def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str 
 
     env, robot = cfg["env"], cfg["robot"]
     c = env["control"]
-    spec = ControllerSpec.from_cfg(env, dict(cfg.get("nominal") or {}), mode).to_meta()
+    tip = robot.get("fingertip_ahead_m")
+    spec = ControllerSpec.from_cfg(env, dict(cfg.get("nominal") or {}), mode, tip).to_meta()
     meta = {
         "format": META_FORMAT,
         "controller_mode": mode,
@@ -224,6 +225,10 @@ def export(cfg, out_dir: Path) -> dict:
     # whatever it was trained with (+experiment=deployment_margin runs the deployment policy 5 mm above the board).
     config["env"]["control"]["stuck_release"] = OmegaConf.to_container(cfg.env.control.stuck_release, resolve=True)
     config["env"]["control"]["release_floor"] = bool(cfg.env.control.release_floor)
+    # ... and the release ceiling and the release at rest (with the fingers' reach of the robot it runs on)
+    config["env"]["control"]["release_ceiling"] = OmegaConf.to_container(cfg.env.control.release_ceiling, resolve=True)
+    config["env"]["control"]["release_at_rest"] = bool(cfg.env.control.release_at_rest)
+    config["robot"]["fingertip_ahead_m"] = float(cfg.robot.fingertip_ahead_m)
     config["env"]["grasp"]["hover_m"] = float(cfg.env.grasp.hover_m)
     meta = build_meta(
         config,

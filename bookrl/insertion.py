@@ -16,8 +16,8 @@ import numpy as np
 from bookrl.configview import ConfigView
 from bookrl.control.drive import servo_torque_caps
 from bookrl.control.fusion import MODES
-from bookrl.control.pipeline import Controller, ControllerSpec
-from bookrl.control.targets import apply_increment, clamp_lead
+from bookrl.control.pipeline import RELEASED_BY_CEILING, RELEASED_BY_STUCK_RULE, Controller, ControllerSpec
+from bookrl.control.targets import apply_increment, clamp_lead, reset_to_measured
 from bookrl.errors import require
 from bookrl.inputs import check_action
 from bookrl.kinematics import Kinematics, set_single_thread
@@ -82,8 +82,8 @@ def _check_sizes(env_cfg, mode: str):
 
 
 class Releases:
-    """Per scene, the episode's release: the true leading-face depth it came at (m, NaN before it) and whether the
-    stuck rule made it (1.0, else 0.0; bookrl.control.stuck)."""
+    """Per scene, the episode's release: the true leading-face depth it came at (m, NaN before it) and which rule
+    made it (RELEASED_BY_STUCK_RULE: bookrl.control.stuck; RELEASED_BY_CEILING: env.control.release_ceiling; else 0)."""
 
     def __init__(self, n: int):
         self.depth, self.by_rule = np.full(n, np.nan), np.zeros(n)
@@ -94,7 +94,8 @@ class Releases:
     def record(self, cmd, lead_depth: np.ndarray) -> None:
         """A step's Command (bookrl.control.pipeline) and the true leading-face depth it was given at."""
         self.depth[cmd.released] = lead_depth[cmd.released]
-        self.by_rule[cmd.stuck_release] = 1.0
+        self.by_rule[cmd.stuck_release] = RELEASED_BY_STUCK_RULE
+        self.by_rule[cmd.ceiling_release] = RELEASED_BY_CEILING
 
 
 class StepReward:
@@ -168,7 +169,7 @@ class InsertionTask:
         self.max_steps = int(round(float(env_cfg.episode_s) * ctrl))
         c = env_cfg.control
         self.max_lead_m, self.max_lead_rad = float(c.max_lead_m), np.radians(float(c.max_lead_deg))
-        self.ctrl = Controller(ControllerSpec.from_cfg(env_cfg, nominal_cfg, mode), n)
+        self.ctrl = Controller(ControllerSpec.from_cfg(env_cfg, nominal_cfg, mode, robot.fingertip_ahead_m), n)
         self.thresholds = SuccessThresholds.from_cfg(env_cfg.success)
         self.faults = FaultThresholds.from_cfg(env_cfg.fault)
         self.verdicts = Verdicts.for_env(n, env_cfg, self.thresholds)
@@ -282,15 +283,15 @@ class InsertionTask:
 
     # ------------------------------------------------------------------ step
     def step(self, policy_action: np.ndarray):
-        """policy_action (N,6) in [-1,1] (ignored in nominal mode). Returns obs, reward, terms, terminated, truncated, info.
-
-        Step order: controller command (perceived frame) -> commanded TCP target (accumulated, lead
-        clamped) -> one batched DLS IK step -> physics (servo torque caps if configured) -> outcome.
-        """
+        """policy_action (N,6) in [-1,1] (ignored in nominal mode) -> obs, reward, terms, terminated, truncated, info.
+        Order: controller command (perceived frame) -> commanded TCP target (accumulated, lead clamped; from the measured
+        pose at a release at rest) -> one batched DLS IK step -> physics (servo torque caps if configured) -> outcome."""
         policy_action = np.clip(check_action(policy_action, self.n, ready=self.ready), -1.0, 1.0)
         cmd = self.ctrl.command(self.seen_state, self.seat_depth, policy_action)
         self.releases.record(cmd, self.true_state.lead_depth)
         d = cmd.delta
+        if self.ctrl.spec.release_at_rest:  # the release starts from where the arm is, not from the push's lead
+            reset_to_measured(self.tgt_pos, self.tgt_rot, self.tcp_pos, self.tcp_rot, cmd.released)
         tgt_pos, tgt_rot = apply_increment(self.tgt_pos, self.tgt_rot, d[:, :3], d[:, 3], d[:, 4], self.est_rot)
         self.tgt_pos, self.tgt_rot = clamp_lead(tgt_pos, tgt_rot, self.tcp_pos, self.tcp_rot, self.max_lead_m, self.max_lead_rad)
         q = self.state[:, self.L.q]

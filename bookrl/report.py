@@ -176,6 +176,8 @@ class Group(NamedTuple):
     forward_gate: bool = False  # env.control.forward_gate (rows written before it: the paper's fusion)
     release_floor: bool = False  # env.control.release_floor (rows written before it: the paper's release signal)
     stuck_release: bool = False  # env.control.stuck_release.enabled (rows written before it: the paper's release)
+    release_ceiling: bool = False  # env.control.release_ceiling.enabled (rows written before it: none)
+    release_at_rest: bool = False  # env.control.release_at_rest (rows written before it: from the push's lead)
     settle_s: float = 0.0  # env.grasp.settle_s (rows written before it: no settle)
     hover_mm: float = HOVER_MM_UNRECORDED  # env.grasp.hover_m in mm
     substep_ramp: bool = False  # env.control.drive.substep_ramp (rows written before it: the target jumped)
@@ -201,6 +203,8 @@ class Group(NamedTuple):
             bool(r.get("forward_gate", False)) and r["controller"] != "nominal",  # a no-op for the nominal
             bool(r.get("release_floor", False)) and r["controller"] != "nominal",  # the nominal's own depth: a no-op
             bool(r.get("stuck_release", False)),
+            bool(r.get("release_ceiling", False)),
+            bool(r.get("release_at_rest", False)),
             float(r.get("settle_s", 0.0)),
             float(r.get("hover_mm", HOVER_MM_UNRECORDED)),
             bool(r.get("substep_ramp", False)),
@@ -213,12 +217,7 @@ class Group(NamedTuple):
         parts = []
         if self.budget_m is not None:
             parts.append(f"fine-tuned {self.budget_m:g}M" if self.fine_tuned else f"{self.budget_m:g}M")
-        if self.forward_gate:
-            parts.append("forward gate")
-        if self.release_floor:
-            parts.append("release floor")
-        if self.stuck_release:
-            parts.append("stuck release")
+        parts += [label for field_name, label in _RULE_LABELS if getattr(self, field_name)]
         if self.settle_s > 0:
             parts.append("settled grasp")
         if self.hover_mm != HOVER_MM_UNRECORDED:
@@ -238,6 +237,16 @@ class Group(NamedTuple):
         if self.protocol not in PROTOCOLS:
             return ""
         return paper.summary_quote(self.protocol, self.controller, self.clearance_mm, self.perturbation_scale)
+
+
+# the controller rules a label names when on, in this order
+_RULE_LABELS = (
+    ("forward_gate", "forward gate"),
+    ("release_floor", "release floor"),
+    ("stuck_release", "stuck release"),
+    ("release_ceiling", "release ceiling"),
+    ("release_at_rest", "release at rest"),
+)
 
 
 def _per_axis(values) -> str:
@@ -264,6 +273,8 @@ def _sort_key(key: Group):
         key.forward_gate,
         key.release_floor,
         key.stuck_release,
+        key.release_ceiling,
+        key.release_at_rest,
         key.settle_s,
         key.hover_mm,
         key.substep_ramp,

@@ -24,6 +24,7 @@ class RobotSpec:
     finger_joints: tuple
     finger_max_m: float
     finger_force_n: float
+    fingertip_ahead_m: float  # the fingers end this far ahead of the TCP along the approach axis (m)
     joint_lower: np.ndarray
     joint_upper: np.ndarray
     joint_max_velocity: np.ndarray
@@ -85,6 +86,7 @@ def robot_from_cfg(cfg) -> RobotSpec:
         finger_joints=tuple(cfg.finger_joints),
         finger_max_m=float(cfg.finger_max_m),
         finger_force_n=float(cfg.finger_force_n),
+        fingertip_ahead_m=float(cfg.fingertip_ahead_m),
         joint_lower=arr("joint_lower"),
         joint_upper=arr("joint_upper"),
         joint_max_velocity=arr("joint_max_velocity"),

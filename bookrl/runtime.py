@@ -32,6 +32,8 @@ What a ROS 2 node calls (pseudo-code; no rclpy here):
         T_book = None if rt.book_pose == "from_tcp" else tracker.book_in_base()  # from_tcp: reconstructed
         state = RobotState.from_world(T_book, T_tcp, T_slot, gripper.opening() / gripper.max_opening(), BOOK_SIZE)
         cmd = rt.step(state)
+        if cmd.released and rt.spec.release_at_rest:                 # meta action.release_at_rest: the release
+            target = T_tcp                                           # starts from the measured pose
         target = apply_delta(target, cmd.delta, T_slot)              # accumulate in the slot frame
         servo.publish(clamp_lead(target, T_tcp))                     # same anti wind-up as the sim (meta per_step_limits)
         gripper.send({"hold": SQUEEZE, "open": OPEN, "close": CLOSE}[cmd.gripper])

@@ -1,5 +1,5 @@
-"""The controller of one control step (bookrl.control): the forward gate, the stuck release and the release floor
-beside the paper's fusion."""
+"""The controller of one control step (bookrl.control): the forward gate, the stuck release, the release floor and
+the release ceiling beside the paper's fusion."""
 
 from __future__ import annotations
 
@@ -14,11 +14,14 @@ HOVER_M = 0.002
 
 
 def _spec_of(*overrides: str, mode: str = "residual") -> ControllerSpec:
-    """The controller of +experiment=residual with these overrides, at the tests' hover height."""
+    """The controller of +experiment=residual with these overrides, at the tests' hover height; without the release
+    ceiling unless an override names it (the books of these tests are pushed past the fingers' reach)."""
+    if not any(o.startswith("env.control.release_ceiling.") for o in overrides):
+        overrides = ("env.control.release_ceiling.enabled=false", *overrides)
     cfg = make_cfg("+experiment=residual", *overrides)
     env = OmegaConf.to_container(cfg.env, resolve=True)
     env["grasp"]["hover_m"] = HOVER_M
-    return ControllerSpec.from_cfg(env, cfg.nominal, mode)
+    return ControllerSpec.from_cfg(env, cfg.nominal, mode, cfg.robot.fingertip_ahead_m)
 
 
 def _spec(forward_gate: bool, mode: str = "residual") -> ControllerSpec:
@@ -70,7 +73,9 @@ def test_the_forward_gate_never_holds_back_a_backward_step():
 
 def test_the_forward_gate_is_off_by_default_and_travels_in_the_policy_meta():
     cfg = make_cfg("+experiment=residual")
-    default = ControllerSpec.from_cfg(OmegaConf.to_container(cfg.env, resolve=True), cfg.nominal, "residual")
+    default = ControllerSpec.from_cfg(
+        OmegaConf.to_container(cfg.env, resolve=True), cfg.nominal, "residual", cfg.robot.fingertip_ahead_m
+    )
     assert default.forward_gate is False
     for gate in (False, True):
         meta = _spec(gate).to_meta()
@@ -190,3 +195,44 @@ def test_the_release_floor_leaves_the_stuck_release_and_travels_in_the_policy_me
         assert ControllerSpec.from_meta(meta, control_hz=20.0).release_floor is floor
     del meta["action"]["release_floor"]  # a policy exported before the floor existed
     assert ControllerSpec.from_meta(meta, control_hz=20.0).release_floor is False
+
+
+# ------------------------------------------------------------------ the release ceiling (env.control.release_ceiling)
+
+
+def _ceiling_spec(enabled: bool) -> ControllerSpec:
+    return _spec_of(f"env.control.release_ceiling.enabled={str(enabled).lower()}", "env.control.stuck_release.enabled=false")
+
+
+def test_the_release_ceiling_releases_a_vetoed_book_once_the_fingertips_come_within_the_margin_of_the_mouth():
+    spec = _ceiling_spec(True)
+    cfg = make_cfg("+experiment=residual")
+    tip, margin = cfg.robot.fingertip_ahead_m, cfg.env.control.release_ceiling.margin_m
+    assert spec.release_ceiling_m == -(tip + margin)
+    # _state puts the TCP 150 mm behind the leading face: four books whose TCP is short of the ceiling, just short,
+    # just past it, well past it; the policy vetoes every release
+    tcp_x = np.array([spec.release_ceiling_m - 0.010, spec.release_ceiling_m - 1e-4, spec.release_ceiling_m + 1e-4, -0.005])
+    s = _state(tcp_x + 0.150, [0.0] * 4, [HOVER_M] * 4)
+    np.testing.assert_allclose(s.tcp_pos[:, 0], tcp_x)
+    veto = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, -1.0], (4, 1))
+    cmd = _commands(spec, s, veto)
+    assert cmd.released.tolist() == [False, False, True, True]
+    assert cmd.ceiling_release.tolist() == [False, False, True, True] and not cmd.stuck_release.any()
+    assert not _commands(_ceiling_spec(False), s, veto).released.any()  # the paper: the veto holds
+    # a release the policy asks for is the policy's, not the ceiling's
+    ask = veto * [1, 1, 1, 1, 1, -1]
+    assert not _commands(spec, s, ask).ceiling_release.any()
+
+
+def test_the_release_ceiling_and_the_release_at_rest_travel_in_the_policy_meta():
+    for enabled in (False, True):
+        spec = _spec_of(
+            f"env.control.release_ceiling.enabled={str(enabled).lower()}", f"env.control.release_at_rest={str(enabled).lower()}"
+        )
+        back = ControllerSpec.from_meta(spec.to_meta(), control_hz=60.0)
+        assert back.release_ceiling_m == spec.release_ceiling_m and (back.release_ceiling_m is None) is not enabled
+        assert back.release_at_rest is enabled
+    meta = spec.to_meta()
+    del meta["action"]["release_ceiling_m"], meta["action"]["release_at_rest"]  # a policy exported before them
+    back = ControllerSpec.from_meta(meta, control_hz=60.0)
+    assert back.release_ceiling_m is None and back.release_at_rest is False

@@ -26,6 +26,8 @@ from bookrl.task.slot_frame import quat_to_rot
 from tests.conftest import make_cfg
 
 SMALL = ["env.num_envs=2", "env.num_workers=0"]
+# the shipped deployment policies' metas predate the release ceiling and the release at rest: the sim runs as they do
+AS_SHIPPED = ["env.control.release_ceiling.enabled=false", "env.control.release_at_rest=false"]
 # overrides per variant; "gated": from_tcp deployed with the forward gate (env.control.forward_gate)
 BOOK_POSE = {
     "late": [],
@@ -159,7 +161,7 @@ def test_exported_policy_and_runtime_match_the_sim(exported, variant, monkeypatc
     _, out = exported
     if variant in DEPLOYED:
         experiment, name = DEPLOYED[variant]
-        cfg = make_cfg(f"+experiment={experiment}", *SMALL)
+        cfg = make_cfg(f"+experiment={experiment}", *SMALL, *([] if variant == "margin" else AS_SHIPPED))
         policies = Path(__file__).resolve().parents[1] / "policies"
         path, folder = policies / f"{name}.pt", policies / name
         if variant == "margin":  # exported where it runs, not where it trained

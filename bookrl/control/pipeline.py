@@ -6,7 +6,8 @@ metadata (bookrl.export) all use this module, so the three cannot drift apart:
     perceived task state --nominal_action--> nominal (N, 6)   [action units: one unit = one per-step limit]
     nominal, policy --fuse--> action (N, 6)                    [column 5: release signal a_g]
     a_g > release threshold while grasped --> phase 0 -> 0.5   [irreversible; release_floor: not short of the
-                                                                 nominal's release depth]
+                                                                 nominal's release depth; release_ceiling: at
+                                                                 the latest before the fingers reach the mouth]
     phase 0.5 --ReleaseScript--> scripted open / retreat / reclose; the policy has no say
     action[:, :5] x unit --> task-space increment (dx, dy, dz in m; dyaw, dpitch in rad, slot frame)
 
@@ -54,6 +55,12 @@ class ControllerSpec:
     forward_gate: bool = False  # env.control.forward_gate: gate_forward (bookrl.control.fusion); False = the paper
     release_floor: bool = False  # env.control.release_floor: no release signal short of gains.release_depth_m
     stuck_release: StuckRelease | None = None  # env.control.stuck_release (bookrl.control.stuck); None = the paper
+    # env.control.release_ceiling: a grasped book is released once the perceived TCP is this deep (m, slot frame; the
+    # fingertips then `margin_m` short of the mouth, which fingers wider than the gap cannot enter); None = the paper
+    release_ceiling_m: float | None = None
+    # env.control.release_at_rest: the commanded TCP target is set to the measured pose on the release step (the
+    # push's lead is dropped), so the arm does not lunge when the book stops resisting; False = the paper
+    release_at_rest: bool = False
 
     def __post_init__(self):
         require(self.mode in MODES, f"controller mode '{self.mode}' unknown; allowed: {', '.join(MODES)}")
@@ -69,9 +76,15 @@ class ControllerSpec:
         return ReleaseScript.from_cfg(self.release_s, self.control_hz)
 
     @classmethod
-    def from_cfg(cls, env_cfg, nominal_cfg, mode: str) -> "ControllerSpec":
-        """From the resolved config: env (control, grasp.hover_m, control_hz) and the nominal gains."""
+    def from_cfg(cls, env_cfg, nominal_cfg, mode: str, fingertip_ahead_m: float | None = None) -> "ControllerSpec":
+        """From the resolved config: env (control, grasp.hover_m, control_hz), the nominal gains and the robot's
+        fingertip_ahead_m (needed by the release ceiling)."""
         c = env_cfg["control"]
+        ceiling = c.get("release_ceiling") or {}
+        ceiling_m = None
+        if ceiling.get("enabled", False):
+            require(fingertip_ahead_m is not None, "env.control.release_ceiling needs the robot's fingertip_ahead_m")
+            ceiling_m = -(float(fingertip_ahead_m) + float(ceiling["margin_m"]))
         gains = NominalGains.from_cfg(nominal_cfg, hover_m=float(env_cfg["grasp"]["hover_m"]))
         return cls(
             str(mode),
@@ -83,6 +96,8 @@ class ControllerSpec:
             forward_gate=bool(c.get("forward_gate", False)),
             release_floor=bool(c.get("release_floor", False)),
             stuck_release=StuckRelease.from_cfg(c.get("stuck_release")),
+            release_ceiling_m=ceiling_m,
+            release_at_rest=bool(c.get("release_at_rest", False)),
         )
 
     @classmethod
@@ -101,6 +116,8 @@ class ControllerSpec:
             bool(a.get("forward_gate", False)),  # metas written before the gate existed: the paper's fusion
             bool(a.get("release_floor", False)),  # before the release floor: a_g releases at any depth
             StuckRelease.from_cfg(a.get("stuck_release")),  # and before the stuck release: none
+            a.get("release_ceiling_m"),  # and before the ceiling and the release at rest: neither
+            bool(a.get("release_at_rest", False)),
         )
 
     def to_meta(self) -> dict:
@@ -122,6 +139,10 @@ class ControllerSpec:
                 # the release signal acts only from the nominal's release depth on (perceived leading face)
                 "release_floor": bool(self.release_floor),
                 "stuck_release": self.stuck_release.as_dict() if self.stuck_release else {"enabled": False},
+                # perceived TCP depth (m, slot frame) at which a grasped book is released at the latest; None: no ceiling
+                "release_ceiling_m": self.release_ceiling_m,
+                # on the release step the commanded TCP target is the measured pose (the node resets its target)
+                "release_at_rest": bool(self.release_at_rest),
             },
             "release": {
                 **self.release_s,
@@ -138,6 +159,10 @@ def _release_s(rel) -> dict:
     return {k: float(rel[k]) for k in ("open_s", "retreat_s", "close_s", "retreat_m")}
 
 
+# which rule made a release, as an episode's `released_stuck` metric records it (0: the release signal)
+RELEASED_BY_STUCK_RULE, RELEASED_BY_CEILING = 1.0, 2.0
+
+
 class Command(NamedTuple):
     delta: np.ndarray  # (N, 5) task-space increment in the slot frame: dx, dy, dz (m), dyaw, dpitch (rad)
     released: np.ndarray  # (N,) bool: release requested on this step (phase 0 -> 0.5)
@@ -145,6 +170,7 @@ class Command(NamedTuple):
     grip: np.ndarray  # (N,) gripper code (bookrl.control.release: GRIP_HOLD / GRIP_OPEN / GRIP_CLOSE)
     action: np.ndarray  # (N, 6) fused action in action units (a_g in column 5)
     stuck_release: np.ndarray  # (N,) bool: released on this step by the stuck rule, not by the release signal
+    ceiling_release: np.ndarray  # (N,) bool: released on this step by the release ceiling (and by nothing else)
 
 
 class Controller:
@@ -188,12 +214,16 @@ class Controller:
             by_rule = self.stuck.stuck(s.lead_depth, grasped) & ~released
             released |= by_rule
             self.stuck.record(s.lead_depth, delta[:, 0])
+        by_ceiling = np.zeros(self.n, bool)
+        if spec.release_ceiling_m is not None:  # the fingers would reach the mouth: released now
+            by_ceiling = grasped & (s.tcp_pos[:, 0] >= spec.release_ceiling_m) & ~released
+            released |= by_ceiling
         self.phase[released] = PHASE_RELEASE
         self.timer[released] = 0
         in_rel, dx, grip = spec.release.command(self.phase, self.timer)
         delta[in_rel] = 0.0
         delta[:, 0] += dx
-        return Command(delta, released, in_rel, grip, act, by_rule)
+        return Command(delta, released, in_rel, grip, act, by_rule, by_ceiling)
 
     def advance(self, in_release: np.ndarray) -> None:
         """After the step: count release steps; the script's end starts post-release seating."""

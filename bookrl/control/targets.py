@@ -33,3 +33,9 @@ def clamp_lead(tgt_pos, tgt_rot, meas_pos, meas_rot, max_lead_m, max_lead_rad):
         tgt_rot = tgt_rot.copy()
         tgt_rot[over] = Rotation.from_rotvec(limited).as_matrix() @ meas_rot[over]
     return tgt_pos, tgt_rot
+
+
+def reset_to_measured(tgt_pos, tgt_rot, meas_pos, meas_rot, rows) -> None:
+    """In place: the commanded pose of `rows` (N bools) becomes the measured one (its lead on the arm is dropped)."""
+    tgt_pos[rows] = meas_pos[rows]
+    tgt_rot[rows] = meas_rot[rows]

@@ -13,7 +13,7 @@ neighbours: static         # static (the paper) | dynamic (movable neighbour boo
 visuals: false             # load the robot's visual meshes (rendering only; ~60 MB per scene in PyBullet)
 solver_iterations: 15      # PyBullet numSolverIterations (per 240 Hz substep: 60 per 1/60 s against the soft model's 100)
 
-contact:                   # contact model and its measurement (bookrl/sim/contacts.py, docs/contact_fidelity.md)
+contact:                   # contact model and its measurement (bookrl/sim/contacts.py, experiments/contact_fidelity/notes.md)
   metrics: true            # book overlap + shelf force after every substep (evaluation); training measures it only when
                            # the verdict (success.max_overlap_mm) or the reward (reward.overlap_per_mm) needs it
   erp: 0.2                 # PyBullet erp (non-contact constraints); pybullet's default
@@ -21,7 +21,7 @@ contact:                   # contact model and its measurement (bookrl/sim/conta
   solver_residual_threshold: 1.0e-7   # PyBullet default
   engine: {}               # further setPhysicsEngineParameter keywords: +env.contact.engine.contactSlop=0.0
   static_maximal: true     # shelf and static neighbours as rigid (maximal-coordinate) bodies: identical physics, faster
-  dynamic_maximal: false   # movable neighbours (env.neighbours=dynamic) as rigid bodies (~1.6x env rate) instead of one-link multibodies; NOT the same outcomes (docs/throughput.md)
+  dynamic_maximal: false   # movable neighbours (env.neighbours=dynamic) as rigid bodies (~1.6x env rate) instead of one-link multibodies; NOT the same outcomes (docs/performance.md)
   book_shape: box          # box (exact, box-box contacts) | hull (convex hull + margin: contacts before touching)
   book_margin_m: 0.001     # hull only: edge rounding and contact margin
   box_contacts: sat_hull   # the book's and the neighbours' boxes (boards stay boxes): box (box-box detector, contacts once penetrating) |
@@ -148,6 +148,16 @@ control:
     min_push_m: 0.003      # ... the fused forward command added up to >= 3 mm ...
     progress_ratio: 0.2    # ... and the perceived leading face advanced by less than a fifth of it ...
     min_depth_m: 0.100     # ... with that face >= 100 mm deep (a release above 90 mm is insufficient_depth)
+  release_ceiling:         # beyond the paper: a grasped book is released at the latest when the fingertips (the
+    # robot's fingertip_ahead_m ahead of the perceived TCP) come within margin_m of the mouth. The fingers are wider than
+    # the gap: pushed into the mouth they press on the neighbours' spines (75-155 N in the residual's incomplete
+    # seatings) and the open fingers jam there (bookrl/control/pipeline.py; docs/physics.md)
+    enabled: true
+    margin_m: 0.010
+  # beyond the paper: on the release step the commanded TCP target is the measured pose. Pressing a book at the servo's
+  # limit, the target leads the arm by up to max_lead_m; when the fingers open, the book stops resisting and the arm
+  # lunged into the mouth with open fingers (the residual's incomplete seatings: 11 of 16 seat with it, docs/physics.md)
+  release_at_rest: true
   drive:                   # the arm's position servo (PyBullet POSITION_CONTROL at the vendor torque limits)
     gravity_compensation: true    # add gravity torques (inverse dynamics) so a torque cap limits only the task force
     # [Fx, Fy, Fz (N), Mx, My, Mz (N m)] the servo may push with (null = vendor limits, hundreds of newtons at the

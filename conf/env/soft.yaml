@@ -21,6 +21,9 @@ contact:
 control:
   stuck_release:
     enabled: false
+  release_ceiling:
+    enabled: false
+  release_at_rest: false
   drive:
     gravity_compensation: false
     wrench_limit: null

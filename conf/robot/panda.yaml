@@ -10,6 +10,7 @@ tcp_link: panda_grasptarget                   # tool centre point: z = approach,
 arm_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]
 finger_joints: [panda_finger_joint1, panda_finger_joint2]
 finger_max_m: 0.04                            # per-finger stroke (m); opening = sum of both
+fingertip_ahead_m: 0.011                      # finger collision boxes end 11.2 mm ahead of the TCP along the approach axis (measured in the scene)
 finger_force_n: 40.0                          # torque-hold squeeze per finger (N); URDF effort limit is 20 -> raised below
 # Vendor limits (the pybullet_data URDF declares wider hard limits; we clamp to these).
 joint_lower: [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]

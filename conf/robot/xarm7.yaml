@@ -7,6 +7,7 @@ arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6, joint7]   # revolut
 finger_joints: [left_finger_joint, right_finger_joint]                 # prismatic; 0 = closed, +q opens; gear-coupled (ratio -1)
 finger_max_m: 0.0425                         # per-finger travel (m); opening between pads = 2*q, ~85 mm max
 finger_force_n: 40.0                         # torque-hold squeeze force per finger (N)
+fingertip_ahead_m: 0.015                     # finger collision boxes end 15.0 mm ahead of the TCP along the approach axis (measured in the scene)
 # Joint limits (rad): the manufacturer's official working range (J1,J3,J5,J7 +-360 deg; J2 -118..120;
 # J4 -11..225; J6 -97..180), clipped to the URDF limits where the URDF is narrower (J2 lower -2.059, J4 lower -0.19198).
 joint_lower: [-6.283185, -2.059, -6.283185, -0.19198, -6.283185, -1.692969, -6.283185]
