@@ -198,7 +198,7 @@ class ControlConfig:
 
 @dataclass
 class ContactConfig:
-    """Contact model and its measurement (values in conf/env/default.yaml; docs/contact_fidelity.md)."""
+    """Contact model and its measurement (values in conf/env/default.yaml; experiments/contact_fidelity/notes.md)."""
 
     metrics: bool = MISSING
     erp: float = MISSING

@@ -443,7 +443,7 @@ def intra_op_threads(n: int):
     """torch's intra-op thread count set to n inside, restored after. The update runs on train.torch_threads;
     collection keeps the one thread an env sets (bookrl.kinematics.set_single_thread: batched IK beside the
     workers). Set once at the start instead, the first periodic evaluation's env put the update on one thread
-    for the rest of the run (0.31 -> 0.45-0.50 s per batch from 2M transitions on, docs/throughput.md)."""
+    for the rest of the run (0.31 -> 0.45-0.50 s per batch from 2M transitions on, docs/performance.md)."""
     before = torch.get_num_threads()
     torch.set_num_threads(n)
     try:
@@ -454,7 +454,7 @@ def intra_op_threads(n: int):
 
 def update_dtype(precision: str) -> torch.dtype:
     """The PPO update's matrix-product dtype for train.precision: auto = bf16 where the CPU has AMX tiles
-    (bf16 products ~2.5x faster than fp32 there, measured: docs/throughput.md), else fp32 (without AMX,
+    (bf16 products ~2.5x faster than fp32 there, measured: docs/performance.md), else fp32 (without AMX,
     bf16 is emulated and slower)."""
     if precision == "auto":
         amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()

@@ -25,7 +25,7 @@ BANK, N = "controller_3mm", 64
 PHYSICS = {"stiff": [], "soft": ["env=soft", "env.success.max_overlap_mm=null"]}
 EVAL = [f"eval.bank={BANK}", f"eval.n={N}", "eval.progress=false", "env.num_envs=16", "env.num_workers=2"]
 # fp32: the golden residual was captured before train.precision existed (bf16 is an intentional change of the
-# update's arithmetic, checked by its own test and by a train=quick run: docs/throughput.md)
+# update's arithmetic, checked by its own test and by a train=quick run: docs/performance.md)
 TRAIN = ["+experiment=residual", "train=tiny", "train.torch_threads=1", "train.precision=fp32", "seed=0"]
 
 

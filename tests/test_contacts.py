@@ -230,7 +230,7 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
 
 def test_the_default_physics_is_the_soft_model_with_the_measured_levers():
     """The default contact model is the soft one (env=soft, every earlier figure) with the levers measured in
-    docs/contact_fidelity.md as B at 240 Hz / 15 iterations, and the stuck release and the overlap penalty."""
+    experiments/contact_fidelity/notes.md as B at 240 Hz / 15 iterations, and the stuck release and the overlap penalty."""
     from omegaconf import OmegaConf
 
     levers = [

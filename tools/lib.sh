@@ -6,7 +6,7 @@
 # lane NAME MODULE ARGS...: the same run in the background, at most LANES at once (it waits for a free lane);
 # lanes_wait: wait for every lane. A failing lane ends the script (exit 1) and stops the others.
 # LANES (default 2): on 2 cores two evaluations side by side take 0.74x the time of the two one after the
-# other (one's physics fills the other's main-process gaps; three: no faster; docs/throughput.md), and each
+# other (one's physics fills the other's main-process gaps; three: no faster; docs/performance.md), and each
 # then runs its scenes in one worker (WORKERS, default 1 with lanes, else 2). Outcomes do not depend on either.
 # EXTRA_ARGS: overrides added to every command (smoke tests: EXTRA_ARGS=env.episode_s=1.0).
 LANES=${LANES:-2}

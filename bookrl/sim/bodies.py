@@ -33,9 +33,9 @@ def box_shape_kwargs(half, box_contacts: str) -> dict:
 def rigid_body(c, mass, col, vis, pos, static_maximal: bool, moving_maximal: bool = False) -> int:
     """A single-link body. Static ones (mass 0) as maximal-coordinate (rigid) bodies when static_maximal:
     the same contacts and bit-identical trajectories (tested), but stepSimulation skips them in the
-    multibody pipeline (~9 % less CPU per step, measured; docs/contact_fidelity.md). Movable ones as rigid
+    multibody pipeline (~9 % less CPU per step, measured; experiments/contact_fidelity/notes.md). Movable ones as rigid
     bodies when moving_maximal (env.contact.dynamic_maximal, the movable neighbours): Bullet's rigid-body
-    solver, warm-started, instead of one-link multibodies (~2x cheaper, measured; docs/throughput.md)."""
+    solver, warm-started, instead of one-link multibodies (~2x cheaper, measured; docs/performance.md)."""
     maximal = static_maximal if mass == 0.0 else moving_maximal
     return c.createMultiBody(mass, col, vis, basePosition=list(pos), useMaximalCoordinates=maximal)
 

@@ -80,7 +80,7 @@ class ShelfBodies:
 
     def _board(self, half, pos):
         # boards and walls stay box primitives: as hulls they made the book-board contact worse (measured,
-        # docs/contact_fidelity.md)
+        # experiments/contact_fidelity/notes.md)
         return box_body(self.c, half, pos, self.sh["lateral_friction"], self.static_maximal, rgba=WOOD_RGBA)
 
     def _build_boards(self):

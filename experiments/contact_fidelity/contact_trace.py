@@ -1,4 +1,4 @@
-"""Trace one episode's book contacts substep by substep (the tool behind docs/contact_fidelity.md).
+"""Trace one episode's book contacts substep by substep (the tool behind experiments/contact_fidelity/notes.md).
 
     python experiments/contact_fidelity/contact_trace.py --bank clearance_1mm --row 2 [--window 12] [Hydra overrides...]
 

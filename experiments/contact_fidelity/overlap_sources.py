@@ -1,4 +1,4 @@
-"""Where each episode's deepest lateral overlap happens (the diagnosis behind docs/contact_fidelity.md).
+"""Where each episode's deepest lateral overlap happens (the diagnosis behind experiments/contact_fidelity/notes.md).
 
     python experiments/contact_fidelity/overlap_sources.py --bank clearance_1mm --n 32 [--experiment residual --checkpoint CKPT] \
         [Hydra overrides...]
