@@ -131,3 +131,20 @@ def test_recording_an_unknown_policy_is_one_line_error():
     )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("error: policy 'no_such_policy' has no evaluation")
+
+
+def test_rerecording_refuses_an_unknown_policy_and_an_evaluation_of_another_bank_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    entry = next(e for e in MANIFEST if "evaluation" in e)
+    other = {"checkpoint": f"policies/{entry['file']}", "bank": "deploy_3p84mm", "n": 512}
+    (tmp_path / "summary.json").write_text(json.dumps(other))
+    tool = str(ROOT / "tools" / "rerecord_policy.py")
+    for args, start in (
+        (["no_such_policy", str(tmp_path)], "error: policy 'no_such_policy' is not in policies/manifest.json"),
+        ([entry["file"].removesuffix(".pt"), str(tmp_path)], f"error: {tmp_path}: an evaluation of policies/{entry['file']}"),
+    ):
+        out = subprocess.run([sys.executable, tool, *args], capture_output=True, text=True, cwd=ROOT)
+        assert out.returncode == 2, out.stderr
+        assert out.stderr.strip().splitlines()[-1].startswith(start), out.stderr
