@@ -32,7 +32,7 @@ What a ROS 2 node calls (pseudo-code; no rclpy here):
         T_book = None if rt.book_pose == "from_tcp" else tracker.book_in_base()  # from_tcp: reconstructed
         state = RobotState.from_world(T_book, T_tcp, T_slot, gripper.opening() / gripper.max_opening(), BOOK_SIZE)
         cmd = rt.step(state)
-        if cmd.released and rt.spec.release_at_rest:                 # meta action.release_at_rest: the release
+        if cmd.release_request and rt.spec.release_at_rest:          # meta action.release_at_rest: the release
             target = T_tcp                                           # starts from the measured pose
         target = apply_delta(target, cmd.delta, T_slot)              # accumulate in the slot frame
         servo.publish(clamp_lead(target, T_tcp))                     # same anti wind-up as the sim (meta per_step_limits)
@@ -42,6 +42,13 @@ What a ROS 2 node calls (pseudo-code; no rclpy here):
 The controller step itself (nominal, fusion, release request, scripted release, increment) is
 bookrl.control.pipeline's, the code the simulation runs; the gripper-opening normalisation is
 InsertionTask.opening's (sum of fingers / twice the stroke).
+
+What a robot would not survive is refused (bookrl.runtime_checks): policy_meta.json on load (required keys, rates,
+action units, thresholds, modes, the fusion rule), the grasp transform on reset, every RobotState on every step
+(shapes, finite values, proper rotations, unit quaternions, the opening in [0, 1], a positive book size). A refusal
+is one BookRLError line naming the field, its value and what is allowed; `step` then returns no command and its
+state (phase, release timer, stuck-release window, reconstructed book, step count) stays as it was, so the node
+stops the robot, or steps again with a good state as though the bad one had never come.
 """
 
 from __future__ import annotations
@@ -53,11 +60,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from bookrl.control.fusion import ACTION_DIM, MODES
+from bookrl.control.fusion import ACTION_DIM, MODES, MOTION_DIM
 from bookrl.control.pipeline import Controller, ControllerSpec
 from bookrl.control.release import GRIPPER_COMMANDS
 from bookrl.errors import BookRLError, require
 from bookrl.manifest import verify_shipped
+from bookrl.runtime_checks import NO_BOOK, array, check_book_size, check_meta, check_opening, check_pose, check_state, show
 from bookrl.task.book_pose import PerceivedBook, book_in_tcp, book_pose_mode
 from bookrl.task.observation import OBS_DIM, observation
 from bookrl.task.phase import PHASE_GRASPED
@@ -88,10 +96,13 @@ class RobotState:
 
     @classmethod
     def from_world(cls, T_book, T_tcp, T_slot, opening, book_size) -> "RobotState":
-        """4x4 poses in one common frame (robot base or world) -> state in the slot frame T_slot (T_book may be None)."""
-        T_tcp, T_slot = (np.asarray(T, dtype=np.float64) for T in (T_tcp, T_slot))
+        """4x4 poses in one common frame (robot base or world) -> state in the slot frame T_slot (T_book may be None).
+        Each input is checked first (bookrl.runtime_checks): one BookRLError line naming the bad one."""
+        T_tcp, T_slot = (check_pose(f"RobotState.from_world {k}", T) for k, T in (("T_tcp", T_tcp), ("T_slot", T_slot)))
         Ft, o = T_slot[:3, :3].T, T_slot[:3, 3]
-        T_book = None if T_book is None else np.asarray(T_book, dtype=np.float64)
+        T_book = None if T_book is None else check_pose("RobotState.from_world T_book", T_book)
+        check_opening(opening)
+        check_book_size(book_size)
         return cls(
             None if T_book is None else Ft @ (T_book[:3, 3] - o),
             None if T_book is None else Ft @ T_book[:3, :3],
@@ -118,9 +129,7 @@ def task_state_of(state: RobotState, book: PerceivedBook | None = None, grasped:
     (while `grasped`) or stays where it was last reconstructed, and state.book_pos / book_rot are not read."""
     tcp_pos, tcp_rot = np.asarray(state.tcp_pos, dtype=np.float64)[None], _rot(state.tcp_rot)[None]
     if book is None or book.mode == "true":
-        require(
-            state.book_pos is not None and state.book_rot is not None, "RobotState has no book pose; book_pose true needs one"
-        )
+        require(state.book_pos is not None and state.book_rot is not None, NO_BOOK)
         book_pos, book_quat = np.asarray(state.book_pos, dtype=np.float64)[None], rot_to_quat(_rot(state.book_rot)[None])
     else:
         book_pos, book_quat = book(None, None, tcp_pos, tcp_rot, np.array([grasped]))
@@ -163,6 +172,7 @@ class ResidualRuntime:
 
     def __init__(self, meta, policy=None, control_hz: float | None = None, nominal_only: bool = False):
         self.meta = m = load_meta(meta)
+        check_meta(m, control_hz)  # one BookRLError line naming the key, before anything is built from it
         mode = "nominal" if nominal_only else str(m["controller_mode"])
         require(mode in MODES, f"controller mode '{mode}' unknown; allowed: {', '.join(MODES)}")
         require(
@@ -194,7 +204,21 @@ class ResidualRuntime:
             policy = torch.jit.load(str(policy_path), map_location="cpu").eval()
         except Exception as err:  # not a TorchScript file
             raise BookRLError(f"policy '{policy_path}' is not a TorchScript file ({type(err).__name__})") from None
-        return cls(meta_path, policy, control_hz)
+        rt = cls(meta_path, policy, control_hz)
+        rt.probe_policy(policy_path)
+        return rt
+
+    def probe_policy(self, name) -> None:
+        """The policy maps a (1, OBS_DIM) observation to ACTION_DIM finite actions (one line naming the file otherwise)."""
+        try:
+            a = self.policy_action(np.zeros((1, OBS_DIM)))
+        except Exception as err:  # a TorchScript module of another shape, or one that fails on any input
+            raise BookRLError(f"policy '{name}' fails on a (1, {OBS_DIM}) observation ({type(err).__name__})") from None
+        require(
+            a.shape == (1, ACTION_DIM) and np.isfinite(a).all(),
+            f"policy '{name}' maps a (1, {OBS_DIM}) observation to {show(a)} of shape {a.shape}; "
+            f"must be (1, {ACTION_DIM}) finite actions",
+        )
 
     @classmethod
     def nominal_only(cls, meta, control_hz: float | None = None) -> "ResidualRuntime":
@@ -202,14 +226,14 @@ class ResidualRuntime:
 
     def reset(self, book_in_tcp=None):
         """A new episode. book_in_tcp: the calibrated grasp transform (4x4 book pose in the TCP frame, see
-        grasp_transform); book_pose from_tcp needs it before the first step, book_pose true ignores it."""
+        grasp_transform); book_pose from_tcp needs it before the first step, book_pose true ignores it. A bad one
+        is refused (one BookRLError line) before anything is reset."""
+        T = None if book_in_tcp is None else check_pose("reset book_in_tcp", book_in_tcp)
         self.ctrl = Controller(self.spec, 1)
         self.steps = 0
         self.book = PerceivedBook(self.book_pose, 1)
-        self.has_grasp = book_in_tcp is not None
-        if book_in_tcp is not None:
-            T = np.asarray(book_in_tcp, dtype=np.float64)
-            require(T.shape == (4, 4), f"book_in_tcp must be a 4x4 pose; got shape {T.shape}")
+        self.has_grasp = T is not None
+        if T is not None:
             self.book.set_grasp([0], T[:3, 3], T[:3, :3])
 
     @property
@@ -255,11 +279,16 @@ class ResidualRuntime:
 
     # ------------------------------------------------------------------ step
     def step(self, state: RobotState) -> Command:
-        """One control step: the simulation's controller (bookrl.control.pipeline) on this state."""
+        """One control step: the simulation's controller (bookrl.control.pipeline) on this state. A state that fails its
+        checks (bookrl.runtime_checks.check_state) raises one BookRLError line before anything changes."""
+        require(isinstance(state, RobotState), f"step takes a RobotState, not {type(state).__name__}")
+        check_state(state, need_book=self.book_pose == "true")
         s = self.task_state(state)
         seat = self.seat_depth(state)
         policy = self.policy_action(self.observe(s, state.opening, seat)) if self.mode != "nominal" else np.zeros((1, ACTION_DIM))
         cmd = self.ctrl.command(s, seat, policy)
+        # Unreachable with checked inputs (every column is clipped or scripted); kept so that no NaN ever leaves here.
+        array("command delta", cmd.delta[0], ((MOTION_DIM,),), "must be finite (a bug: please report the state)")
         out = Command(
             cmd.delta[0].copy(),
             bool(cmd.released[0]),
