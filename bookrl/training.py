@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -24,7 +25,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bookrl import checkpoint as ckpt
-from bookrl.errors import positive_int, require
+from bookrl.errors import BookRLError, positive_int, require
 from bookrl.factory import make_env
 from bookrl.robot import robot_from_cfg
 from bookrl.task.reward import TERMS
@@ -235,6 +236,49 @@ def checkpoint_path(run_dir: Path, frames: int | None = None) -> Path:
     return run_dir / "checkpoints" / ("last.pt" if frames is None else f"frames_{frames:09d}.pt")
 
 
+LOCK_NAME = ".lock"  # RUN_DIR/.lock: flock-ed by the process writing the run dir (bookrl.train, tools/park_run.py)
+_HELD_LOCKS: set[int] = set()  # descriptors of the run-dir locks this process holds
+
+
+def _drop_locks_in_child() -> None:
+    """A forked child (a simulation worker) closes its copies of the lock descriptors: the lock is the parent's
+    alone, and is gone the moment the parent dies (closing a copy does not release the parent's lock)."""
+    for fd in _HELD_LOCKS:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD_LOCKS.clear()
+
+
+os.register_at_fork(after_in_child=_drop_locks_in_child)
+
+
+@contextlib.contextmanager
+def run_dir_lock(run_dir: Path):
+    """Hold the exclusive lock of an existing run dir (fcntl.flock on RUN_DIR/.lock) inside; BookRLError at once,
+    with nothing touched, if another process holds it. The kernel releases it when the holder exits, killed or not,
+    so a dead run's dir is never left locked (the .lock file that stays is not the lock)."""
+    import fcntl
+
+    fd = os.open(Path(run_dir) / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:  # BlockingIOError: held by another process
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+        os.close(fd)
+        pid = f" (pid {holder})" if holder.isdigit() else ""
+        raise BookRLError(
+            f"run dir {run_dir}: another process{pid} is writing it; wait for it to end, stop it, or use another run dir"
+        ) from None
+    _HELD_LOCKS.add(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)  # who holds it, for the message above
+        yield
+    finally:
+        _HELD_LOCKS.discard(fd)
+        os.close(fd)  # releases the lock
+
+
 def source_commit() -> str:
     """The commit of the code that runs (short hash, '-dirty' with uncommitted changes to tracked files), or
     'unknown' outside a git checkout: recorded in train_summary.json when the run starts."""
@@ -368,7 +412,15 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
 
 
 def train(cfg: DictConfig, run_dir: Path) -> Path:
-    """Train to train.total_frames (resuming from cfg.resume or the run dir's last.pt); the last checkpoint's path."""
+    """Train to train.total_frames (resuming from cfg.resume or the run dir's last.pt); the last checkpoint's path.
+    The run dir is locked for as long as this writes it (run_dir_lock): a second training into it stops at once."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with run_dir_lock(run_dir):
+        return _train_locked(cfg, run_dir)
+
+
+def _train_locked(cfg: DictConfig, run_dir: Path) -> Path:
     from torchrl.collectors import Collector
 
     mode, sizes = train_sizes(cfg)

@@ -13,6 +13,12 @@ commit that ran it). `unpark` puts them back into a run dir; `bookrl.train` with
 then continues from the checkpoint and appends to the logs. The whole run's wall time is the sum of
 its chunks' (`total_wall_s`). `--keep FRAMES...` also copies the run's periodic checkpoints at those frame
 counts (checkpoints/frames_<FRAMES>.pt) into runs/NAME/kept/, the only other checkpoints git keeps of a run.
+
+Nothing is overwritten that is not this run's: `park` refuses a runs/NAME that holds anything but the parked run
+this chunk continues (same controller, robot and seed, its last chunk ending where this one starts) and builds
+the new runs/NAME beside the old one, renamed into place once complete; `unpark` refuses a run dir that is not
+empty unless --force (which replaces its checkpoints/last.pt and logs/). Both refuse a run dir a training is
+writing (its lock, bookrl.training.run_dir_lock).
 """
 
 from __future__ import annotations
@@ -21,8 +27,10 @@ import argparse
 import csv
 import datetime
 import json
+import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from bookrl import checkpoint as ckpt
@@ -77,49 +85,135 @@ def _parkable(path: Path) -> dict:
     return data
 
 
-def park(run_dir: Path, dest: Path, keep=()) -> dict:
-    from bookrl.training import checkpoint_path
+def _is_empty(path: Path) -> bool:
+    """path does not exist, or is a directory holding nothing but a run-dir lock file."""
+    from bookrl.training import LOCK_NAME
 
-    last = checkpoint_path(run_dir)
-    data = _parkable(last)
-    kept = [checkpoint_path(run_dir, int(f)) for f in keep]
-    for path in kept:  # all checked before anything is copied
-        _parkable(path)
-    frames = int(data["frames"])
-    chunks_path = dest / "chunks.json"
-    chunks = json.loads(chunks_path.read_text())["chunks"] if chunks_path.is_file() else []
+    return not path.exists() or (path.is_dir() and all(p.name == LOCK_NAME for p in path.iterdir()))
+
+
+def _check_same_run(dest: Path, data: dict, record: dict, chunks: list) -> None:
+    """dest is new (or empty), or the parked run this chunk continues: a parked run (chunks.json, last.pt) of the
+    same controller, robot and seed whose last chunk ends where this one starts. Anything else is another run's."""
+    if _is_empty(dest):
+        return
     require(
-        not chunks or frames > chunks[-1]["frames"],
-        f"last.pt is at {frames} frames; {dest} already holds {chunks[-1]['frames'] if chunks else 0}: nothing new to park",
+        chunks and (dest / "last.pt").is_file(),
+        f"{dest} exists and is not a parked run (no chunks.json and last.pt): park into a new runs/NAME",
     )
-    record = chunk_record(run_dir, frames, chunks)
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(last, dest / "last.pt")
+    parked = ckpt.load(dest / "last.pt")
+    ident = lambda d: (d["meta"]["mode"], d["meta"]["robot"], (d.get("config") or {}).get("seed"))  # noqa: E731
+    require(
+        ident(parked) == ident(data) and record["frames_start"] == chunks[-1]["frames"],
+        f"{dest} holds another run (controller, robot, seed {ident(parked)}, ending at {chunks[-1]['frames']} frames; "
+        f"this chunk: {ident(data)} from {record['frames_start']}): park into a new runs/NAME",
+    )
+
+
+def _replace_dir(new: Path, dest: Path, scratch: Path) -> None:
+    """new -> dest by renames (an existing dest goes to scratch first, and comes back if the second rename fails)."""
+    old = scratch / "old"
+    if dest.exists():
+        os.rename(dest, old)
+    try:
+        os.rename(new, dest)
+    except BaseException:
+        if old.exists():
+            os.rename(old, dest)
+        raise
+
+
+def _fill(new: Path, dest: Path, run_dir: Path, last: Path, kept: list, frames: int) -> int:
+    """Everything the parked run holds after this chunk, in new: dest's (kept checkpoints), then this chunk's."""
+    if dest.is_dir():
+        shutil.copytree(dest, new, ignore=lambda d, names: ["logs"] if Path(d) == dest else [])
+    new.mkdir(exist_ok=True)
+    shutil.copyfile(last, new / "last.pt")
     if kept:
-        (dest / "kept").mkdir(exist_ok=True)
+        (new / "kept").mkdir(exist_ok=True)
     for path in kept:
-        shutil.copyfile(path, dest / "kept" / path.name)
-    if (dest / "logs").exists():
-        shutil.rmtree(dest / "logs")
-    n = _copy_scalars(run_dir / "logs" / "scalars", dest / "logs" / "scalars", frames)
+        shutil.copyfile(path, new / "kept" / path.name)
+    n = _copy_scalars(run_dir / "logs" / "scalars", new / "logs" / "scalars", frames)
     overrides = run_dir / ".hydra" / "overrides.yaml"
     if overrides.is_file():
-        shutil.copyfile(overrides, dest / "overrides.yaml")
-    chunks.append(record)
-    total = round(sum(c["wall_s"] for c in chunks), 1)
-    chunks_path.write_text(json.dumps({"chunks": chunks, "frames": frames, "total_wall_s": total}, indent=1) + "\n")
+        shutil.copyfile(overrides, new / "overrides.yaml")
+    return n
+
+
+def park(run_dir: Path, dest: Path, keep=()) -> dict:
+    """run_dir's last.pt (and kept checkpoints, logs, overrides, this chunk's record) into dest, a new runs/NAME or
+    the parked run it continues. Built beside dest and renamed into place: on an error dest is as it was."""
+    from bookrl.training import checkpoint_path, run_dir_lock
+
+    run_dir, dest = Path(run_dir), Path(dest)
+    require(run_dir.is_dir(), f"run dir {run_dir} not found")
+    with run_dir_lock(run_dir):  # no training writes it meanwhile
+        last = checkpoint_path(run_dir)
+        data = _parkable(last)
+        kept = [checkpoint_path(run_dir, int(f)) for f in keep]
+        for path in kept:  # all checked before anything is copied
+            _parkable(path)
+        frames = int(data["frames"])
+        chunks_path = dest / "chunks.json"
+        chunks = json.loads(chunks_path.read_text())["chunks"] if chunks_path.is_file() else []
+        require(
+            not chunks or frames > chunks[-1]["frames"],
+            f"last.pt is at {frames} frames; {dest} already holds {chunks[-1]['frames'] if chunks else 0}: nothing new to park",
+        )
+        record = chunk_record(run_dir, frames, chunks)
+        _check_same_run(dest, data, record, chunks)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=f".{dest.name}.park-", dir=dest.parent))
+        try:
+            n = _fill(scratch / "new", dest, run_dir, last, kept, frames)
+            chunks.append(record)
+            total = round(sum(c["wall_s"] for c in chunks), 1)
+            text = json.dumps({"chunks": chunks, "frames": frames, "total_wall_s": total}, indent=1) + "\n"
+            (scratch / "new" / "chunks.json").write_text(text)
+            _replace_dir(scratch / "new", dest, scratch)
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
     print(f"parked {run_dir} at {frames} frames in {dest} ({n} scalar logs; {len(chunks)} chunks, {total} s in all)")
     return record
 
 
-def unpark(src: Path, run_dir: Path) -> list[str]:
+def _move_into(staged: Path, run_dir: Path) -> None:
+    """staged/checkpoints/last.pt and staged/logs into run_dir (an existing logs/ moved aside into staged first)."""
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    if (staged / "logs").is_dir():
+        if (run_dir / "logs").exists():
+            os.rename(run_dir / "logs", staged / "old_logs")
+        os.rename(staged / "logs", run_dir / "logs")
+    os.replace(staged / "checkpoints" / "last.pt", run_dir / "checkpoints" / "last.pt")
+
+
+def unpark(src: Path, run_dir: Path, force: bool = False) -> list[str]:
+    """src's last.pt and logs into run_dir, new or empty (force: replace its checkpoints/last.pt and logs/)."""
+    from bookrl.training import run_dir_lock
+
+    src, run_dir = Path(src), Path(run_dir)
     data = ckpt.load(src / "last.pt")
-    last = run_dir / "checkpoints" / "last.pt"
-    require(not last.exists(), f"{last} exists; unpark into a new run dir (it would be overwritten)")
-    last.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src / "last.pt", last)
-    if (src / "logs").is_dir():
-        shutil.copytree(src / "logs", run_dir / "logs", dirs_exist_ok=True)
+    require(
+        force or _is_empty(run_dir),
+        f"{run_dir} exists and is not empty; unpark into a new run dir (--force replaces its checkpoints/last.pt and logs)",
+    )
+    require(not run_dir.exists() or run_dir.is_dir(), f"{run_dir} is not a directory")
+    created = not run_dir.exists()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with run_dir_lock(run_dir):  # not while a training writes it
+        staged = Path(tempfile.mkdtemp(prefix=".unpark-", dir=run_dir))
+        try:
+            (staged / "checkpoints").mkdir()
+            shutil.copyfile(src / "last.pt", staged / "checkpoints" / "last.pt")
+            if (src / "logs").is_dir():
+                shutil.copytree(src / "logs", staged / "logs")
+            _move_into(staged, run_dir)
+        except BaseException:
+            if created:  # a run dir this made: gone again
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise
+        finally:
+            shutil.rmtree(staged, ignore_errors=True)
     overrides = []
     if (src / "overrides.yaml").is_file():
         from omegaconf import OmegaConf
@@ -140,11 +234,12 @@ def main(argv=None) -> int:
     u = sub.add_parser("unpark", help="runs/NAME -> run dir")
     u.add_argument("src", type=Path)
     u.add_argument("run_dir", type=Path)
+    u.add_argument("--force", action="store_true", help="into a non-empty run dir: replace its checkpoints/last.pt and logs")
     args = ap.parse_args(argv)
     if args.what == "park":
         park(args.run_dir, args.dest, args.keep)
     else:
-        unpark(args.src, args.run_dir)
+        unpark(args.src, args.run_dir, args.force)
     return 0
 
 
