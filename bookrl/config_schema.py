@@ -441,6 +441,7 @@ class ProtocolConfig:
 @dataclass
 class ExportConfig:
     out: Optional[str] = None  # python -m bookrl.export export.out=DIR
+    force: bool = False  # export into a non-empty DIR or over a shipped export (policies/NAME/)
 
 
 @dataclass

@@ -13,12 +13,17 @@ of TorchRL's deterministic TanhNormal sample. `policy_meta.json` holds what a ru
 the network (bookrl.runtime.ResidualRuntime reads it): controller mode, observation scales and book
 pose (env.observation.book_pose), action unit sizes (= per-step limits), release threshold and
 script, control / physics rates, nominal gains, robot and the frames trained. The last printed line is the output directory.
+
+The output directory must be new or empty, and not a shipped export (a folder of policies/ that policies/manifest.json
+lists), unless export.force=true; both files are written to temporary files and renamed into place together.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -184,17 +189,81 @@ def build_meta(cfg: dict, mode: str, frames: int | None = None, checkpoint: str 
     return meta
 
 
-def export(cfg, out_dir: Path) -> dict:
-    """Write policy.pt (unless nominal) and policy_meta.json into out_dir; return the meta dict."""
+def shipped_export(out_dir: Path) -> str | None:
+    """'MANIFEST: NAME' when out_dir is (or is inside) a shipped policy's folder NAME/, one that the manifest.json
+    beside it lists (policies/NAME/ of policies/manifest.json); else None."""
+    from bookrl.manifest import MANIFEST, _entries
+
+    path = Path(out_dir).resolve()
+    for folder in (path, *path.parents):
+        manifest = folder.parent / MANIFEST
+        if folder == folder.parent or not manifest.is_file():
+            continue
+        with contextlib.suppress(BookRLError, OSError):  # some other manifest.json: not a policy manifest
+            for entry in _entries(manifest):
+                files = [str(f.get("file", "")) for f in entry.get("export", []) if isinstance(f, dict)]
+                names = {str(entry.get("file", "")).removesuffix(".pt"), *(f.split("/")[0] for f in files)}
+                if folder.name in names:
+                    return f"{manifest}: {folder.name}"
+    return None
+
+
+def check_out_dir(out_dir: Path, force: bool, own=()) -> None:
+    """out_dir is new or empty (but for the names in own, which this run itself wrote), and no shipped export:
+    else BookRLError naming it, unless force."""
+    if force:
+        return
+    shipped = shipped_export(out_dir)
+    require(
+        shipped is None,
+        f"export.out={out_dir} is a shipped policy's export ({shipped}); export elsewhere, or export.force=true to replace it",
+    )
+    require(not out_dir.exists() or out_dir.is_dir(), f"export.out={out_dir} is a file, not a directory")
+    held = sorted(p.name for p in out_dir.iterdir() if p.name not in own) if out_dir.is_dir() else []
+    require(
+        not held,
+        f"export.out={out_dir} is not empty (holds {', '.join(held[:3])}); export into a new directory, "
+        "or export.force=true to overwrite",
+    )
+
+
+def write_atomically(out_dir: Path, writers: dict) -> None:
+    """{file name: writer(path)} into out_dir: every file written to a temporary name first, then all renamed into
+    place. On an error nothing stays of them (nor out_dir, if this made it)."""
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = {name: out_dir / f".{name}.tmp-{os.getpid()}" for name in writers}
+    try:
+        for name, write in writers.items():
+            write(tmp[name])
+        for name in writers:
+            os.replace(tmp[name], out_dir / name)
+    except BaseException:
+        for t in tmp.values():
+            t.unlink(missing_ok=True)
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()
+        raise
+
+
+def _meta_writer(meta: dict):
+    return lambda p: p.write_text(json.dumps(meta, indent=1))
+
+
+def export(cfg, out_dir: Path, own=()) -> dict:
+    """Write policy.pt (unless nominal) and policy_meta.json into out_dir (new or empty, no shipped export; but for
+    the names in own, or with export.force=true); return the meta dict."""
     from bookrl import checkpoint as ckpt
 
     out_dir = Path(out_dir)
+    force = bool(OmegaConf.select(cfg, "export.force", default=False))
     if cfg.checkpoint is None:
         mode = str(cfg.controller.mode)
         require(mode == "nominal", f"controller '{mode}' needs checkpoint=PATH (only +experiment=nominal exports without one)")
+        check_out_dir(out_dir, force, own)
         meta = build_meta(OmegaConf.to_container(cfg, resolve=True), "nominal")
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "policy_meta.json").write_text(json.dumps(meta, indent=1))
+        write_atomically(out_dir, {"policy_meta.json": _meta_writer(meta)})
         return meta
     path = str(cfg.checkpoint)
     data = ckpt.load(path)
@@ -202,6 +271,7 @@ def export(cfg, out_dir: Path) -> dict:
         isinstance(data.get("config"), dict) and "env" in data["config"],
         f"checkpoint '{path}' has no saved config; it was not written by bookrl.train",
     )
+    check_out_dir(out_dir, force, own)
     gate = bool(cfg.env.control.forward_gate)
     ckpt.check_forward_gate(data, path, gate)
     policy = frozen_policy(data, path)
@@ -237,9 +307,7 @@ def export(cfg, out_dir: Path) -> dict:
         checkpoint=path,
         norm=(policy.loc.tolist(), policy.scale.tolist(), policy.obs_clip),
     )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    scripted.save(str(out_dir / "policy.pt"))
-    (out_dir / "policy_meta.json").write_text(json.dumps(meta, indent=1))
+    write_atomically(out_dir, {"policy.pt": lambda p: scripted.save(str(p)), "policy_meta.json": _meta_writer(meta)})
     return meta
 
 
@@ -247,8 +315,13 @@ def export(cfg, out_dir: Path) -> dict:
 @cli_guard(frozen_bank=False)
 def main(cfg: DictConfig) -> None:
     out = OmegaConf.select(cfg, "export.out")
+    own = ()
+    if out is None:  # its own run dir, which Hydra has just written its config and log into
+        from hydra.core.hydra_config import HydraConfig
+
+        own = (".hydra", f"{HydraConfig.get().job.name}.log")
     out_dir = Path(str(out)) if out is not None else hydra_output_dir()
-    export(cfg, out_dir)
+    export(cfg, out_dir, own)
     print(str(out_dir))
 
 

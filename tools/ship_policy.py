@@ -2,6 +2,7 @@
 
     python tools/ship_policy.py RUN_DIR NAME [--commit SHA] [--eval EVAL_DIR] [--experiment NAME] [--note TEXT]
                                   [--tag recommended] [--parent SHIPPED_NAME] [--checkpoint RUN_DIR/checkpoints/frames_N.pt]
+                                  [--force]
 
 RUN_DIR is a `bookrl.train` run directory (checkpoints/last.pt, train_summary.json), or a run parked in
 chunks (runs/NAME: last.pt, chunks.json; tools/park_run.py). Writes
@@ -13,22 +14,34 @@ evaluation of it (`bookrl.evaluate`'s summary.json), the physics model it was tr
 or custom, read from its configuration) and any --tag. --experiment: the `+experiment=` the policy runs under, for
 its export and in the manifest (default: its controller; `deployment` exports the forward gate with it). Every
 file must stay under 2 MB.
+
+NAME is a plain file stem (letters, digits, _ - .; not starting with '.'). A NAME the manifest lists, or that
+policies/ holds, is refused unless --force (which replaces that policy). Everything is built in a temporary folder
+inside policies/ and moved into place once all of it succeeded, the manifest last (a temporary file renamed over
+it): on an error policies/ is as it was. Errors are one line, exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from bookrl import checkpoint as ckpt
 from bookrl import manifest
+from bookrl.cli import cli_guard
+from bookrl.errors import require
 
-ROOT = Path(__file__).resolve().parents[1]
+CODE = Path(__file__).resolve().parents[1]  # the repository whose bookrl runs the export
+ROOT = CODE  # the repository shipped into (tests point it, and POLICIES, at a copy)
 POLICIES = ROOT / "policies"
+NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")  # a plain file stem: policies/NAME.pt, policies/NAME/
 EVAL_KEYS = (
     "bank",
     "n",
@@ -76,11 +89,15 @@ def physics_label(env: dict) -> str:
     return "custom"
 
 
-def _file_entry(path: Path) -> dict:
+def _file_entry(path: Path, root: Path | None = None) -> dict:
+    """A manifest file record of path, named relative to root (default POLICIES)."""
     size = path.stat().st_size
-    if size >= manifest.MAX_FILE_BYTES:
-        raise SystemExit(f"{path}: {size} bytes, shipped files must stay under {manifest.MAX_FILE_BYTES}")
-    return {"file": str(path.relative_to(POLICIES)), "sha256": manifest.sha256(path), "bytes": size}
+    require(size < manifest.MAX_FILE_BYTES, f"{path}: {size} bytes, shipped files must stay under {manifest.MAX_FILE_BYTES}")
+    return {
+        "file": path.relative_to(POLICIES if root is None else root).as_posix(),
+        "sha256": manifest.sha256(path),
+        "bytes": size,
+    }
 
 
 def _trained(run_dir: Path) -> tuple[Path, dict]:
@@ -88,7 +105,9 @@ def _trained(run_dir: Path) -> tuple[Path, dict]:
     runs/NAME/last.pt + chunks.json, whose wall time is the sum of its chunks')."""
     chunks = run_dir / "chunks.json"
     if not chunks.is_file():
-        return run_dir / "checkpoints" / "last.pt", json.loads((run_dir / "train_summary.json").read_text())
+        summary = run_dir / "train_summary.json"
+        require(summary.is_file(), f"{summary} not found: RUN_DIR must be a bookrl.train run dir or a parked runs/NAME")
+        return run_dir / "checkpoints" / "last.pt", json.loads(summary.read_text())
     parked = json.loads(chunks.read_text())
     last = parked["chunks"][-1]
     summary = {
@@ -102,10 +121,10 @@ def _trained(run_dir: Path) -> tuple[Path, dict]:
     return run_dir / "last.pt", summary
 
 
-def _args():
+def _args(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("run_dir", type=Path)
-    ap.add_argument("name")
+    ap.add_argument("name", help="a plain file stem: letters, digits, _ - . (policies/NAME.pt, policies/NAME/)")
     ap.add_argument(
         "--commit", default=None, help="the commit whose code trained the run (default: the one its training summary records)"
     )
@@ -119,31 +138,59 @@ def _args():
         "--checkpoint", type=Path, default=None, help="a checkpoint of the run to ship instead of its last (e.g. frames_*.pt)"
     )
     ap.add_argument("--parent", default=None, help="the shipped policy it was fine-tuned from (init_from), if any")
-    return ap.parse_args()
+    ap.add_argument("--force", action="store_true", help="replace a policy already shipped under NAME")
+    return ap.parse_args(argv)
 
 
-def main():
-    args = _args()
-    src, summary = _trained(args.run_dir)
-    if args.checkpoint is not None:  # an earlier checkpoint of the run: its own frame count, the run's summary beside it
-        src = args.checkpoint
-    commit = args.commit or summary.get("commit")
-    if not commit:
-        raise SystemExit(f"{args.run_dir}: its training summary records no commit; pass --commit SHA")
-    data = ckpt.load(src)
-    POLICIES.mkdir(exist_ok=True)
-    dst = POLICIES / f"{args.name}.pt"
-    shutil.copyfile(src, dst)
-    mode = data["meta"]["mode"]
-    experiment = args.experiment or mode
-    # the export's meta records the checkpoint path: relative to the repository, nothing of this machine
-    cmd = [sys.executable, "-m", "bookrl.export", f"+experiment={experiment}", f"checkpoint={dst.relative_to(ROOT)}"]
-    subprocess.run([*cmd, f"export.out={(POLICIES / args.name).relative_to(ROOT)}"], cwd=ROOT, check=True)
+def _listing() -> dict:
+    path = POLICIES / manifest.MANIFEST
+    return json.loads(path.read_text()) if path.is_file() else {"format": 1, "policies": []}
+
+
+def check_name(name: str, force: bool) -> None:
+    """NAME is a plain file stem, and (unless force) neither listed in the manifest nor present in policies/;
+    even with force, NAME names nothing of another policy's (nor the manifest)."""
+    require(
+        NAME.fullmatch(name) is not None,
+        f"policy name {name!r} not allowed: a plain file stem of letters, digits, _ - . (not empty, no path separator, "
+        "not starting with '.')",
+    )
+    files = {f["file"] for e in _listing()["policies"] for f in [e, *e.get("export", [])]}
+    ours = {f"{name}.pt", f"{name}/policy.pt", f"{name}/policy_meta.json"}
+    require(name != manifest.MANIFEST, f"policy name {name!r} not allowed: {POLICIES / name} is the manifest")
+    require(
+        not any(f == name or f.startswith(f"{name}/") for f in files - ours),
+        f"policy name {name!r} not allowed: {POLICIES / name} belongs to another shipped policy",
+    )
+    if force:
+        return
+    require(
+        f"{name}.pt" not in files,
+        f"policy '{name}' is already shipped ({POLICIES / manifest.MANIFEST} lists {name}.pt); "
+        "ship it under another name, or --force to replace it",
+    )
+    present = [p for p in (POLICIES / f"{name}.pt", POLICIES / name) if p.exists() or p.is_symlink()]
+    require(not present, f"policy '{name}': {present[0] if present else ''} exists; ship under another name, or --force")
+
+
+def _export(stage: Path, name: str, experiment: str) -> None:
+    """bookrl.export of stage/policies/NAME.pt into stage/policies/NAME, run in stage: the meta records the checkpoint
+    as policies/NAME.pt, where it will be, and Hydra's run dir of it stays inside stage."""
+    rel = POLICIES.relative_to(ROOT)
+    cmd = [sys.executable, "-m", "bookrl.export", f"+experiment={experiment}", f"checkpoint={(rel / f'{name}.pt').as_posix()}"]
+    cmd += [f"export.out={(rel / name).as_posix()}", "export.force=true"]  # force: into this ship's own new folder
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(CODE), os.environ.get("PYTHONPATH")) if p)}
+    done = subprocess.run(cmd, cwd=stage, env=env)
+    require(done.returncode == 0, f"exporting '{name}' failed (bookrl.export exit {done.returncode}); {POLICIES} is unchanged")
+
+
+def _entry(args, data: dict, summary: dict, commit: str, shadow: Path, experiment: str) -> dict:
+    """NAME's manifest entry, its files hashed where they are staged (shadow = stage/policies)."""
     config = data["config"]
     entry = {
-        **_file_entry(dst),
-        "export": [_file_entry(POLICIES / args.name / f) for f in ("policy.pt", "policy_meta.json")],
-        "controller": mode,
+        **_file_entry(shadow / f"{args.name}.pt", shadow),
+        "export": [_file_entry(shadow / args.name / f, shadow) for f in ("policy.pt", "policy_meta.json")],
+        "controller": data["meta"]["mode"],
         "experiment": experiment,
         "robot": data["meta"]["robot"],
         "seed": int(config["seed"]),
@@ -164,12 +211,64 @@ def main():
     if args.eval is not None:
         ev = json.loads((args.eval / "summary.json").read_text())
         entry["evaluation"] = {k: ev[k] for k in EVAL_KEYS if k in ev}
-    manifest_path = POLICIES / manifest.MANIFEST
-    listing = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {"format": 1, "policies": []}
+    return entry
+
+
+def _install(stage: Path, shadow: Path, entry: dict, name: str, force: bool) -> None:
+    """NAME.pt and NAME/ renamed from shadow into policies/ (with force, what they replace goes into stage first),
+    then the manifest, last, by os.replace of a temporary file. On an error every rename is undone."""
+    listing = _listing()  # read again: the manifest as it is now
+    require(force or all(e["file"] != entry["file"] for e in listing["policies"]), f"policy '{name}' was shipped meanwhile")
     listing["policies"] = [e for e in listing["policies"] if e["file"] != entry["file"]] + [entry]
-    manifest_path.write_text(json.dumps(listing, indent=1) + "\n")
+    (stage / "replaced").mkdir()
+    done = []  # (from, to) of every rename made
+    try:
+        for item in (f"{name}.pt", name):
+            if (POLICIES / item).exists():
+                os.rename(POLICIES / item, stage / "replaced" / item)
+                done.append((POLICIES / item, stage / "replaced" / item))
+            os.rename(shadow / item, POLICIES / item)
+            done.append((shadow / item, POLICIES / item))
+        tmp = stage / manifest.MANIFEST
+        tmp.write_text(json.dumps(listing, indent=1) + "\n")
+        os.replace(tmp, POLICIES / manifest.MANIFEST)
+    except BaseException:
+        for a, b in reversed(done):
+            os.rename(b, a)
+        raise
+
+
+def ship(args) -> dict:
+    """Check everything, build NAME.pt, NAME/ and its entry in a temporary folder inside policies/, and move them into
+    place only once all of it succeeded: on an error policies/ is as it was."""
+    check_name(args.name, args.force)
+    src, summary = _trained(args.run_dir)
+    if args.checkpoint is not None:  # an earlier checkpoint of the run: its own frame count, the run's summary beside it
+        src = args.checkpoint
+    commit = args.commit or summary.get("commit")
+    require(bool(commit), f"{args.run_dir}: its training summary records no commit; pass --commit SHA")
+    require(args.eval is None or (args.eval / "summary.json").is_file(), f"{args.eval}: no summary.json (--eval EVAL_DIR)")
+    data = ckpt.load(src)
+    experiment = args.experiment or data["meta"]["mode"]
+    POLICIES.mkdir(exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".ship-{args.name}-", dir=POLICIES))
+    try:
+        shadow = stage / POLICIES.relative_to(ROOT)  # policies/ as it will be, for what is shipped under NAME
+        shadow.mkdir(parents=True)
+        shutil.copyfile(src, shadow / f"{args.name}.pt")
+        _export(stage, args.name, experiment)
+        entry = _entry(args, data, summary, commit, shadow, experiment)
+        _install(stage, shadow, entry, args.name, args.force)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return entry
+
+
+def main(argv=None) -> int:
+    entry = ship(_args(argv))
     print(json.dumps({"shipped": entry["file"], "sha256": entry["sha256"], "bytes": entry["bytes"]}))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli_guard(main)())  # a BookRLError: one line on stderr, exit code 2
