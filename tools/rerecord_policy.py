@@ -51,7 +51,8 @@ def main(argv=None) -> int:
     )
     out = POLICIES / a.name
     cmd = [sys.executable, "-m", "bookrl.export", f"+experiment={entry.get('experiment', entry['controller'])}"]
-    subprocess.run([*cmd, f"checkpoint=policies/{entry['file']}", f"export.out=policies/{a.name}"], cwd=ROOT, check=True)
+    args = [f"checkpoint=policies/{entry['file']}", f"export.out=policies/{a.name}", "export.force=true"]  # its own export
+    subprocess.run([*cmd, *args], cwd=ROOT, check=True)
     entry["export"] = [_file_entry(out / f) for f in ("policy.pt", "policy_meta.json")]
     entry["evaluation"] = {k: ev[k] for k in EVAL_KEYS if k in ev}
     recorded = RECORDED / a.name
