@@ -2,7 +2,7 @@
 
 Per control step (`check_state`, `check_pose`, `check_opening`, `check_book_size`): every array of the right shape,
 finite, rotations proper (orthonormal within ROT_TOL, det +1), quaternions unit length (within QUAT_TOL), the gripper
-opening in [0, 1] (within OPENING_TOL), the book size positive. On load (`check_meta`): the keys the runtime and the
+opening within OPENING_RANGE, the book size positive. On load (`check_meta`): the keys the runtime and the
 node read are present, rates, action units, thresholds and modes within the same rules as the config
 (bookrl.config_schema), the fusion rule the one bookrl.control.fusion gives for the meta's controller mode.
 
@@ -26,7 +26,9 @@ from bookrl.task.observation import OBS_DIM
 
 ROT_TOL = 1e-5  # max |R^T R - I| entry of a rotation matrix (and of a 4x4 pose's bottom row from [0, 0, 0, 1])
 QUAT_TOL = 1e-3  # | |q| - 1 | of an xyzw quaternion (scipy normalises it; a zero or far-off one is a broken input)
-OPENING_TOL = 0.05  # the gripper opening may leave [0, 1] by this much (finger encoders overshoot their stroke)
+# the gripper opening's accepted range: 0 closed .. 1 open, with room for what the simulated xArm7 reads while its
+# gear-coupled fingers spring open and squeeze past closed (2.06 and -0.22 measured); a reading outside is a fault
+OPENING_RANGE = (-0.5, 2.5)
 MAX_UNIT_M, MAX_UNIT_DEG = 0.05, 10.0  # largest per-step limit (one action unit) and TCP lead a meta may set
 NO_BOOK = "RobotState has no book pose; book_pose true needs one"
 POSITION = "must be 3 finite numbers, shape (3,): x, y, z (m)"
@@ -122,9 +124,10 @@ def check_pose(key: str, value) -> np.ndarray:
 
 
 def check_opening(value) -> None:
-    what = f"must be one finite number in [0, 1] (the gripper opening: 0 closed .. 1 open; tolerance {OPENING_TOL:g})"
+    lo, hi = OPENING_RANGE
+    what = f"must be one finite number in [{lo:g}, {hi:g}] (the gripper opening: 0 closed .. 1 open)"
     o = array("RobotState.opening", value, ((),), what)
-    if not -OPENING_TOL <= float(o) <= 1.0 + OPENING_TOL:
+    if not lo <= float(o) <= hi:
         fail("RobotState.opening", o, what)
 
 

@@ -72,7 +72,7 @@ QUAT = "must be a unit xyzw quaternion (|q| = 1 within 0.001)"
 PROPER = "must be a proper rotation (R^T R = I within 1e-05, det +1)"
 POSITION = "must be 3 finite numbers, shape (3,): x, y, z (m)"
 ROTATION = "must be finite, a rotation matrix of shape (3, 3) (axes as columns) or an xyzw quaternion of shape (4,)"
-OPENING = "must be one finite number in [0, 1] (the gripper opening: 0 closed .. 1 open; tolerance 0.05)"
+OPENING = "must be one finite number in [-0.5, 2.5] (the gripper opening: 0 closed .. 1 open)"
 SIZE = "must be 3 finite numbers > 0, shape (3,): depth, thickness, height (m)"
 # field -> bad value -> the line: (not finite, wrong shape, not numbers, no rotation, out of range, missing)
 STATE_CASES = {
@@ -98,8 +98,8 @@ STATE_CASES = {
         np.diag([1.0, 1.0, -1.0]),
         f"RobotState.tcp_rot=[[1, 0, 0], [0, 1, 0], [0, 0, -1]] not allowed; {PROPER}; max |R^T R - I| = 0, det -1",
     ),
-    "opening above 1": ("opening", 1.2, f"RobotState.opening=1.2 not allowed; {OPENING}"),
-    "opening below 0": ("opening", -0.1, f"RobotState.opening=-0.1 not allowed; {OPENING}"),
+    "opening above 1": ("opening", 3.0, f"RobotState.opening=3 not allowed; {OPENING}"),
+    "opening below 0": ("opening", -0.6, f"RobotState.opening=-0.6 not allowed; {OPENING}"),
     "book size zero": ("book_size", [0.156, 0.0, 0.236], f"RobotState.book_size=[0.156, 0, 0.236] not allowed; {SIZE}"),
     "no book pose": ("book_pos", None, "RobotState has no book pose; book_pose true needs one"),
 }
