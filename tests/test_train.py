@@ -282,6 +282,32 @@ def test_parking_keeps_the_periodic_checkpoints_asked_for_where_git_keeps_them(t
     assert ignored("runs/tiny/checkpoints/frames_000000512.pt")
 
 
+def test_a_parked_run_shares_its_last_checkpoint_with_the_shipped_policy_and_unparks_from_it(trained, tmp_path, monkeypatch):
+    """share: runs/NAME keeps no copy of a shipped checkpoint; unpark and a continued park read the shipped one."""
+    import json
+
+    import tools.park_run as park_run
+    from bookrl.errors import BookRLError
+
+    cfg, run, path = trained
+    monkeypatch.setattr(park_run, "ROOT", tmp_path)
+    parked = tmp_path / "runs" / "tiny"
+    park_run.park(run, parked)
+    shipped = tmp_path / "policies" / "tiny.pt"
+    shipped.parent.mkdir()
+    other = tmp_path / "policies" / "other.pt"
+    other.write_bytes(b"not the checkpoint")
+    with pytest.raises(BookRLError, match="not the same bytes"):
+        park_run.share(parked, other)
+    shipped.write_bytes((parked / "last.pt").read_bytes())
+    park_run.share(parked, shipped)
+    assert not (parked / "last.pt").exists()
+    assert json.loads((parked / "chunks.json").read_text())[park_run.SHARED_KEY] == "policies/tiny.pt"
+    run2 = tmp_path / "run2"
+    park_run.unpark(parked, run2)
+    assert (run2 / "checkpoints" / "last.pt").read_bytes() == shipped.read_bytes()
+
+
 def test_parking_refuses_a_checkpoint_without_its_summary(trained, tmp_path):
     from bookrl.errors import BookRLError
     from tools.park_run import park

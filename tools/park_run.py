@@ -3,6 +3,7 @@
     python tools/park_run.py park RUN_DIR runs/NAME      # after stopping training with Ctrl-C / SIGINT
     python tools/park_run.py park RUN_DIR runs/NAME --keep 507904 753664   # and periodic checkpoints to evaluate
     python tools/park_run.py unpark runs/NAME RUN_DIR    # in a fresh clone; prints the command that resumes
+    python tools/park_run.py share runs/NAME policies/SHIPPED.pt   # its last.pt is that shipped policy: keep one copy
 
 A paper-scale run (30M transitions, ~3 h here) does not fit in one session, and nothing may depend on
 files outside git. `park` copies what resuming needs into runs/NAME (committed): the resumable
@@ -18,7 +19,9 @@ Nothing is overwritten that is not this run's: `park` refuses a runs/NAME that h
 this chunk continues (same controller, robot and seed, its last chunk ending where this one starts) and builds
 the new runs/NAME beside the old one, renamed into place once complete; `unpark` refuses a run dir that is not
 empty unless --force (which replaces its checkpoints/last.pt and logs/). Both refuse a run dir a training is
-writing (its lock, bookrl.training.run_dir_lock).
+writing (its lock, bookrl.training.run_dir_lock). `share` replaces a parked run's last.pt by a reference in
+chunks.json to the shipped policy that holds the same bytes (git keeps no checkpoint twice); unpark, a continued
+park and tools/ship_policy.py read it there.
 """
 
 from __future__ import annotations
@@ -38,6 +41,37 @@ from bookrl.cli import cli_guard
 from bookrl.errors import require
 from bookrl.manifest import MAX_FILE_BYTES
 from bookrl.training import source_commit
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_KEY = "last_is_shipped"  # chunks.json: the run's last.pt is this shipped policy (repository-relative path)
+
+
+def parked_last(dest: Path) -> Path:
+    """A parked run's resumable checkpoint: its last.pt, or the shipped policy its chunks.json names as that file."""
+    chunks = Path(dest) / "chunks.json"
+    if (Path(dest) / "last.pt").is_file() or not chunks.is_file():
+        return Path(dest) / "last.pt"
+    shared = json.loads(chunks.read_text()).get(SHARED_KEY)
+    return ROOT / shared if shared else Path(dest) / "last.pt"
+
+
+def share(dest: Path, policy: Path) -> None:
+    """dest's last.pt is the shipped `policy` byte for byte: remove it, and name the policy in dest's chunks.json."""
+    from bookrl.manifest import sha256
+
+    dest, policy = Path(dest), Path(policy)
+    last, chunks = dest / "last.pt", dest / "chunks.json"
+    require(chunks.is_file() and last.is_file(), f"{dest} is not a parked run holding its last.pt (chunks.json, last.pt)")
+    require(policy.is_file() and sha256(policy) == sha256(last), f"{policy}: not the same bytes as {last}")
+    rel = policy.resolve().relative_to(ROOT).as_posix()
+    require(rel.startswith("policies/"), f"{policy}: not a shipped policy (under policies/)")
+    record = json.loads(chunks.read_text())
+    record[SHARED_KEY] = rel
+    tmp = chunks.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(tmp, chunks)
+    last.unlink()
+    print(f"{dest}: last.pt is {rel}")
 
 
 def _copy_scalars(src: Path, dst: Path, max_step: int) -> int:
@@ -98,10 +132,10 @@ def _check_same_run(dest: Path, data: dict, record: dict, chunks: list) -> None:
     if _is_empty(dest):
         return
     require(
-        chunks and (dest / "last.pt").is_file(),
+        chunks and parked_last(dest).is_file(),
         f"{dest} exists and is not a parked run (no chunks.json and last.pt): park into a new runs/NAME",
     )
-    parked = ckpt.load(dest / "last.pt")
+    parked = ckpt.load(parked_last(dest))
     ident = lambda d: (d["meta"]["mode"], d["meta"]["robot"], (d.get("config") or {}).get("seed"))  # noqa: E731
     require(
         ident(parked) == ident(data) and record["frames_start"] == chunks[-1]["frames"],
@@ -192,7 +226,7 @@ def unpark(src: Path, run_dir: Path, force: bool = False) -> list[str]:
     from bookrl.training import run_dir_lock
 
     src, run_dir = Path(src), Path(run_dir)
-    data = ckpt.load(src / "last.pt")
+    data = ckpt.load(parked_last(src))
     require(
         force or _is_empty(run_dir),
         f"{run_dir} exists and is not empty; unpark into a new run dir (--force replaces its checkpoints/last.pt and logs)",
@@ -204,7 +238,7 @@ def unpark(src: Path, run_dir: Path, force: bool = False) -> list[str]:
         staged = Path(tempfile.mkdtemp(prefix=".unpark-", dir=run_dir))
         try:
             (staged / "checkpoints").mkdir()
-            shutil.copyfile(src / "last.pt", staged / "checkpoints" / "last.pt")
+            shutil.copyfile(parked_last(src), staged / "checkpoints" / "last.pt")
             if (src / "logs").is_dir():
                 shutil.copytree(src / "logs", staged / "logs")
             _move_into(staged, run_dir)
@@ -235,9 +269,14 @@ def main(argv=None) -> int:
     u.add_argument("src", type=Path)
     u.add_argument("run_dir", type=Path)
     u.add_argument("--force", action="store_true", help="into a non-empty run dir: replace its checkpoints/last.pt and logs")
+    s = sub.add_parser("share", help="runs/NAME's last.pt -> a reference to the shipped policy with its bytes")
+    s.add_argument("dest", type=Path)
+    s.add_argument("policy", type=Path)
     args = ap.parse_args(argv)
     if args.what == "park":
         park(args.run_dir, args.dest, args.keep)
+    elif args.what == "share":
+        share(args.dest, args.policy)
     else:
         unpark(args.src, args.run_dir, args.force)
     return 0

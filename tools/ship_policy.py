@@ -39,6 +39,9 @@ from bookrl.cli import cli_guard
 from bookrl.errors import require
 
 CODE = Path(__file__).resolve().parents[1]  # the repository whose bookrl runs the export
+sys.path.insert(0, str(CODE))  # tools.park_run, when run as a script
+from tools.park_run import parked_last  # noqa: E402
+
 ROOT = CODE  # the repository shipped into (tests point it, and POLICIES, at a copy)
 POLICIES = ROOT / "policies"
 NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")  # a plain file stem: policies/NAME.pt, policies/NAME/
@@ -118,7 +121,7 @@ def _trained(run_dir: Path) -> tuple[Path, dict]:
         "chunks": parked["chunks"],
         "commit": ",".join(dict.fromkeys(c["commit"] for c in parked["chunks"])),  # every chunk's code, in order
     }
-    return run_dir / "last.pt", summary
+    return parked_last(run_dir), summary  # its last.pt, or the shipped policy it shares (tools/park_run.py share)
 
 
 def _args(argv=None):
