@@ -444,6 +444,7 @@ def test_report_rejects_a_missing_empty_or_corrupt_input_in_one_line(tmp_path):
     assert len(res.stderr.strip().splitlines()) == 1 and "summary.json" in res.stderr
 
 
+@pytest.mark.slow
 def test_compare_results_script_pairs_conditions_by_id_with_mcnemar_and_the_physical_quantities(tmp_path):
     from bookrl.episodes import RESULT_FIELDS
     from bookrl.evaluation import write_results

@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 
 def _bench(*args, timeout=300):
     cmd = [sys.executable, "-m", "bookrl.bench", *args]
@@ -12,6 +14,7 @@ def _bench(*args, timeout=300):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_env_bench_reports_both_raw_bounds_their_ratio_and_movable_neighbours(tmp_path):
     out = _bench(
         "env.num_envs=4",
@@ -29,6 +32,7 @@ def test_env_bench_reports_both_raw_bounds_their_ratio_and_movable_neighbours(tm
     assert abs(out["raw_bound_ratio_vs_reference"] - ratio) < 1e-3
 
 
+@pytest.mark.slow
 def test_train_bench_times_each_curriculum_stage(tmp_path):
     out = _bench("bench.mode=train", "train=tiny", "bench.train_batches=2", "env.num_workers=1", f"hydra.run.dir={tmp_path}")
     assert out["batches_timed"] == 4 and out["frames_per_batch"] == 8 * 16

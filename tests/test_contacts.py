@@ -193,6 +193,7 @@ def test_a_book_thicker_than_the_gap_is_never_a_success():
     assert err["lateral_overlap_mm"][0] > cfg.env.success.max_overlap_mm
 
 
+@pytest.mark.slow
 def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
     import csv
     import json
@@ -230,7 +231,8 @@ def test_evaluate_reports_overlap_and_force_per_row_and_over_the_run(tmp_path):
 
 def test_the_default_physics_is_the_soft_model_with_the_measured_levers():
     """The default contact model is the soft one (env=soft, every earlier figure) with the levers measured in
-    experiments/contact_fidelity/notes.md as B at 240 Hz / 15 iterations, and the stuck release and the overlap penalty."""
+    experiments/contact_fidelity/notes.md as B at 240 Hz / 15 iterations, the three release rules (docs/physics.md) and the
+    overlap penalty."""
     from omegaconf import OmegaConf
 
     levers = [
@@ -243,6 +245,8 @@ def test_the_default_physics_is_the_soft_model_with_the_measured_levers():
         "env.physics_hz=240",
         "env.solver_iterations=15",
         "env.control.stuck_release.enabled=true",
+        "env.control.release_ceiling.enabled=true",
+        "env.control.release_at_rest=true",
         "env.reward.overlap_per_mm=10.0",
     ]
     default = OmegaConf.to_container(make_cfg().env, resolve=True)

@@ -223,6 +223,7 @@ def test_static_verdicts_are_one_and_dynamic_ones_see_the_gap_and_the_neighbours
     np.testing.assert_array_equal(dyn.judged_steps(np.array([20, 20])), [hold - 1, 20])
 
 
+@pytest.mark.slow
 def test_with_fixed_neighbours_both_verdicts_agree_on_bank_rows():
     cfg, task = make("static", n=8)
     try:

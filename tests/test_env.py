@@ -106,6 +106,7 @@ def test_a_scene_pool_shared_by_several_tasks_gives_the_outcomes_of_a_fresh_one_
         np.testing.assert_array_equal(err[k], ref_err[k])
 
 
+@pytest.mark.slow
 def test_scenes_past_the_last_row_are_not_stepped_and_the_rows_outcomes_do_not_change():
     """Three rows on four scenes (two workers): scene 3 has no row from the start and the scene that ends first
     has none after; idle scenes keep their physics state while the others run, and every row's outcome is

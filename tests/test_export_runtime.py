@@ -278,6 +278,7 @@ def test_runtime_imports_no_simulator_or_hydra():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
+@pytest.mark.slow
 def test_export_refuses_a_bad_checkpoint_in_one_line(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"nope")
@@ -329,6 +330,7 @@ def test_runtime_needs_the_grasp_for_from_tcp_and_a_book_pose_otherwise():
     assert ResidualRuntime.nominal_only(meta).book_pose == "true"
 
 
+@pytest.mark.slow
 def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, tmp_path):
     from bookrl.protocol import plan_runs
 

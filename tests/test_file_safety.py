@@ -93,6 +93,7 @@ def another_writer(run_dir: Path):
 # --- 1. the run-dir lock --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_second_training_into_a_run_dir_being_written_stops_at_once_touching_nothing(trained, tmp_path):
     run = copy_run(trained, tmp_path / "run")
     with another_writer(run) as holder:
@@ -277,6 +278,7 @@ def test_a_forced_ship_that_fails_half_way_changes_nothing_in_policies(repo, tra
     assert sorted(p.name for p in (repo / "policies").iterdir()) == ["manifest.json", "shipped", "shipped.pt"]
 
 
+@pytest.mark.slow
 def test_ship_builds_the_policy_and_its_export_and_records_it(repo, trained):
     assert ship_policy.main([str(trained), "tiny_s0", "--note", "test"]) == 0
     pol = repo / "policies"
@@ -294,6 +296,7 @@ def test_ship_builds_the_policy_and_its_export_and_records_it(repo, trained):
 # --- 4. export ------------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_export_refuses_a_shipped_export_in_one_line(repo, trained, tmp_path):
     before = snapshot(tmp_path, skip=("hydra",))
     out = repo / "policies" / "shipped"
@@ -333,6 +336,7 @@ def test_an_export_that_fails_writing_leaves_no_file_and_no_new_dir(tmp_path):
     assert snapshot(tmp_path) == {"old": None}
 
 
+@pytest.mark.slow
 def test_export_into_its_own_run_dir_and_not_into_an_export_already_there(tmp_path):
     cmd = [sys.executable, "-m", "bookrl.export", "+experiment=nominal", f"hydra.run.dir={tmp_path}"]
     res = subprocess.run(cmd, capture_output=True, text=True)

@@ -69,6 +69,7 @@ def test_a_changed_shipped_checkpoint_is_refused_in_one_line(tmp_path):
     assert "\n" not in str(err.value) and entry["file"] in str(err.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("entry", [e for e in MANIFEST if "evaluation" in e], ids=lambda e: e["file"])
 def test_a_shipped_policy_evaluates_as_recorded(entry, tmp_path):
     """The first 16 conditions of the recorded evaluation (run with the default 16 scenes) give the same

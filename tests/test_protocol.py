@@ -56,6 +56,7 @@ def ckpt(tmp_path_factory):
 # ------------------------------------------------------------------ bank protocols
 
 
+@pytest.mark.slow
 def test_controller_comparison_writes_one_summary_per_controller_and_seed_that_the_report_reads(ckpt, tmp_path):
     proc = run_cmd(
         [
@@ -108,6 +109,7 @@ def _in_process(tmp_path, *overrides):
     return run_protocol(cfg, tmp_path)
 
 
+@pytest.mark.slow
 def test_robustness_perturbation_one_command_loops_all_points(ckpt, tmp_path):
     out = _in_process(tmp_path, "+protocol=robustness_perturbation", "protocol.n=1", f"protocol.residual=[{ckpt}]")
     summaries = json.loads((tmp_path / "protocol_summary.json").read_text())
@@ -118,6 +120,7 @@ def test_robustness_perturbation_one_command_loops_all_points(ckpt, tmp_path):
         assert sorted(s["controller"] for s in summaries if s["bank"] == bank) == ["nominal", "residual"]
 
 
+@pytest.mark.slow
 def test_robustness_clearance_multirun_runs_one_job_per_point_and_collects_them(ckpt, tmp_path):
     proc = run_cmd(
         [
@@ -160,6 +163,7 @@ def test_deployment_matched_runs_nominal_and_residual_on_the_3p84mm_bank(ckpt, t
     assert (tmp_path / "deployment_matched.png").is_file()
 
 
+@pytest.mark.slow
 def test_first_rows_of_a_protocol_run_are_what_an_evaluation_of_those_rows_gives(ckpt, tmp_path):
     from bookrl.evaluation import SETTING_KEYS, evaluate, first_rows_summary, setting
 
@@ -348,6 +352,7 @@ def _paired_rows(*overrides):
     return cfg, paired_conditions(cfg.env, cfg.protocol, 7)
 
 
+@pytest.mark.slow
 def test_paired_conditions_are_those_of_before_the_slot_error_option_and_every_bank_keeps_its_hash():
     from bookrl import banks
 
@@ -362,6 +367,7 @@ def test_paired_conditions_are_those_of_before_the_slot_error_option_and_every_b
         assert banks.content_hash(banks.generate(name, cfg.env, 7)) == manifest[name]["sha256"], name
 
 
+@pytest.mark.slow
 def test_paired_slot_error_drawn_adds_the_banks_slot_error_to_the_paper_conditions():
     from scipy.stats import ks_2samp, kstest
 
@@ -450,6 +456,7 @@ def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp
 # ------------------------------------------------------------------ rollout
 
 
+@pytest.mark.slow
 def test_rollout_writes_a_side_by_side_video_and_keyframes_from_a_checkpoint(ckpt, tmp_path):
     import imageio.v3 as iio
 

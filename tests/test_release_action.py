@@ -4,6 +4,7 @@ and a bank row's outcome still a function of the row alone."""
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
@@ -56,6 +57,7 @@ def test_the_release_noise_is_a_function_of_seed_row_and_step_alone():
     assert abs(many.mean()) < 0.2 and abs(many.std() - 1.0) < 0.15  # standard normal
 
 
+@pytest.mark.slow
 def test_a_bank_row_keeps_its_outcome_under_sampled_release_alone_or_among_others():
     """The shipped seed-0 policy with its release sampled: row 3 of controller_3mm alone (one scene) and in scene
     1 of four give the same episode, and the release fires."""

@@ -198,6 +198,7 @@ def tiny_checkpoint(tmp_path_factory):
     return train(make_cfg(*TRAIN, "train.total_frames=128", "train.eval_n=0"), run)
 
 
+@pytest.mark.slow
 def test_resume_with_other_hidden_sizes_is_one_line_before_the_env(tiny_checkpoint, tmp_path):
     cmd = [
         sys.executable,
@@ -318,6 +319,7 @@ def test_truncated_or_overwritten_cache_is_regenerated(cache):
     assert sorted(p.name for p in cache.iterdir()) == ["easy_5mm.npz"]  # no temporaries left
 
 
+@pytest.mark.slow
 def test_three_processes_first_use_of_a_bank_all_succeed(cache):
     code = (
         "import sys, time; from pathlib import Path; from bookrl import banks; from tests.conftest import make_cfg;"
@@ -405,6 +407,7 @@ def _wait_for_workers(proc, count, timeout=90.0) -> list[int]:
     raise AssertionError("workers did not start")
 
 
+@pytest.mark.slow
 @linux_only
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_workers_exit_when_the_evaluation_is_killed(sig, tmp_path):
@@ -479,6 +482,7 @@ def test_an_error_after_the_env_is_built_closes_the_workers(tmp_path):
     assert multiprocessing.active_children() == []
 
 
+@pytest.mark.slow
 def test_a_script_that_never_closes_its_env_exits_promptly():
     code = (
         "from tests.conftest import make_cfg; from bookrl.factory import make_env;"

@@ -82,6 +82,7 @@ def test_results_keep_the_largest_in_hand_slip_of_the_episode():
         task.close()
 
 
+@pytest.mark.slow
 def test_slip_trace_script_prints_each_condition_with_its_largest_slip_and_refuses_bad_ids_in_one_line():
     import subprocess
     import sys

@@ -27,6 +27,7 @@ def trained(tmp_path_factory):
     return cfg, run, path
 
 
+@pytest.mark.slow
 def test_tiny_run_writes_checkpoints_logs_and_figure_and_moves_the_residual_head(trained):
     cfg, run, path = trained
     data = ckpt.load(path)
@@ -41,6 +42,7 @@ def test_tiny_run_writes_checkpoints_logs_and_figure_and_moves_the_residual_head
     assert all(torch.isfinite(v).all() for v in data["actor"].values())
 
 
+@pytest.mark.slow
 def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
     cfg, run, path = trained
     cfg2 = make_cfg("+experiment=residual", *TINY, "train.total_frames=2048", f"resume={path}")
@@ -48,6 +50,7 @@ def test_resume_continues_to_the_requested_frame_count(trained, tmp_path):
     assert ckpt.load(out)["frames"] == 2048
 
 
+@pytest.mark.slow
 def test_a_resumed_run_keeps_its_trailing_episode_window(tmp_path):
     """Resume: the trailing statistics continue over the episodes before the checkpoint (not an empty window)."""
     short = [*TINY, "env.episode_s=0.5"]  # 30-step episodes: every scene finishes several in 128 steps
@@ -62,6 +65,7 @@ def test_a_resumed_run_keeps_its_trailing_episode_window(tmp_path):
     assert min(e[0] for e in resumed[len(window) :]) > 1024  # the new episodes were finished after the resume
 
 
+@pytest.mark.slow
 def test_init_from_starts_a_new_run_with_the_source_networks(trained, tmp_path):
     """Fine-tuning: frames count from 0, the actor starts as the source's (a near-zero learning rate keeps it
     there; a fresh actor's residual head is exactly zero), and the source's book pose need not match."""
@@ -128,6 +132,7 @@ def test_restored_normalisation_gives_the_same_actions(trained):
         env.close()
 
 
+@pytest.mark.slow
 def test_untrained_residual_evaluates_exactly_like_nominal():
     cfg = make_cfg("+experiment=residual", "env.num_workers=0")
     rows = sample_scenarios(cfg.env, 5, 3, 0.003, 1.0, "broad", 7)
@@ -146,6 +151,7 @@ def test_untrained_residual_evaluates_exactly_like_nominal():
         assert np.isclose(a["lead_depth_mm"], b["lead_depth_mm"], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     import signal
     import subprocess
@@ -239,6 +245,7 @@ def test_a_run_evaluates_once_at_its_final_frame_count(tmp_path):
     assert [r.split(",")[0] for r in rows] == ["1024"]
 
 
+@pytest.mark.slow
 def test_a_parked_run_resumes_from_a_clean_dir_with_continuous_logs(trained, tmp_path):
     """park -> unpark into a new run dir -> resume -> park: two chunk records, each logged step once."""
     import csv
@@ -320,6 +327,7 @@ def test_parking_refuses_a_checkpoint_without_its_summary(trained, tmp_path):
         park(bare, tmp_path / "runs" / "x")
 
 
+@pytest.mark.slow
 def test_every_update_runs_on_train_torch_threads_also_after_a_periodic_evaluation(tmp_path, monkeypatch):
     """A periodic evaluation builds an env, which sets one intra-op thread for IK; the updates after it keep
     train.torch_threads (they ran on one thread for the rest of the run before)."""
