@@ -11,11 +11,13 @@ Checkpoints go to <run dir>/checkpoints; the last line printed is the final chec
 
 from __future__ import annotations
 
+import sys
+
 import hydra
 from omegaconf import DictConfig
 
 from bookrl.cli import cli_guard, hydra_output_dir, run_main
-from bookrl.training import train
+from bookrl.training import refuse_a_busy_run_dir, train
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
@@ -26,4 +28,5 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+    cli_guard(refuse_a_busy_run_dir)(sys.argv[1:])  # before Hydra writes into a run dir another training holds
     run_main(main)

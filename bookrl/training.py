@@ -279,6 +279,17 @@ def run_dir_lock(run_dir: Path):
         os.close(fd)  # releases the lock
 
 
+def refuse_a_busy_run_dir(argv) -> None:
+    """BookRLError (run_dir_lock's) when an explicit hydra.run.dir=DIR among the command-line arguments is a run dir
+    another training holds: checked before Hydra writes its own files (.hydra/, the log) into it."""
+    for arg in argv:
+        if arg.startswith("hydra.run.dir="):
+            run_dir = Path(arg.split("=", 1)[1])
+            if (run_dir / LOCK_NAME).is_file():
+                with run_dir_lock(run_dir):  # taken and released at once: free, or refused
+                    pass
+
+
 def source_commit() -> str:
     """The commit of the code that runs (short hash, '-dirty' with uncommitted changes to tracked files), or
     'unknown' outside a git checkout: recorded in train_summary.json when the run starts."""

@@ -102,13 +102,13 @@ def test_a_second_training_into_a_run_dir_being_written_stops_at_once_touching_n
             train(make_cfg(*TINY, "train.total_frames=2048"), run)
         assert str(run) in str(err.value) and f"pid {holder.pid}" in str(err.value) and "\n" not in str(err.value)
         assert snapshot(run) == before
-        # the command: exit 2, one line. (Hydra itself writes .hydra/ and train.log before the command runs.)
+        # the command: exit 2, one line, before Hydra writes its own files into the run dir
         cmd = [sys.executable, "-m", "bookrl.train", *TINY, "train.total_frames=2048", f"hydra.run.dir={run}"]
         res = subprocess.run(cmd, capture_output=True, text=True)
         assert res.returncode == 2, res.stderr
         line = one_line_error(res.stderr)
         assert str(run) in line and "another process" in line
-        assert snapshot(run, skip=HYDRA_OWN) == before
+        assert snapshot(run) == before
 
 
 def test_the_dir_of_a_killed_run_is_not_left_locked_and_its_run_resumes(trained, tmp_path):
