@@ -1,0 +1,2 @@
+- +experiment=residual
+- seed=0
