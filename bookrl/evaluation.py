@@ -121,7 +121,7 @@ def stuck_releases(results) -> int | None:
 
 def rule_releases(results, code: float) -> int | None:
     """How many of these rows a controller rule released (their `released_stuck` equals the rule's code,
-    bookrl.insertion.RELEASED_BY_*); None if a row predates the field."""
+    bookrl.control.pipeline.RELEASED_BY_*); None if a row predates the field."""
     flags = [r.get("released_stuck") for r in results]
     return None if any(f is None for f in flags) else int(sum(abs(float(f) - code) < 0.5 for f in flags))
 
