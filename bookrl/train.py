@@ -17,7 +17,8 @@ import hydra
 from omegaconf import DictConfig
 
 from bookrl.cli import cli_guard, hydra_output_dir, run_main
-from bookrl.training import refuse_a_busy_run_dir, train
+from bookrl.run_dir import refuse_a_busy_run_dir
+from bookrl.training import train
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")

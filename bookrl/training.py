@@ -9,11 +9,8 @@ normalisation like SB3 VecNormalize, two-stage curriculum, periodic checkpoints 
 from __future__ import annotations
 
 import collections
-import contextlib
 import json
-import os
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -25,21 +22,14 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bookrl import checkpoint as ckpt
-from bookrl.errors import BookRLError, positive_int, require
+from bookrl.errors import positive_int, require
 from bookrl.factory import make_env
+from bookrl.ppo import intra_op_threads, make_ppo, ppo_update
 from bookrl.robot import robot_from_cfg
+from bookrl.run_dir import checkpoint_path, run_dir_lock, source_commit
 from bookrl.task.reward import TERMS
 from bookrl.task.success import FAILURE_MODES
 
-PPO_DIAGNOSTICS = (
-    "loss_objective",
-    "loss_critic",
-    "loss_entropy",
-    "entropy",
-    "kl_approx",
-    "clip_fraction",
-    "explained_variance",
-)  # ClipPPOLoss outputs logged as ppo/<key> (those it returns)
 EVAL_MAX_ENVS = 64  # scenes of the periodic evaluation (fewer when train.eval_n is smaller)
 
 
@@ -231,79 +221,6 @@ class Progress:
             self.bar.close()
 
 
-def checkpoint_path(run_dir: Path, frames: int | None = None) -> Path:
-    """<run dir>/checkpoints/last.pt, or the periodic checkpoint frames_<frames>.pt beside it."""
-    return run_dir / "checkpoints" / ("last.pt" if frames is None else f"frames_{frames:09d}.pt")
-
-
-LOCK_NAME = ".lock"  # RUN_DIR/.lock: flock-ed by the process writing the run dir (bookrl.train, tools/park_run.py)
-_HELD_LOCKS: set[int] = set()  # descriptors of the run-dir locks this process holds
-
-
-def _drop_locks_in_child() -> None:
-    """A forked child (a simulation worker) closes its copies of the lock descriptors: the lock is the parent's
-    alone, and is gone the moment the parent dies (closing a copy does not release the parent's lock)."""
-    for fd in _HELD_LOCKS:
-        with contextlib.suppress(OSError):
-            os.close(fd)
-    _HELD_LOCKS.clear()
-
-
-os.register_at_fork(after_in_child=_drop_locks_in_child)
-
-
-@contextlib.contextmanager
-def run_dir_lock(run_dir: Path):
-    """Hold the exclusive lock of an existing run dir (fcntl.flock on RUN_DIR/.lock) inside; BookRLError at once,
-    with nothing touched, if another process holds it. The kernel releases it when the holder exits, killed or not,
-    so a dead run's dir is never left locked (the .lock file that stays is not the lock)."""
-    import fcntl
-
-    fd = os.open(Path(run_dir) / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:  # BlockingIOError: held by another process
-        holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
-        os.close(fd)
-        pid = f" (pid {holder})" if holder.isdigit() else ""
-        raise BookRLError(
-            f"run dir {run_dir}: another process{pid} is writing it; wait for it to end, stop it, or use another run dir"
-        ) from None
-    _HELD_LOCKS.add(fd)
-    try:
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)  # who holds it, for the message above
-        yield
-    finally:
-        _HELD_LOCKS.discard(fd)
-        os.close(fd)  # releases the lock
-
-
-def refuse_a_busy_run_dir(argv) -> None:
-    """BookRLError (run_dir_lock's) when an explicit hydra.run.dir=DIR among the command-line arguments is a run dir
-    another training holds: checked before Hydra writes its own files (.hydra/, the log) into it."""
-    for arg in argv:
-        if arg.startswith("hydra.run.dir="):
-            run_dir = Path(arg.split("=", 1)[1])
-            if (run_dir / LOCK_NAME).is_file():
-                with run_dir_lock(run_dir):  # taken and released at once: free, or refused
-                    pass
-
-
-def source_commit() -> str:
-    """The commit of the code that runs (short hash, '-dirty' with uncommitted changes to tracked files), or
-    'unknown' outside a git checkout: recorded in train_summary.json when the run starts."""
-    here = Path(__file__).resolve().parent
-    try:
-        head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "-uno"], capture_output=True, text=True)
-    except OSError:
-        return "unknown"
-    if head.returncode != 0:
-        return "unknown"
-    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
-
-
 def train_sizes(cfg) -> tuple[str, Sizes]:
     """(controller mode, batch geometry), checked before anything is built."""
     t = cfg.train
@@ -343,27 +260,6 @@ def init_state(cfg, mode: str) -> dict:
     state = ckpt.load(cfg.init_from)
     ckpt.check_compatible(state, cfg.init_from, mode, hidden=list(cfg.train.hidden))
     return state
-
-
-def make_ppo(t, actor, critic):
-    """(ClipPPOLoss, GAE, Adam over the loss's parameters, that parameter list) with every coefficient from t."""
-    from torchrl.objectives import ClipPPOLoss
-    from torchrl.objectives.value import GAE
-
-    loss_module = ClipPPOLoss(
-        actor,
-        critic,
-        clip_epsilon=float(t.clip_epsilon),
-        entropy_bonus=True,
-        entropy_coeff=float(t.entropy_coeff),
-        critic_coeff=float(t.critic_coeff),
-        loss_critic_type=str(t.loss_critic_type),
-        normalize_advantage=bool(t.normalize_advantage),
-    )
-    gae = GAE(gamma=float(t.gamma), lmbda=float(t.gae_lambda), value_network=critic, average_gae=False)
-    params = list(loss_module.parameters())
-    optim = torch.optim.Adam(params, lr=float(t.lr), eps=float(t.adam_eps))
-    return loss_module, gae, optim, params
 
 
 def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, source=None) -> Run:
@@ -499,65 +395,6 @@ def train_loop(run: Run, collector):
         path = run.save(run.last_path)
         run.env.close()
     return path, progress, stop.stop
-
-
-@contextlib.contextmanager
-def intra_op_threads(n: int):
-    """torch's intra-op thread count set to n inside, restored after. The update runs on train.torch_threads;
-    collection keeps the one thread an env sets (bookrl.kinematics.set_single_thread: batched IK beside the
-    workers). Set once at the start instead, the first periodic evaluation's env put the update on one thread
-    for the rest of the run (0.31 -> 0.45-0.50 s per batch from 2M transitions on, docs/performance.md)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-def update_dtype(precision: str) -> torch.dtype:
-    """The PPO update's matrix-product dtype for train.precision: auto = bf16 where the CPU has AMX tiles
-    (bf16 products ~2.5x faster than fp32 there, measured: docs/performance.md), else fp32 (without AMX,
-    bf16 is emulated and slower)."""
-    if precision == "auto":
-        amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
-        precision = "bf16" if amx else "fp32"
-    return torch.bfloat16 if precision == "bf16" else torch.float32
-
-
-def ppo_update(run: Run, batch) -> dict:
-    """GAE on the batch, then train.epochs passes over it in minibatches; per-minibatch diagnostics.
-
-    With a bf16 train.precision the loss's network passes run under a CPU autocast (policy.MixedPrecisionMLP
-    keeps their output layers, and so every log-probability, ratio and loss, in fp32; Adam's state and the
-    weights stay fp32). GAE and collection always run in fp32."""
-    t = run.cfg.train
-    with torch.no_grad():
-        run.gae(batch)
-    flat = batch.reshape(-1)
-    # One minibatch per epoch (the paper's sizes): the whole batch is the minibatch, and a shuffled copy of it
-    # (what the buffer's sampler without replacement returns) gives the same loss up to summation order, so
-    # the ~9 % of the update that the shuffle and gather cost is skipped (the loss clones what it changes).
-    whole = run.sizes.minibatch == run.sizes.frames_per_batch
-    if not whole:
-        run.buffer.empty()
-        run.buffer.extend(flat)
-    diag = collections.defaultdict(list)
-    dtype = update_dtype(str(t.precision))
-    for _ in range(int(t.epochs)):
-        for _ in range(run.sizes.frames_per_batch // run.sizes.minibatch):
-            with torch.autocast("cpu", dtype=dtype, enabled=dtype != torch.float32):
-                out = run.loss_module(flat if whole else run.buffer.sample())
-            loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-            run.optim.zero_grad()
-            loss.backward()
-            gn = torch.nn.utils.clip_grad_norm_(run.params, float(t.max_grad_norm))
-            run.optim.step()
-            for k in PPO_DIAGNOSTICS:
-                if k in out.keys():
-                    diag[k].append(float(out[k].detach().mean()))
-            diag["grad_norm"].append(float(gn))
-    return diag
 
 
 def advance_curriculum(run: Run) -> None:

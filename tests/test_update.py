@@ -13,8 +13,8 @@ from torchrl.modules import MLP
 from bookrl.config import CONF_DIR
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.policy import OBS_KEY, MixedPrecisionMLP, make_actor, make_critic
+from bookrl.ppo import make_ppo, ppo_update, update_dtype
 from bookrl.task.observation import OBS_DIM
-from bookrl.training import make_ppo, ppo_update, update_dtype
 
 SPEC = Bounded(low=-1.0, high=1.0, shape=(ACTION_DIM,), dtype=torch.float32)
 

@@ -19,7 +19,7 @@ Nothing is overwritten that is not this run's: `park` refuses a runs/NAME that h
 this chunk continues (same controller, robot and seed, its last chunk ending where this one starts) and builds
 the new runs/NAME beside the old one, renamed into place once complete; `unpark` refuses a run dir that is not
 empty unless --force (which replaces its checkpoints/last.pt and logs/). Both refuse a run dir a training is
-writing (its lock, bookrl.training.run_dir_lock). `share` replaces a parked run's last.pt by a reference in
+writing (its lock, bookrl.run_dir.run_dir_lock). `share` replaces a parked run's last.pt by a reference in
 chunks.json to the shipped policy that holds the same bytes (git keeps no checkpoint twice); unpark, a continued
 park and tools/ship_policy.py read it there.
 """
@@ -40,7 +40,7 @@ from bookrl import checkpoint as ckpt
 from bookrl.cli import cli_guard
 from bookrl.errors import require
 from bookrl.manifest import MAX_FILE_BYTES
-from bookrl.training import source_commit
+from bookrl.run_dir import source_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_KEY = "last_is_shipped"  # chunks.json: the run's last.pt is this shipped policy (repository-relative path)
@@ -121,7 +121,7 @@ def _parkable(path: Path) -> dict:
 
 def _is_empty(path: Path) -> bool:
     """path does not exist, or is a directory holding nothing but a run-dir lock file."""
-    from bookrl.training import LOCK_NAME
+    from bookrl.run_dir import LOCK_NAME
 
     return not path.exists() or (path.is_dir() and all(p.name == LOCK_NAME for p in path.iterdir()))
 
@@ -177,7 +177,7 @@ def _fill(new: Path, dest: Path, run_dir: Path, last: Path, kept: list, frames: 
 def park(run_dir: Path, dest: Path, keep=()) -> dict:
     """run_dir's last.pt (and kept checkpoints, logs, overrides, this chunk's record) into dest, a new runs/NAME or
     the parked run it continues. Built beside dest and renamed into place: on an error dest is as it was."""
-    from bookrl.training import checkpoint_path, run_dir_lock
+    from bookrl.run_dir import checkpoint_path, run_dir_lock
 
     run_dir, dest = Path(run_dir), Path(dest)
     require(run_dir.is_dir(), f"run dir {run_dir} not found")
@@ -223,7 +223,7 @@ def _move_into(staged: Path, run_dir: Path) -> None:
 
 def unpark(src: Path, run_dir: Path, force: bool = False) -> list[str]:
     """src's last.pt and logs into run_dir, new or empty (force: replace its checkpoints/last.pt and logs/)."""
-    from bookrl.training import run_dir_lock
+    from bookrl.run_dir import run_dir_lock
 
     src, run_dir = Path(src), Path(run_dir)
     data = ckpt.load(parked_last(src))
