@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from bookrl.control.fusion import ACTION_DIM
-from bookrl.errors import positive_int, require
+from bookrl.errors import BookRLError, positive_int, require
 from bookrl.insertion import METRICS
 from bookrl.task.success import FAILURE_MODES
 
@@ -187,8 +187,16 @@ def controller_actor(cfg, env, data: dict | None = None):
 
 def policy_checkpoint(cfg) -> dict | None:
     """The checkpoint controller_actor restores, read and checked (controller, sizes, env.observation.book_pose);
-    None where the controller loads none (or controller_actor reports a missing one in its own line)."""
-    if str(cfg.controller.mode) == "nominal" or str(cfg.eval.policy) != "checkpoint" or cfg.checkpoint is None:
+    None where the controller loads none (or controller_actor reports a missing one in its own line). A checkpoint
+    given where none is loaded (the nominal, or eval.policy=zero|random) is an error, not silently left unused."""
+    mode, policy = str(cfg.controller.mode), str(cfg.eval.policy)
+    if cfg.checkpoint is not None and (mode == "nominal" or policy != "checkpoint"):
+        what = f"controller '{mode}'" if mode == "nominal" else f"eval.policy={policy}"
+        raise BookRLError(
+            f"checkpoint={cfg.checkpoint} given, but {what} loads no policy; use +experiment=residual (or ppo_only) "
+            "with eval.policy=checkpoint to evaluate it, or drop checkpoint="
+        )
+    if mode == "nominal" or policy != "checkpoint" or cfg.checkpoint is None:
         return None
     from bookrl.checkpoint import checked_policy
 
@@ -208,7 +216,7 @@ def run_controller(
 ) -> list[dict]:
     """Build the env for `cfg` (controller `mode`, default cfg.controller.mode), its controller (and
     the checkpoint's normaliser), run every row once, close. data: policy_checkpoint(cfg) if already read;
-    pools: a bookrl.sim.pool.ScenePools whose scenes the env runs on (kept open for the next run);
+    pools: a bookrl.sim.pool_cache.ScenePools whose scenes the env runs on (kept open for the next run);
     wrap_act(act, env) -> act: a controller that sees each step's action before the env does (traces)."""
     from torchrl.envs import TransformedEnv
 
@@ -242,7 +250,7 @@ def run_config(cfg, controller: str, checkpoint):
 
 def evaluate_rows(cfg, controller: str, checkpoint, rows: dict, progress: bool = False, pools=None) -> tuple[list[dict], float]:
     """One episode per row for one controller (and checkpoint); returns (results, wall seconds, the scene
-    build included unless `pools` (bookrl.sim.pool.ScenePools) already holds the pool)."""
+    build included unless `pools` (bookrl.sim.pool_cache.ScenePools) already holds the pool)."""
     run_cfg = run_config(cfg, controller, checkpoint)
     num_envs = min(positive_int(cfg.env.num_envs, "env.num_envs"), len(rows["index"]))
     t0 = time.time()

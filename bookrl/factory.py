@@ -15,7 +15,7 @@ def make_task(
 ):
     """contact_metrics=False turns env.contact.metrics off where nothing but the measurement needs them (training
     collects without them: they cost time); the task's verdict and reward keep them on when they judge overlap
-    (bookrl.task.verdict.needs_contacts). pools: a bookrl.sim.pool.ScenePools to take the scene pool from (None =
+    (bookrl.task.verdict.needs_contacts). pools: a bookrl.sim.pool_cache.ScenePools to take the scene pool from (None =
     the task builds its own)."""
     from bookrl.insertion import InsertionTask
     from bookrl.task.verdict import needs_contacts

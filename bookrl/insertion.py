@@ -24,7 +24,8 @@ from bookrl.kinematics import Kinematics, set_single_thread
 from bookrl.robot import RobotSpec
 from bookrl.scenario import ScenarioStream, take, validate
 from bookrl.shelf import neighbour_rows, shelf_layout, slot_frames
-from bookrl.sim.pool import ScenePool, ScenePools
+from bookrl.sim.pool import ScenePool
+from bookrl.sim.pool_cache import ScenePools
 from bookrl.sim.setup import SceneSetups, settle_substeps
 from bookrl.task.book_pose import PerceivedBook, book_pose_of
 from bookrl.task.disturbance import NeighboursNow, slot_frame_faces
@@ -356,4 +357,4 @@ class InsertionTask:
         return self.pool.render(int(i), **kwargs)
 
     def close(self):
-        self.pool.close()  # a pool of ScenePools (bookrl.sim.pool) stays open until its `with` block ends
+        self.pool.close()  # a pool of ScenePools (bookrl.sim.pool_cache) stays open until its `with` block ends

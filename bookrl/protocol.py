@@ -205,7 +205,7 @@ def draw_figures(p, points: list[dict], summaries: list[dict], out_dir: Path) ->
 def run_bank_protocol(cfg, out_dir: Path) -> dict:
     from bookrl import checkpoint as ckpt
     from bookrl.robot import robot_from_cfg
-    from bookrl.sim.pool import ScenePools
+    from bookrl.sim.pool_cache import ScenePools
 
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
@@ -554,7 +554,7 @@ def _paired_setup(cfg, robot: str, levels_mm: dict) -> dict:
 def run_paired(cfg, out_dir: Path) -> dict:
     from bookrl.episodes import evaluate_rows
     from bookrl.robot import robot_from_cfg
-    from bookrl.sim.pool import ScenePools
+    from bookrl.sim.pool_cache import ScenePools
 
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)

@@ -75,7 +75,7 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
 def test_a_scene_pool_shared_by_several_tasks_gives_the_outcomes_of_a_fresh_one_and_is_built_once():
     """ScenePools (the protocols' runs): the second task runs on the first task's scenes, after its episodes,
     with the outcome a new pool gives; the tasks' close() leaves the pool open, the block's end closes it."""
-    from bookrl.sim.pool import ScenePools
+    from bookrl.sim.pool_cache import ScenePools
 
     cfg = make_cfg("env.num_envs=4", "env.num_workers=2")
     rows = rows_for(cfg, 5)

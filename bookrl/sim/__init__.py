@@ -1,1 +1,2 @@
-"""Physics: one PyBullet client per scene (`scene`), scenes spread over worker processes (`pool`)."""
+"""Physics: one PyBullet client per scene (`scene`), scenes spread over worker processes (`pool`,
+each running `worker`'s loop), pools kept for a protocol's runs (`pool_cache`)."""

@@ -2,18 +2,17 @@
 
     pool = ScenePool(robot, env_cfg, N, W)             # built (~50-80 ms per scene), used, closed
     with ScenePools() as pools:                         # a protocol's runs: one pool per setting
-        pool = pools.get(robot, env_cfg, N, W)           # built once, handed out again to the next run
+        pool = pools.get(robot, env_cfg, N, W)           # built once, handed out again (bookrl.sim.pool_cache)
 
 Why not TorchRL's ParallelEnv: each control step needs ONE batched IK call over all N scenes
 (pytorch-kinematics costs ~1 ms per call regardless of batch size), so the batch must come back to
 this process between the policy and the physics. Workers here hold PyBullet clients only; commands
-go over a pipe, arrays through shared memory (no pickling on the hot path).
-W = 0 runs every scene in this process (tests, debugging).
+go over a pipe, arrays through shared memory (no pickling on the hot path); each worker runs
+bookrl.sim.worker's loop. W = 0 runs every scene in this process (tests, debugging).
 """
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import os
 import time
@@ -24,9 +23,9 @@ import numpy as np
 
 from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
-from bookrl.sim.scene import BookScene
-from bookrl.sim.setup import SceneSetups, read_setup, setup_fields, write_setups
+from bookrl.sim.setup import SceneSetups, setup_fields, write_setups
 from bookrl.sim.state import StateLayout
+from bookrl.sim.worker import SceneGroup, worker_main
 
 
 # Shared arrays: name -> (per-row shape, dtype)
@@ -52,133 +51,10 @@ def _alloc(ctx, n, fields):
     return raws, arrays
 
 
-def _view(raws, n, fields):
-    return {
-        name: np.frombuffer(raws[name], dtype=dtype, count=int(n * np.prod(shape, dtype=np.int64))).reshape((n,) + shape)
-        for name, (shape, dtype) in fields.items()
-    }
-
-
-class _SceneGroup:
-    """Scenes [lo, hi) and the shared arrays: the work of one worker (or of the main process)."""
-
-    def __init__(self, robot, env_cfg, lo, hi, arrays):
-        self.lo, self.hi = lo, hi
-        self.a = arrays
-        self.scenes = [BookScene(robot, env_cfg) for _ in range(lo, hi)]
-        # servo torque caps travel per step only when the drive has a wrench limit (InsertionTask computes them)
-        self.capped = env_cfg["control"]["drive"]["wrench_limit"] is not None
-
-    def reset(self):
-        a = self.a
-        for k, scene in enumerate(self.scenes):
-            i = self.lo + k
-            if not a["reset_mask"][i]:
-                continue
-            scene.reset(read_setup(a, i))
-            scene.read(a["state"][i])
-
-    def step(self, n_substeps):
-        a = self.a
-        for k, scene in enumerate(self.scenes):
-            i = self.lo + k
-            if not a["active"][i]:
-                continue
-            scene.step(a["q_cmd"][i], int(a["grip_cmd"][i]), n_substeps, a["tau_max"][i] if self.capped else None)
-            scene.read(a["state"][i])
-
-    def raw_step(self, n_substeps):
-        for scene in self.scenes:
-            scene.raw_step(n_substeps)
-
-    def close(self):
-        for s in self.scenes:
-            s.close()
-
-
 # Parent ends of every live pool's pipes in this process. A forked worker inherits copies of all of them;
 # it closes them at once, so that the death of the parent is seen (EOF) by every worker of every pool.
 _PARENT_ENDS: "weakref.WeakSet" = weakref.WeakSet()
-PARENT_POLL_S = 1.0  # a worker checks this often whether its parent still exists
 CLOSE_TIMEOUT_S = 5.0
-
-
-def _detach_from_parent(inherited) -> None:
-    """A worker's process state before it builds anything."""
-    import signal
-
-    # Inherited descriptors first: with fork, this process holds the parent's end of its own pipe
-    # (and of every other worker's); while it does, EOF never arrives when the parent dies.
-    for c in inherited:
-        try:
-            c.close()
-        except OSError:
-            pass
-    # Ctrl-C and a SIGTERM sent to the terminal's process group are for the parent, which decides when
-    # workers stop (it may still need them to finish a batch and write a checkpoint): a process group of
-    # its own keeps this worker out of them. A SIGTERM sent to this process (multiprocessing's exit
-    # cleanup, `kill PID`) ends it.
-    if hasattr(os, "setpgid"):
-        try:
-            os.setpgid(0, 0)
-        except OSError:
-            pass
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-
-def _next_command(conn, parent_pid):
-    """(cmd, arg), or None once the parent is gone (pipe closed, or this process re-parented)."""
-    try:
-        # Poll with a timeout: a parent killed while another process still holds a copy of this
-        # pipe (a fork of the parent outside this module) is noticed through its pid.
-        while not conn.poll(PARENT_POLL_S):
-            if os.getppid() != parent_pid:
-                return None
-        return conn.recv()
-    except (EOFError, OSError):
-        return None
-
-
-def _serve(group, cmd, arg, lo):
-    """Carry out one command; the reply is the busy time (s), an image, or ("error", one line)."""
-    t0 = time.perf_counter()
-    try:
-        if cmd in ("step", "raw"):
-            (group.step if cmd == "step" else group.raw_step)(arg)
-        elif cmd == "reset":
-            group.reset()
-        elif cmd == "render":
-            i, kwargs = arg
-            return group.scenes[i - lo].render(**kwargs)
-        else:
-            return ("error", f"unknown command {cmd!r}")
-        return time.perf_counter() - t0
-    except Exception as err:  # noqa: BLE001  (the parent raises it; this worker stays usable)
-        return ("error", f"{type(err).__name__}: {err}")
-
-
-def _worker(conn, robot, env_cfg, n, lo, hi, raws, fields, parent_pid, inherited=()):
-    _detach_from_parent(inherited)
-    try:
-        group = _SceneGroup(robot, env_cfg, lo, hi, _view(raws, n, fields))
-    except Exception as err:  # noqa: BLE001  (reported to the parent as one line)
-        conn.send(("error", f"{type(err).__name__}: {err}"))
-        return
-    conn.send("ready")
-    while True:
-        msg = _next_command(conn, parent_pid)
-        if msg is None or msg[0] == "close":
-            group.close()
-            if msg is not None:
-                conn.send(None)
-            return
-        try:
-            conn.send(_serve(group, msg[0], msg[1], lo))
-        except (BrokenPipeError, OSError):
-            group.close()
-            return
 
 
 class WorkerError(BookRLError):
@@ -237,7 +113,7 @@ class ScenePool:
         self.busy = defaultdict(float)
         self.kept_open = False  # ScenePools: close() does nothing until the pools' block ends
         if w == 0:
-            self.local = _SceneGroup(robot, env_cfg, 0, self.n, self.a)
+            self.local = SceneGroup(robot, env_cfg, 0, self.n, self.a)
             return
         start = ctx.get_start_method()
         for lo, hi in self.bounds:
@@ -246,7 +122,9 @@ class ScenePool:
             # inherits no descriptors.
             inherited = (list(_PARENT_ENDS) + self.conns + [parent]) if start == "fork" else []
             proc = ctx.Process(
-                target=_worker, args=(child, robot, env_cfg, self.n, lo, hi, raws, fields, os.getpid(), inherited), daemon=True
+                target=worker_main,
+                args=(child, robot, env_cfg, self.n, lo, hi, raws, fields, os.getpid(), inherited),
+                daemon=True,
             )
             proc.start()
             child.close()  # only the worker holds it now: a worker that dies gives EOF here, not a hang
@@ -340,46 +218,3 @@ class ScenePool:
         else:
             _shutdown(self.conns, self.procs)
         self.conns, self.procs = [], []
-
-
-class ScenePools:
-    """Scene pools kept for the length of a `with` block, one per (robot, env config, scenes, workers).
-
-    A protocol runs several controllers on the same banks with the same env; a fresh pool for each run
-    rebuilt every PyBullet client (connect alone ~20-50 ms, a scene ~50-80 ms: ~5 s for 64 scenes,
-    measured), which was ~40 builds of the reproduce command. A pool handed out again is as good as a
-    new one: every reset restores each scene's pristine snapshot, so a row's outcome does not depend on
-    what its scene ran before (tested: a shared pool gives the same results as fresh ones). A pool
-    from here ignores close() (a task's, an env's) until the block ends.
-    """
-
-    def __init__(self):
-        self._pools: dict[tuple, ScenePool] = {}
-        self.built = 0  # pools built (the rest of the get() calls were served from the cache)
-
-    @staticmethod
-    def _key(robot: RobotSpec, env_cfg: dict, num_envs: int, num_workers: int) -> tuple:
-        return (repr(robot), json.dumps(env_cfg, sort_keys=True, default=str), int(num_envs), int(num_workers))
-
-    def get(self, robot: RobotSpec, env_cfg: dict, num_envs: int, num_workers: int) -> ScenePool:
-        """The pool of this setting, built on first use; every scene active, as in a new pool."""
-        key = self._key(robot, env_cfg, num_envs, num_workers)
-        pool = self._pools.get(key)
-        if pool is None:
-            pool = self._pools[key] = ScenePool(robot, env_cfg, num_envs, num_workers)
-            pool.kept_open = True
-            self.built += 1
-        pool.set_active(True)
-        return pool
-
-    def close(self) -> None:
-        pools, self._pools = list(self._pools.values()), {}
-        for pool in pools:
-            pool.kept_open = False
-            pool.close()
-
-    def __enter__(self) -> ScenePools:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
