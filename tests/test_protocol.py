@@ -298,7 +298,7 @@ def test_run_protocols_script_runs_every_protocol_extras_and_headline_runs_in_la
 
 
 def test_paired_conditions_cross_levels_locations_and_signed_perturbations_on_one_shelf():
-    from bookrl.protocol import paired_conditions
+    from bookrl.protocols.paired import paired_conditions
     from bookrl.scenario import PERTURBATIONS
 
     cfg = make_cfg("+protocol=paired", "robot=panda")
@@ -346,7 +346,7 @@ PAIRED_DRAWN_SHA256 = "9ad1b185a3aad73e500d0f421f6f48c50f73cee574c11c78290d5bc6a
 
 
 def _paired_rows(*overrides):
-    from bookrl.protocol import paired_conditions
+    from bookrl.protocols.paired import paired_conditions
 
     cfg = make_cfg("+protocol=paired", "robot=panda", *overrides)
     return cfg, paired_conditions(cfg.env, cfg.protocol, 7)
@@ -394,7 +394,7 @@ def test_paired_slot_error_drawn_adds_the_banks_slot_error_to_the_paper_conditio
     np.testing.assert_array_equal(per_layout["e_yaw"], drawn["e_yaw"])
     # The spread is the other banks' draw: over 100 seeds (3,000 conditions), the same distribution as the
     # controller_3mm bank's errors (two-sample KS) and uniform over +-the range.
-    from bookrl.protocol import paired_conditions
+    from bookrl.protocols.paired import paired_conditions
 
     bank = banks.generate("controller_3mm", cfg.env, 7)
     p = make_cfg("+protocol=paired", "protocol.slot_error=drawn").protocol
