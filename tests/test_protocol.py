@@ -97,7 +97,7 @@ def test_controller_comparison_writes_one_summary_per_controller_and_seed_that_t
     assert agg["residual"]["n_seeds"] == 2 and agg["nominal"]["n_seeds"] == 1
     assert (tmp_path / "controller_comparison.png").is_file()
     # The report reads what the protocol writes.
-    from bookrl.report import run as report_run
+    from bookrl.reporting.document import run as report_run
 
     assert "controller_comparison" in report_run([str(tmp_path)]).read_text()
 
@@ -448,7 +448,7 @@ def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp
         col = [int(r[f"{summ['controller']}_success_paper"]) for r in lines if r["level"] == summ["level"]]
         assert summ["success_rate_paper"] == sum(col) / len(col)
     assert (tmp_path / "paired_table.csv").is_file() and (tmp_path / "paired_table.md").is_file()
-    from bookrl.report import run as report_run
+    from bookrl.reporting.document import run as report_run
 
     assert "Paired protocol" in report_run([str(tmp_path)]).read_text()
 
