@@ -4,10 +4,16 @@ A checkpoint holds the actor, critic, optimiser, observation-normalisation stati
 config, frame count, curriculum stage and RNG states. It is written to a temporary file and renamed,
 so a kill never leaves a half-written one. `training_payload` is the one definition of what a
 checkpoint holds; `load` / `check_compatible` / `restore_training` / `restore_policy` read it.
+
+A checkpoint's identity is its content: `save` records `content_sha256`, a hash of every value it holds
+(tensors by dtype, shape and bytes; the rest by type and value: `content_hash`), and `load` recomputes it,
+wherever the file lies and whatever its name. A changed byte is refused, a renamed or copied file is still
+the same policy. The shipped policies' manifest (bookrl.manifest) checks the file's sha256 as a second lock.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -20,8 +26,46 @@ from bookrl.manifest import verify_shipped
 from bookrl.task.book_pose import book_pose_of
 from bookrl.task.observation import OBS_DIM
 
-FORMAT = "bookrl-ppo-1"
+FORMAT = "bookrl-ppo-2"  # bookrl-ppo-1: the same payload without its content hash (tools/seal_checkpoint.py)
+LEGACY_FORMATS = ("bookrl-ppo-1",)
+HASH_KEY = "content_sha256"
 META_KEYS = ("mode", "obs_dim", "act_dim", "hidden", "obs_clip")
+POLICY_KEYS = ("actor", "obs_norm", "meta", "frames")  # what evaluating or exporting a policy reads
+TRAINING_KEYS = ("critic", "optim", "rng", "sample_counter")  # and what resuming its training reads
+
+
+def content_hash(payload: dict) -> str:
+    """sha256 of a checkpoint's values, independent of how torch serialised them (the envelope's `format` and
+    `content_sha256` are not part of it). Written here because torch.save's bytes are not canonical: the same
+    tensors saved twice need not give the same file."""
+    h = hashlib.sha256()
+    _feed(h, {k: v for k, v in payload.items() if k not in ("format", HASH_KEY)})
+    return h.hexdigest()
+
+
+def _feed(h, x) -> None:
+    if isinstance(x, torch.Tensor):
+        t = x.detach().cpu().contiguous().reshape(-1)
+        h.update(f"T{t.dtype}{tuple(x.shape)}:".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes())
+    elif isinstance(x, np.ndarray):
+        h.update(f"A{x.dtype.str}{x.shape}:".encode())
+        h.update(np.ascontiguousarray(x).tobytes())
+    elif isinstance(x, dict):
+        h.update(f"D{len(x)}:".encode())
+        for k in sorted(x, key=repr):
+            _feed(h, k)
+            _feed(h, x[k])
+    elif isinstance(x, (list, tuple)):
+        h.update(f"{'L' if isinstance(x, list) else 'U'}{len(x)}:".encode())
+        for v in x:
+            _feed(h, v)
+    elif isinstance(x, np.generic):
+        _feed(h, x.item())
+    elif x is None or isinstance(x, (bool, int, float, str)):
+        h.update(f"S{type(x).__name__}:{x!r};".encode())
+    else:
+        raise TypeError(f"a checkpoint holds tensors, arrays and plain values, not {type(x).__name__}")
 
 
 def policy_meta(mode: str, hidden, obs_clip: float, robot: str) -> dict:
@@ -59,7 +103,8 @@ def save(path, payload: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save({"format": FORMAT, **payload}, tmp)
+    body = {k: v for k, v in payload.items() if k not in ("format", HASH_KEY)}
+    torch.save({"format": FORMAT, HASH_KEY: content_hash(body), **body}, tmp)
     os.replace(tmp, path)
     return path
 
@@ -80,14 +125,42 @@ def load(path) -> dict:
         raise BookRLError(f"checkpoint '{path}' is corrupt or not a bookrl checkpoint ({type(err).__name__})") from None
     found = data.get("format") if isinstance(data, dict) else "?"
     require(
+        found not in LEGACY_FORMATS,
+        f"checkpoint '{path}' has no content hash (format {found}, from before checkpoints carried one); "
+        f"if you trust it, seal it once: python tools/seal_checkpoint.py {path}",
+    )
+    require(
         isinstance(data, dict) and found == FORMAT,
         f"checkpoint '{path}' is not a bookrl checkpoint (format {found}; expected {FORMAT})",
     )
+    check_content(data, path)
     meta = data.get("meta")
     require(isinstance(meta, dict), f"checkpoint '{path}' has no 'meta' (controller, sizes); it was not written by bookrl.train")
     missing = [k for k in META_KEYS if k not in meta]
     require(not missing, f"checkpoint '{path}' meta lacks {', '.join(missing)}; it was not written by bookrl.train")
+    absent = [k for k in POLICY_KEYS if k not in data]
+    require(not absent, f"checkpoint '{path}' has no {', '.join(absent)}; it was not written by bookrl.train")
     return data
+
+
+def check_content(data: dict, path) -> None:
+    """The checkpoint's values hash to the content_sha256 it records (BookRLError naming both if not)."""
+    recorded = data.get(HASH_KEY)
+    require(isinstance(recorded, str), f"checkpoint '{path}' records no {HASH_KEY}; it was not written by bookrl.train")
+    try:
+        got = content_hash(data)
+    except TypeError as err:
+        raise BookRLError(f"checkpoint '{path}' is not a bookrl checkpoint ({err})") from None
+    require(
+        got == recorded,
+        f"checkpoint '{path}' content hashes to {got[:12]}..., it records {recorded[:12]}...: "
+        "the file was changed or damaged after it was written",
+    )
+
+
+def identity(data: dict) -> str:
+    """A loaded checkpoint's content hash: the policy's name in results, whatever its file is called."""
+    return str(data[HASH_KEY])
 
 
 def origin(data: dict) -> dict:
@@ -178,6 +251,8 @@ def check_compatible(
 def restore_training(data: dict, actor, critic, optim, obs_norm, task) -> int:
     """Put a run back where `training_payload` left it (RNG streams included); returns its frame count.
     The curriculum stage is not restored: it follows from the frame count."""
+    absent = [k for k in TRAINING_KEYS if k not in data]
+    require(not absent, f"checkpoint has no {', '.join(absent)}: a policy can be evaluated from it, not resumed")
     restore_networks(data, actor, critic, obs_norm)
     optim.load_state_dict(data["optim"])
     task.stream.counter = int(data["sample_counter"])
@@ -208,9 +283,13 @@ def restore_policy(data: dict, action_spec):
 
 def checked_policy(path, cfg) -> dict:
     """The checkpoint at path, checked against cfg's controller, env.observation.book_pose and
-    env.control.forward_gate (no env needed: evaluation checks before it builds any scene)."""
+    env.control.forward_gate, and bound to the robot, rate, action units and nominal it was trained with
+    (bookrl.binding; no env needed: evaluation checks before it builds any scene)."""
+    from bookrl.binding import check_binding
+
     data = load(path)
     check_compatible(data, path, str(cfg.controller.mode), **env_requirements(cfg.env))
+    check_binding(data, path, cfg)
     return data
 
 

@@ -461,6 +461,7 @@ class BookRLConfig:
     checkpoint: Optional[str] = None
     resume: Optional[str] = None
     init_from: Optional[str] = None
+    transfer: List[str] = field(default_factory=list)  # bound keys a policy may run with other values of (bookrl.binding)
 
 
 def register() -> None:

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from bookrl.control.fusion import ACTION_DIM
-from bookrl.errors import positive_int, require
+from bookrl.errors import BookRLError, positive_int, require
 from bookrl.insertion import METRICS
 from bookrl.task.success import FAILURE_MODES
 
@@ -187,8 +187,16 @@ def controller_actor(cfg, env, data: dict | None = None):
 
 def policy_checkpoint(cfg) -> dict | None:
     """The checkpoint controller_actor restores, read and checked (controller, sizes, env.observation.book_pose);
-    None where the controller loads none (or controller_actor reports a missing one in its own line)."""
-    if str(cfg.controller.mode) == "nominal" or str(cfg.eval.policy) != "checkpoint" or cfg.checkpoint is None:
+    None where the controller loads none (or controller_actor reports a missing one in its own line). A checkpoint
+    given where none is loaded (the nominal, or eval.policy=zero|random) is an error, not silently left unused."""
+    mode, policy = str(cfg.controller.mode), str(cfg.eval.policy)
+    if cfg.checkpoint is not None and (mode == "nominal" or policy != "checkpoint"):
+        what = f"controller '{mode}'" if mode == "nominal" else f"eval.policy={policy}"
+        raise BookRLError(
+            f"checkpoint={cfg.checkpoint} given, but {what} loads no policy; use +experiment=residual (or ppo_only) "
+            "with eval.policy=checkpoint to evaluate it, or drop checkpoint="
+        )
+    if mode == "nominal" or policy != "checkpoint" or cfg.checkpoint is None:
         return None
     from bookrl.checkpoint import checked_policy
 

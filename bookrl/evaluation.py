@@ -223,6 +223,11 @@ def evaluate(cfg: DictConfig, out_dir) -> dict:
         results, str(cfg.controller.mode), robot.name, bank, clearance_mm, scale, wall, results_path, setting(cfg)
     )
     if data is not None:
-        summary.update(checkpoint=str(cfg.checkpoint), **ckpt.origin(data))
+        from bookrl.binding import check_binding
+
+        summary.update(checkpoint=str(cfg.checkpoint), **ckpt.origin(data), policy_sha256=ckpt.identity(data))
+        transfer = check_binding(data, cfg.checkpoint, cfg)
+        if transfer:  # a deliberate transfer=[...]: what ran differs from what the policy was trained with
+            summary["transfer"] = transfer
     (out_dir / "summary.json").write_text(json.dumps({"protocol": "evaluate", **summary}, indent=1))
     return summary

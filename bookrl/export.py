@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
+import io
 import json
 import os
 import sys
@@ -274,6 +276,10 @@ def export(cfg, out_dir: Path, own=()) -> dict:
     check_out_dir(out_dir, force, own)
     gate = bool(cfg.env.control.forward_gate)
     ckpt.check_forward_gate(data, path, gate)
+    from bookrl.binding import check_binding, transfer_keys
+
+    require(not transfer_keys(cfg), "transfer=[...] is for evaluate and rollout; an export describes the policy as trained")
+    check_binding(data, path, cfg)  # the robot, rate, action units and nominal the command names are the policy's
     policy = frozen_policy(data, path)
     # Check the scripted module against the library path before writing anything.
     gen = torch.Generator().manual_seed(0)
@@ -307,7 +313,13 @@ def export(cfg, out_dir: Path, own=()) -> dict:
         checkpoint=path,
         norm=(policy.loc.tolist(), policy.scale.tolist(), policy.obs_clip),
     )
-    write_atomically(out_dir, {"policy.pt": lambda p: scripted.save(str(p)), "policy_meta.json": _meta_writer(meta)})
+    buf = io.BytesIO()
+    torch.jit.save(scripted, buf)
+    blob = buf.getvalue()
+    # the export's identity: the runtime loads policy.pt only with the meta that records its sha256
+    meta["policy_sha256"] = hashlib.sha256(blob).hexdigest()
+    meta["checkpoint_sha256"] = ckpt.identity(data)
+    write_atomically(out_dir, {"policy.pt": lambda p: p.write_bytes(blob), "policy_meta.json": _meta_writer(meta)})
     return meta
 
 

@@ -64,7 +64,7 @@ from bookrl.control.fusion import ACTION_DIM, MODES, MOTION_DIM
 from bookrl.control.pipeline import Controller, ControllerSpec
 from bookrl.control.release import GRIPPER_COMMANDS
 from bookrl.errors import BookRLError, require
-from bookrl.manifest import verify_shipped
+from bookrl.manifest import sha256, verify_shipped
 from bookrl.runtime_checks import NO_BOOK, array, check_book_size, check_meta, check_opening, check_pose, check_state, show
 from bookrl.task.book_pose import PerceivedBook, book_in_tcp, book_pose_mode
 from bookrl.task.observation import OBS_DIM, observation
@@ -167,6 +167,23 @@ def load_meta(meta) -> dict:
     return data
 
 
+def check_policy_file(policy_path, meta: dict) -> None:
+    """policy.pt is the file its meta was exported with: its sha256 is the meta's policy_sha256 (bookrl.export
+    records it; tools/seal_checkpoint.py adds it to older exports), wherever the pair lies and whatever its name."""
+    recorded = meta.get("policy_sha256")
+    require(
+        isinstance(recorded, str),
+        f"policy meta for '{policy_path}' records no policy_sha256; re-export the policy, or seal the export once: "
+        f"python tools/seal_checkpoint.py {Path(policy_path).parent}",
+    )
+    got = sha256(policy_path)
+    require(
+        got == recorded,
+        f"policy '{policy_path}' has sha256 {got[:12]}..., its meta records {recorded[:12]}...: "
+        "not the policy this meta was exported with",
+    )
+
+
 class ResidualRuntime:
     """Nominal + (optional) exported residual policy + release script, for one robot."""
 
@@ -200,6 +217,7 @@ class ResidualRuntime:
         verify_shipped(policy_path)  # shipped exports (policies/NAME/) are checked against policies/manifest.json
         if isinstance(meta_path, (str, Path)):
             verify_shipped(meta_path)
+        check_policy_file(policy_path, load_meta(meta_path))
         try:
             policy = torch.jit.load(str(policy_path), map_location="cpu").eval()
         except Exception as err:  # not a TorchScript file

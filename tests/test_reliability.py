@@ -227,7 +227,7 @@ def test_a_checkpoint_without_meta_is_one_line(tiny_checkpoint, tmp_path):
     data = torch.load(tiny_checkpoint, weights_only=False)
     data.pop("meta")
     bad = tmp_path / "nometa.pt"
-    torch.save(data, bad)
+    ckpt.save(bad, data)  # sealed as it is now: the meta check, not the content hash, refuses it
     with pytest.raises(BookRLError, match="has no 'meta'") as err:
         ckpt.load(bad)
     assert "\n" not in str(err.value)

@@ -311,10 +311,32 @@ def test_a_bad_runtime_rate_is_refused(rate, shown):
 def test_a_policy_of_another_action_size_is_refused_on_load(tmp_path):
     import torch
 
+    from bookrl.manifest import sha256
+
     torch.jit.script(torch.nn.Linear(12, 7)).save(str(tmp_path / "policy.pt"))
+    # beside the shipped meta, it is not the policy that meta was exported with
     got = refused(lambda: ResidualRuntime.load(tmp_path / "policy.pt", SHIPPED / "policy_meta.json"))
+    assert got.startswith(f"policy '{tmp_path / 'policy.pt'}' has sha256 ") and got.endswith(
+        "not the policy this meta was exported with"
+    )
+    # with a meta that records it, the probe refuses its action size
+    meta = json.loads((SHIPPED / "policy_meta.json").read_text())
+    meta["policy_sha256"] = sha256(tmp_path / "policy.pt")
+    (tmp_path / "policy_meta.json").write_text(json.dumps(meta))
+    got = refused(lambda: ResidualRuntime.load(tmp_path / "policy.pt", tmp_path / "policy_meta.json"))
     assert got.startswith(f"policy '{tmp_path / 'policy.pt'}' maps a (1, 12) observation to [[")
     assert got.endswith("]] of shape (1, 7); must be (1, 6) finite actions")
+
+
+def test_a_meta_without_the_policy_hash_is_refused_with_the_command_that_seals_it(tmp_path):
+    import shutil
+
+    shutil.copy(SHIPPED / "policy.pt", tmp_path / "policy.pt")
+    meta = json.loads((SHIPPED / "policy_meta.json").read_text())
+    del meta["policy_sha256"]
+    (tmp_path / "policy_meta.json").write_text(json.dumps(meta))
+    got = refused(lambda: ResidualRuntime.load(tmp_path / "policy.pt", tmp_path / "policy_meta.json"))
+    assert "records no policy_sha256" in got and f"python tools/seal_checkpoint.py {tmp_path}" in got
 
 
 @pytest.mark.parametrize("meta", sorted(POLICIES.glob("*/policy_meta.json")), ids=lambda p: p.parent.name)
