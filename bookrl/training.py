@@ -25,6 +25,7 @@ from bookrl import checkpoint as ckpt
 from bookrl.errors import positive_int, require
 from bookrl.factory import make_env
 from bookrl.ppo import intra_op_threads, make_ppo, ppo_update
+from bookrl.resume import init_state, resume_state, resumed_config, trim_scalar_logs
 from bookrl.robot import robot_from_cfg
 from bookrl.run_dir import checkpoint_path, run_dir_lock, source_commit
 from bookrl.task.reward import TERMS
@@ -153,6 +154,7 @@ class Run:
     stats: EpisodeStats
     meta: dict  # the checkpoints' meta (ckpt.policy_meta)
     frames: int  # transitions trained on so far
+    record: dict  # the configuration its checkpoints record (a resumed run's own: bookrl.resume.resumed_config)
 
     @property
     def task(self):
@@ -178,7 +180,7 @@ class Run:
                 self.task,
                 self.frames,
                 self.meta,
-                OmegaConf.to_container(self.cfg, resolve=True),
+                self.record,
                 episodes=self.stats.episodes,
             ),
         )
@@ -237,31 +239,6 @@ def train_sizes(cfg) -> tuple[str, Sizes]:
     return mode, Sizes(num_envs, frames_per_batch, total_frames, minibatch)
 
 
-def resume_state(cfg, last_path: Path, mode: str):
-    """(path, checkpoint) to continue from: cfg.resume, else the run dir's own last.pt; (None, None) if neither."""
-    resume = cfg.resume if cfg.resume is not None else (last_path if last_path.exists() else None)
-    if resume is None:
-        return None, None
-    state = ckpt.load(resume)
-    ckpt.check_compatible(
-        state,
-        resume,
-        mode,
-        hidden=list(cfg.train.hidden),
-        **ckpt.env_requirements(cfg.env),
-    )
-    return resume, state
-
-
-def init_state(cfg, mode: str) -> dict:
-    """The checkpoint cfg.init_from names, checked for this controller, observation and action sizes and
-    train.hidden. Its book pose may differ from env.observation.book_pose: fine-tuning onto the pose the
-    hardware sees is one use (conf/experiment/deployment.yaml)."""
-    state = ckpt.load(cfg.init_from)
-    ckpt.check_compatible(state, cfg.init_from, mode, hidden=list(cfg.train.hidden))
-    return state
-
-
 def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, source=None) -> Run:
     """Normalised env, networks and PPO pieces on `base`, restored from `state` (a checkpoint) if given, else
     with the networks and observation statistics of `source` (cfg.init_from's checkpoint) if given."""
@@ -285,10 +262,14 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
     # make_ppo draws no random numbers and its loss holds the networks' own parameters, so restoring
     # after it (the optimiser needs to exist) leaves the same state as restoring right after env.reset
     loss_module, gae, optim, params = make_ppo(t, actor, critic)
-    frames = 0
+    frames, record = 0, OmegaConf.to_container(cfg, resolve=True)
     if state is not None:
         frames = ckpt.restore_training(state, actor, critic, optim, env.transform, base.task)
+        record = resumed_config(cfg, state, resume)
+        dropped = trim_scalar_logs(run_dir / "logs", frames)
         print(f"resumed from {resume} at {frames} frames", flush=True)
+        if dropped:
+            print(f"logs: {dropped} scalar rows after {frames} frames dropped (logged after that checkpoint)", flush=True)
     elif source is not None:
         ckpt.restore_networks(source, actor, critic, env.transform)
         print(f"initialised from {cfg.init_from} ({int(source['frames'])} frames); training starts at 0", flush=True)
@@ -311,6 +292,7 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
         stats=EpisodeStats(int(t.trailing_frames), int(cfg.env.shelf.num_locations)),
         meta=ckpt.policy_meta(mode, t.hidden, float(t.obs_clip), str(cfg.robot.name)),
         frames=frames,
+        record=record,
     )
     if state is not None:  # checkpoints from before the key: the window starts empty
         run.stats.episodes.extend(tuple(e) for e in state.get("episode_window", ()))

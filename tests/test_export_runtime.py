@@ -348,7 +348,7 @@ def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, 
             plan_runs([{"controller": "residual", "checkpoints": [path]}], other)
         assert plan_runs([{"controller": "residual", "checkpoints": [path]}], trained)[0]["checkpoint"] == path
     # Resuming a run with another book pose would mix two observations in one policy.
-    from bookrl.training import resume_state
+    from bookrl.resume import resume_state
 
     path = str(out["from_tcp"][0])
     with pytest.raises(BookRLError, match="was trained with env.observation.book_pose=from_tcp, not true"):
@@ -377,7 +377,7 @@ def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, 
 
 def test_a_policy_trained_with_the_forward_gate_is_refused_without_it_and_the_reverse_is_allowed(exported, tmp_path):
     from bookrl.protocols.runs import plan_runs
-    from bookrl.training import resume_state
+    from bookrl.resume import resume_state
 
     _, out = exported
     data = ckpt.load(out["from_tcp"][0])  # trained with the paper's fusion
