@@ -102,18 +102,37 @@ OPTION_FLAGS = ("-m", "--multirun")
 
 
 def precheck(argv, frozen_bank: bool = True):
-    """Compose the config the command will get (first value of each sweep), check the override types
-    and validate it. Hydra's own messages for these are several lines; this raises BookRLError (one
-    line). Returns the composed config, or None when argv has Hydra options other than -m."""
+    """Compose the config the command will get, check the override types and validate it; with -m, every job of
+    the sweep, before the first starts. Hydra's own messages for these are several lines; this raises BookRLError
+    (one line). Returns the (first job's) composed config, or None when argv has Hydra options other than -m."""
     from hydra.core.global_hydra import GlobalHydra
-
-    from bookrl.config_schema import validate
 
     if any(a.startswith("-") and a not in OPTION_FLAGS for a in argv):
         return None  # --cfg, --help, -cn ...: Hydra's own business
-    overrides = first_of_sweeps([a for a in argv if a not in OPTION_FLAGS])
+    args = [a for a in argv if a not in OPTION_FLAGS]
+    multirun = len(args) < len(argv)
+    sweeps = [arg for arg, ov in zip(args, _parse(args)) if ov.is_sweep_override()]
+    if sweeps and not multirun:
+        raise BookRLError(f"{sweeps[0]} is a sweep (several values); add -m to run one job per value, or give one value")
     if GlobalHydra.instance().is_initialized():  # called from inside a Hydra app (tests): nothing to add
         return None
+    jobs = sweep_jobs(args) if sweeps else [args]
+    first = None
+    for i, job in enumerate(jobs):
+        try:
+            cfg = _checked(job, frozen_bank)
+        except BookRLError as err:
+            if len(jobs) == 1:
+                raise
+            swept = " ".join(o for o in job if o.split("=", 1)[0] in {s.split("=", 1)[0] for s in sweeps})
+            raise BookRLError(f"multirun job {i} of {len(jobs)} ({swept}): {err}; no job was started") from None
+        first = cfg if first is None else first
+    return first
+
+
+def _checked(overrides, frozen_bank: bool):
+    from bookrl.config_schema import validate
+
     try:
         cfg = compose_config(overrides)
     except BookRLError:
@@ -125,6 +144,13 @@ def precheck(argv, frozen_bank: bool = True):
     return cfg
 
 
+def sweep_jobs(overrides) -> list[list[str]]:
+    """The override list of every job Hydra's basic sweeper runs for these overrides, in its order."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    return [job for batch in BasicSweeper.split_arguments(_parse(overrides), None) for job in batch]
+
+
 def _parse(overrides):
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
@@ -132,18 +158,6 @@ def _parse(overrides):
         return OverridesParser.create().parse_overrides(list(overrides))
     except Exception as err:  # noqa: BLE001  (OverrideParseException)
         raise BookRLError(f"cannot parse the overrides: {_first_line(err)}") from None
-
-
-def first_of_sweeps(overrides):
-    out = []
-    for arg, ov in zip(overrides, _parse(overrides)):
-        if ov.is_sweep_override():
-            first = next(iter(ov.sweep_string_iterator()), None)
-            prefix = arg.split("=", 1)[0]
-            out.append(f"{prefix}={first}" if first is not None else arg)
-        else:
-            out.append(arg)
-    return out
 
 
 def _value_overrides(overrides):

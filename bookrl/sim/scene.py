@@ -18,6 +18,7 @@ import pybullet as p
 from pybullet_utils import bullet_client
 
 from bookrl.control.release import GRIP_HOLD
+from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
 from bookrl.scenario import NUM_NEIGHBOURS
 from bookrl.sim import camera
@@ -69,7 +70,14 @@ def _connect(env_cfg: dict):
     if contact["box_contacts"] == "sat_hull":  # hull-hull pairs: separating-axis test, then face clipping
         c.setPhysicsEngineParameter(enableSAT=1)
     if contact["engine"]:  # any other setPhysicsEngineParameter keyword (contactSlop, splitImpulse..., see conf)
-        c.setPhysicsEngineParameter(**{str(k): v for k, v in dict(contact["engine"]).items()})
+        for k, v in dict(contact["engine"]).items():  # one by one, so that a refusal names its key
+            try:
+                c.setPhysicsEngineParameter(**{str(k): v})
+            except TypeError as err:  # an unknown keyword, or a value of the wrong type
+                c.disconnect()
+                raise BookRLError(
+                    f"env.contact.engine.{k}={v} not allowed; PyBullet's setPhysicsEngineParameter says: {err}"
+                ) from None
     c.setGravity(0, 0, -GRAVITY_MPS2)
     return c
 
