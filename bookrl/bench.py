@@ -40,7 +40,7 @@ def bench_train(cfg) -> dict:
 
     from omegaconf import OmegaConf
 
-    from bookrl.analysis.figures import load_csv_scalars
+    from bookrl.analysis.scalar_logs import load_csv_scalars
     from bookrl.training import train
 
     batches = positive_int(cfg.bench.train_batches, "bench.train_batches")

@@ -227,7 +227,7 @@ def write_video(path: Path, frames: list[np.ndarray], fps: float, fmt: str) -> P
 
 def keyframe_figure(out_dir: Path, idx: int, fa, ra, fb, rb, names, num: int):
     """Matched key frames: both rows at the same times, from the start to the end of the longer episode."""
-    from bookrl.analysis.figures import qualitative_sequence
+    from bookrl.analysis.keyframes import qualitative_sequence
 
     t_end = max(fa[-1]["t"], fb[-1]["t"])
     times = np.linspace(0.0, t_end, max(2, int(num)))

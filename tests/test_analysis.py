@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bookrl.analysis import figures, paper
+from bookrl.analysis import figures, keyframes, paper, scalar_logs
 from bookrl.analysis.stats import (
     mcnemar_exact,
     paired_table,
@@ -248,7 +248,9 @@ def test_qualitative_sequence_is_written_as_the_matched_sequence_figure(tmp_path
     rng = np.random.default_rng(0)
     frames_a = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(4)]
     frames_b = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(5)]
-    paths = figures.qualitative_sequence(frames_a, frames_b, [f"t={i}" for i in range(4)], [f"t={i}" for i in range(5)], tmp_path)
+    paths = keyframes.qualitative_sequence(
+        frames_a, frames_b, [f"t={i}" for i in range(4)], [f"t={i}" for i in range(5)], tmp_path
+    )
     _assert_written(paths)
     assert paths[0].name == "matched_sequence.png"
 
@@ -267,7 +269,7 @@ def test_load_csv_scalars_reads_back_torchrl_csv_logs_and_refuses_to_merge_two_r
     for f in getattr(logger.experiment, "files", {}).values():
         f.flush()
     for root in (tmp_path, tmp_path / "logs", tmp_path / "logs" / "run0"):
-        got = figures.load_csv_scalars(root)
+        got = scalar_logs.load_csv_scalars(root)
         assert set(got) == set(written)
         for name, rows in written.items():
             steps, vals = got[name]
@@ -277,9 +279,9 @@ def test_load_csv_scalars_reads_back_torchrl_csv_logs_and_refuses_to_merge_two_r
     logger2 = loggers.CSVLogger(exp_name="run1", log_dir=str(tmp_path / "logs"))
     logger2.log_scalar("train/loss", 0.0, step=1)
     with pytest.raises(ValueError):
-        figures.load_csv_scalars(tmp_path)
-    assert len(figures.load_csv_scalar_runs(tmp_path)) == 2
-    _assert_written(figures.training_dynamics(figures.load_csv_scalars(tmp_path / "logs" / "run0"), tmp_path, "from_csv"))
+        scalar_logs.load_csv_scalars(tmp_path)
+    assert len(scalar_logs.load_csv_scalar_runs(tmp_path)) == 2
+    _assert_written(figures.training_dynamics(scalar_logs.load_csv_scalars(tmp_path / "logs" / "run0"), tmp_path, "from_csv"))
 
 
 # ------------------------------------------------------------------ report CLI

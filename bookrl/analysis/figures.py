@@ -1,4 +1,6 @@
-"""Result figures for bookrl (each written as PNG and PDF).
+"""Result figures for bookrl (each written as PNG and PDF): the protocols' bars and curves, the training
+dynamics. Training logs are read by bookrl.analysis.scalar_logs, rollouts' key frames drawn by
+bookrl.analysis.keyframes.
 
 Conventions:
 - success rates passed in are fractions in [0, 1] (as in ``summary.json`` and
@@ -13,9 +15,7 @@ Agg and PDFs by matplotlib's PDF backend.
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 import re
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -25,15 +25,13 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
 from bookrl.analysis.labels import controller_label
+from bookrl.analysis.scalar_logs import load_csv_scalars  # main's input (bookrl.training reads it from here too)
 
 __all__ = [
     "save_figure",
     "controller_bars",
     "robustness_curves",
     "training_dynamics",
-    "load_csv_scalars",
-    "load_csv_scalar_runs",
-    "qualitative_sequence",
 ]
 
 # Colours of the controller variants (display names: bookrl.analysis.labels).
@@ -216,93 +214,6 @@ def robustness_curves(
     return save_figure(fig, out_dir, stem)
 
 
-# ---------------------------------------------------------------- training logs
-
-
-def _read_scalar_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    steps, vals = [], []
-    with open(path, newline="") as fh:
-        for row in csv.reader(fh):
-            if len(row) < 2:
-                continue
-            try:
-                s, v = float(row[0]), float(row[1])
-            except ValueError:  # a header line or a partially written last row
-                continue
-            steps.append(s)
-            vals.append(v)
-    if not steps:
-        return np.zeros(0), np.zeros(0)
-    steps_a, vals_a = np.asarray(steps), np.asarray(vals)
-    # CSVLogger appends; a resumed run can rewrite a step: keep its last value.
-    order = np.argsort(steps_a, kind="stable")
-    steps_a, vals_a = steps_a[order], vals_a[order]
-    keep = np.append(steps_a[1:] != steps_a[:-1], True)
-    steps_a, vals_a = steps_a[keep], vals_a[keep]
-    if np.all(steps_a == np.round(steps_a)):
-        steps_a = steps_a.astype(np.int64)
-    return steps_a, vals_a
-
-
-def _scalars_dirs(root: Path) -> list[Path]:
-    """Top-most directories named ``scalars`` under root (root itself included)."""
-    if root.name == "scalars":
-        return [root]
-    found = []
-    for dirpath, dirnames, _ in os.walk(root):
-        if "scalars" in dirnames:
-            found.append(Path(dirpath) / "scalars")
-        # never descend into a scalars dir (its subfolders are parts of names)
-        dirnames[:] = sorted(d for d in dirnames if d != "scalars")
-    return sorted(found)
-
-
-def load_csv_scalar_runs(log_dir) -> dict[Path, dict[str, tuple[np.ndarray, np.ndarray]]]:
-    """All TorchRL CSVLogger experiments under ``log_dir``, keyed by experiment dir."""
-    root = Path(log_dir)
-    if not root.is_dir():
-        raise FileNotFoundError(f"log directory not found: {root}")
-    runs = {}
-    for sdir in _scalars_dirs(root):
-        scalars = {}
-        for f in sorted(sdir.rglob("*.csv")):
-            name = f.relative_to(sdir).with_suffix("").as_posix()
-            scalars[name] = _read_scalar_csv(f)
-        if scalars:
-            runs[sdir.parent] = scalars
-    return runs
-
-
-def load_csv_scalars(log_dir) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Read TorchRL ``CSVLogger`` scalars into ``{name: (steps, values)}``.
-
-    TorchRL 0.14 writes ``<log_dir>/<exp_name>/scalars/<name>.csv`` with
-    headerless rows ``step,value``; a ``/`` in a scalar name becomes
-    subfolders (``rollout/success_trailing`` ->
-    ``scalars/rollout/success_trailing.csv``). ``log_dir`` is searched
-    recursively, so a Hydra run dir, the logger dir or the experiment dir all
-    work. Steps are whatever the trainer passed as ``step`` (frames in bookrl).
-
-    If several experiments are found and they log the same scalar name, this
-    raises ``ValueError`` (use :func:`load_csv_scalar_runs` for multi-seed
-    directories) instead of silently mixing runs.
-    """
-    runs = load_csv_scalar_runs(log_dir)
-    if not runs:
-        raise FileNotFoundError(f"no CSVLogger scalars (a 'scalars' folder with .csv files) under {log_dir}")
-    merged: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    origin: dict[str, Path] = {}
-    for run_dir, scalars in runs.items():
-        for name, val in scalars.items():
-            if name in merged:
-                raise ValueError(
-                    f"scalar {name!r} is logged by several runs under {log_dir} "
-                    f"({origin[name]} and {run_dir}); pass one run dir or use load_csv_scalar_runs"
-                )
-            merged[name], origin[name] = val, run_dir
-    return merged
-
-
 def _aggregate_runs(curves: list[tuple[np.ndarray, np.ndarray]]):
     """Mean and sample SD of several (x, y) curves on the first run's x grid within the common range."""
     curves = [(np.asarray(x, float), np.asarray(y, float)) for x, y in curves if len(x)]
@@ -446,63 +357,6 @@ def training_dynamics(
             ax.set_xlabel("Frames (transitions)")
             ax.xaxis.set_major_formatter(FuncFormatter(_frames_formatter))
             ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return save_figure(fig, out_dir, stem)
-
-
-# ---------------------------------------------------------------- qualitative
-
-
-def _as_image(frame, where: str) -> np.ndarray:
-    img = np.asarray(frame)
-    if img.ndim == 2:
-        return img
-    if img.ndim != 3 or img.shape[2] not in (3, 4):
-        raise ValueError(f"{where}: expected an HxWx3 (or x4) RGB image, got shape {img.shape}")
-    return img
-
-
-def qualitative_sequence(
-    frames_a: Sequence[np.ndarray],
-    frames_b: Sequence[np.ndarray],
-    labels_a: Sequence[str],
-    labels_b: Sequence[str],
-    out_dir,
-    stem: str = "matched_sequence",
-    row_titles: tuple[str, str] = (controller_label("nominal"), controller_label("residual")),
-) -> tuple[Path, Path]:
-    """Two rows of key frames (RGB uint8 arrays) from matched rollouts, one row per controller."""
-    rows = [(list(frames_a), list(labels_a)), (list(frames_b), list(labels_b))]
-    for r, (frames, labels) in enumerate(rows):
-        if len(frames) != len(labels):
-            raise ValueError(f"row {r}: {len(frames)} frames but {len(labels)} labels")
-    ncols = max(len(frames_a), len(frames_b))
-    if ncols == 0:
-        raise ValueError("qualitative_sequence: no frames")
-    aspect = 1.0
-    for frames, _ in rows:
-        if frames:
-            h, w = np.asarray(frames[0]).shape[:2]
-            aspect = h / max(w, 1)
-            break
-    cell_w = 2.0
-    fig = Figure(figsize=(cell_w * ncols + 0.6, 2 * (cell_w * aspect + 0.35)))
-    axes = np.atleast_2d(fig.subplots(2, ncols, squeeze=False))
-    for r, (frames, labels) in enumerate(rows):
-        for c in range(ncols):
-            ax = axes[r, c]
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if c < len(frames):
-                ax.imshow(_as_image(frames[c], f"row {r}, frame {c}"))
-                ax.set_title(str(labels[c]), fontsize=8)
-            else:
-                ax.axis("off")
-        axes[r, 0].set_ylabel(row_titles[r], fontsize=10)
-        if not frames:
-            axes[r, 0].axis("on")
-            axes[r, 0].set_xticks([])
-            axes[r, 0].set_yticks([])
     fig.tight_layout()
     return save_figure(fig, out_dir, stem)
 
