@@ -17,7 +17,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 import bookrl.insertion as insertion_mod
 from bookrl import checkpoint as ckpt
 from bookrl.errors import BookRLError
-from bookrl.export import build_meta, export
+from bookrl.exporting.export import export
+from bookrl.exporting.meta import build_meta
 from bookrl.factory import make_env, make_task
 from bookrl.policy import make_actor, obs_normaliser
 from bookrl.runtime import GRIPPER_COMMANDS, ResidualRuntime, RobotState, grasp_transform

@@ -309,7 +309,7 @@ def test_export_refuses_a_shipped_export_in_one_line(repo, trained, tmp_path):
 
 
 def test_export_refuses_a_non_empty_dir_unless_forced_and_writes_nothing_half(trained, tmp_path):
-    from bookrl.export import export
+    from bookrl.exporting.export import export
 
     out = tmp_path / "out"
     out.mkdir()
@@ -324,7 +324,7 @@ def test_export_refuses_a_non_empty_dir_unless_forced_and_writes_nothing_half(tr
 
 
 def test_an_export_that_fails_writing_leaves_no_file_and_no_new_dir(tmp_path):
-    from bookrl.export import write_atomically
+    from bookrl.exporting.out_dir import write_atomically
 
     def broken(path):
         raise OSError("disk full")
