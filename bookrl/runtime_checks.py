@@ -14,6 +14,7 @@ bookrl.control.nominal; the release script: bookrl.control.release; the observat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -21,6 +22,7 @@ import numpy as np
 from bookrl.control.fusion import ACTION_DIM, FORWARD_GATE_RULE, FUSION_RULES, MODES, RELEASE_THRESHOLD
 from bookrl.control.nominal import NominalGains
 from bookrl.control.release import ReleaseScript
+from bookrl.control.stuck import StuckRelease
 from bookrl.errors import BookRLError, require
 from bookrl.task.observation import OBS_DIM
 
@@ -287,18 +289,23 @@ def _check_action(c: _Meta, mode: str) -> None:
     _check_stuck_release(c)
 
 
+def _check_fields(c: _Meta, node_type, prefix: str) -> None:
+    """Each field's range as the config node declares it (a bookrl.config_fields.Number in its metadata), on the
+    meta's value of it."""
+    for f in dataclasses.fields(node_type):
+        rule = f.metadata.get("check")
+        if rule is not None:
+            c.number(prefix + f.name, rule.lo, rule.hi, rule.lo_open, rule.hi_open, what=rule.what)
+
+
 def _check_stuck_release(c: _Meta) -> None:
-    """env.control.stuck_release's rule (bookrl.config_schema), where the meta has the rule on."""
+    """env.control.stuck_release's rule (StuckRelease's fields), where the meta has the rule on."""
     rule = c.get("action.stuck_release", None)
     if rule is None:
         return
     if not c.flag("action.stuck_release.enabled"):
         return
-    k = "action.stuck_release."
-    c.number(k + "window_s", 0, lo_open=True)
-    c.number(k + "min_push_m", 0, lo_open=True)
-    c.number(k + "progress_ratio", 0, 1, True, True)
-    c.number(k + "min_depth_m", 0)
+    _check_fields(c, StuckRelease, "action.stuck_release.")
 
 
 def _check_release(c: _Meta, hz: float) -> None:
@@ -316,7 +323,7 @@ def _check_release(c: _Meta, hz: float) -> None:
 
 
 def _check_nominal(c: _Meta) -> None:
-    """nominal's rule (bookrl.config_schema) on exactly NominalGains' fields (hover_m: env.grasp.hover_m's, >= 0)."""
+    """The nominal gains' ranges (NominalGains' fields, as the config declares them; hover_m: >= 0, as env.grasp's)."""
     fields = tuple(NominalGains.__dataclass_fields__)
     nominal = c.get("nominal")
     if not isinstance(nominal, dict):
@@ -324,9 +331,4 @@ def _check_nominal(c: _Meta) -> None:
     for key in nominal:
         if key not in fields:
             c.fail(f"nominal.{key}", "unknown key; allowed: " + ", ".join(fields))
-    c.number("nominal.gain", 0, 1, what="must be a fraction in [0, 1]")
-    for key in fields:
-        if key in ("forward_min", "push_forward", "hover_m"):
-            c.number(f"nominal.{key}", 0)
-        elif key != "gain":
-            c.number(f"nominal.{key}", 0, lo_open=True)
+    _check_fields(c, NominalGains, "nominal.")

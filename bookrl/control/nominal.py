@@ -13,25 +13,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bookrl.config_fields import MISSING, fraction, nonneg, positive
 from bookrl.control.fusion import ACTION_DIM, MOTION_DIM, RELEASE_COLUMN
 from bookrl.task.phase import PHASE_GRASPED, PHASE_POST
 from bookrl.task.slot_frame import TaskState, tool_yaw_pitch
 
 
 @dataclass(frozen=True)
-class NominalGains:
-    """conf/nominal/geometric.yaml (units in the names; steps in action units), and the hover height."""
+class NominalConfig:
+    """The nominal group's node (conf/nominal/geometric.yaml; bookrl.config_schema), each gain with its range (units
+    in the names; steps in action units)."""
 
-    gain: float  # fraction of the error corrected per step
-    gate_lateral_m: float  # forward motion only when |lateral| below this ...
-    gate_vertical_m: float
-    gate_yaw_deg: float
-    gate_pitch_deg: float
-    forward_max: float  # forward step (units) outside the slot
-    forward_min: float  # forward step at the release depth
-    release_depth_m: float  # leading face depth at which the nominal requests release
-    push_forward: float  # post-release push step (units)
-    hover_m: float  # book bottom above the board while grasped (env.grasp.hover_m)
+    gain: float = fraction()  # fraction of the error corrected per step
+    gate_lateral_m: float = positive()  # forward motion only when |lateral| below this ...
+    gate_vertical_m: float = positive()
+    gate_yaw_deg: float = positive()
+    gate_pitch_deg: float = positive()
+    forward_max: float = positive()  # forward step (units) outside the slot
+    forward_min: float = nonneg()  # forward step at the release depth
+    release_depth_m: float = positive()  # leading face depth at which the nominal requests release
+    push_forward: float = nonneg()  # post-release push step (units)
+
+
+@dataclass(frozen=True)
+class NominalGains(NominalConfig):
+    """The nominal's gains (NominalConfig), and the hover height it holds."""
+
+    hover_m: float = nonneg()  # book bottom above the board while grasped (env.grasp.hover_m)
+
+    def __post_init__(self):
+        unset = [k for k in self.__dataclass_fields__ if getattr(self, k) is MISSING]
+        if unset:  # every gain is needed (the defaults only mark the config node's keys as set by the YAML)
+            raise TypeError(f"NominalGains without {', '.join(unset)}")
 
     @classmethod
     def from_cfg(cls, cfg, hover_m: float | None = None) -> "NominalGains":

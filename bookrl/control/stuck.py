@@ -20,23 +20,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bookrl.errors import require
+from bookrl.config_fields import nonneg, number, positive, setting
 
 
 @dataclass(frozen=True)
 class StuckRelease:
-    window_s: float  # the window over which command and progress are compared (s)
-    min_push_m: float  # the fused forward command over the window must add up to at least this (m)
-    progress_ratio: float  # stuck: the perceived leading face advanced by less than this fraction of the command
-    min_depth_m: float  # perceived leading-face depth from which a stuck book is released (m)
+    """env.control.stuck_release: the config node itself (bookrl.config_schema), each field with its range. A rule
+    built from a config or a policy meta (`from_cfg`) is one switched on: off, there is none."""
 
-    def __post_init__(self):
-        require(self.window_s > 0, f"env.control.stuck_release.window_s={self.window_s}: must be > 0")
-        require(self.min_push_m > 0, f"env.control.stuck_release.min_push_m={self.min_push_m}: must be > 0")
-        require(
-            0 < self.progress_ratio < 1,
-            f"env.control.stuck_release.progress_ratio={self.progress_ratio}: must be in (0, 1)",
-        )
+    enabled: bool = setting()  # the rule is on
+    window_s: float = positive()  # the window over which command and progress are compared (s)
+    min_push_m: float = positive()  # the fused forward command over the window must add up to at least this (m)
+    # stuck: the perceived leading face advanced by less than this fraction of the command
+    progress_ratio: float = number(0.0, 1.0, lo_open=True, hi_open=True)
+    min_depth_m: float = nonneg()  # perceived leading-face depth from which a stuck book is released (m)
 
     @classmethod
     def from_cfg(cls, c) -> "StuckRelease | None":
@@ -44,10 +41,10 @@ class StuckRelease:
         and metas written before the rule existed)."""
         if c is None or not bool(c.get("enabled", False)):
             return None
-        return cls(float(c["window_s"]), float(c["min_push_m"]), float(c["progress_ratio"]), float(c["min_depth_m"]))
+        return cls(True, float(c["window_s"]), float(c["min_push_m"]), float(c["progress_ratio"]), float(c["min_depth_m"]))
 
     def as_dict(self) -> dict:
-        return {"enabled": True, **{k: float(getattr(self, k)) for k in self.__dataclass_fields__}}
+        return {"enabled": True, **{k: float(getattr(self, k)) for k in self.__dataclass_fields__ if k != "enabled"}}
 
     def window_steps(self, control_hz: float) -> int:
         return max(1, int(round(self.window_s * float(control_hz))))

@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from bookrl.config_fields import number, positive
 from bookrl.task.slot_frame import TaskState
 
 # The 8 corners of a box in units of its half extents.
@@ -37,10 +38,12 @@ class NeighboursNow(NamedTuple):
 
 @dataclass(frozen=True)
 class DisturbanceThresholds:
-    """env.disturbance (conf/env/default.yaml)."""
+    """env.disturbance (conf/env/default.yaml): the config node itself (bookrl.config_schema), with its ranges."""
 
-    topple_tilt_deg: float  # a neighbour tilted more than this from upright has toppled
-    max_displacement_mm: float | None = None  # a neighbour displaced farther than this is disturbed (None: no limit)
+    # a neighbour tilted more than this from upright has toppled
+    topple_tilt_deg: float = number(0, 90, lo_open=True, what="allowed: 0 < topple_tilt_deg <= 90 (degrees)")
+    # a neighbour displaced farther than this is disturbed (None: no limit)
+    max_displacement_mm: float | None = positive("must be > 0 (mm), or null for no limit", default=None)
 
     @classmethod
     def from_cfg(cls, cfg) -> "DisturbanceThresholds":

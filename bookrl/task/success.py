@@ -11,24 +11,26 @@ from typing import NamedTuple
 
 import numpy as np
 
+from bookrl.config_fields import count, number, positive
 from bookrl.task.slot_frame import TaskState
 
 
 @dataclass(frozen=True)
 class SuccessThresholds:
-    """env.success (conf/env/default.yaml; SPEC / paper)."""
+    """env.success (conf/env/default.yaml; SPEC / paper): the config node itself (bookrl.config_schema), each field
+    with its range."""
 
-    rear_outside_max_m: float  # rear face at most this far outside the mouth
-    lead_from_back_max_m: float  # leading face within this of the slot back
-    lateral_tolerance_m: float  # full lateral containment, with this numerical tolerance
-    vertical_max_m: float  # vertical error below this
-    yaw_max_deg: float  # yaw error below this
-    upright_min_dot: float  # upright-axis dot product at least this
-    hold_updates: int  # consecutive control updates all conditions must hold
-    insufficient_depth_release_m: float  # failure label: released with the leading face less deep than this
+    rear_outside_max_m: float = positive()  # rear face at most this far outside the mouth
+    lead_from_back_max_m: float = positive()  # leading face within this of the slot back
+    lateral_tolerance_m: float = positive()  # full lateral containment, with this numerical tolerance
+    vertical_max_m: float = positive()  # vertical error below this
+    yaw_max_deg: float = positive()  # yaw error below this
+    upright_min_dot: float = number(-1, 1, what="allowed: -1 <= upright_min_dot <= 1 (a cosine)")  # upright-axis dot, at least
+    hold_updates: int = count(1)  # consecutive control updates all conditions must hold
+    insufficient_depth_release_m: float = positive()  # failure label: released with the leading face less deep than this
     # deepest lateral overlap (mm) of the book with anything but the robot that a success may have reached at any
-    # step of its episode (bookrl.task.verdict; None: no bound, the paper's verdict alone)
-    max_overlap_mm: float | None = None
+    # step of its episode (bookrl.task.verdict; None: no bound, the paper's verdict alone; needs env.contact.metrics)
+    max_overlap_mm: float | None = positive("must be > 0 (mm), or null for the paper's verdict alone", default=None)
 
     @classmethod
     def from_cfg(cls, cfg) -> "SuccessThresholds":

@@ -16,16 +16,19 @@ from typing import NamedTuple
 
 import numpy as np
 
+from bookrl.config_fields import number, positive
 from bookrl.task.slot_frame import TaskState
 
 
 @dataclass(frozen=True)
 class FaultThresholds:
-    max_book_speed_mps: float
-    max_book_distance_m: float
-    drop_slip_m: float
-    drop_below_m: float
-    topple_upright_max_dot: float
+    """env.fault: the config node itself (bookrl.config_schema), each field with its range."""
+
+    max_book_speed_mps: float = positive()
+    max_book_distance_m: float = positive()
+    drop_slip_m: float = positive()
+    drop_below_m: float = positive()
+    topple_upright_max_dot: float = number(-1, 1, what="allowed: -1 <= topple_upright_max_dot <= 1 (a cosine)")
 
     @classmethod
     def from_cfg(cls, cfg) -> "FaultThresholds":
