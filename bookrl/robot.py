@@ -5,13 +5,36 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import List
 
 import numpy as np
 
+from bookrl.config_fields import MISSING
 from bookrl.errors import require
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 KNOWN_ROBOTS = ("panda", "xarm7")
+
+
+@dataclass
+class RobotConfig:
+    """The robot group's node (conf/robot/*.yaml; bookrl.config_schema): set by every robot file, read by robot_from_cfg."""
+
+    name: str = MISSING
+    urdf: str = MISSING
+    base_position: List[float] = MISSING
+    tcp_link: str = MISSING
+    arm_joints: List[str] = MISSING
+    finger_joints: List[str] = MISSING
+    finger_max_m: float = MISSING
+    fingertip_ahead_m: float = MISSING
+    finger_force_n: float = MISSING
+    joint_lower: List[float] = MISSING
+    joint_upper: List[float] = MISSING
+    joint_max_velocity: List[float] = MISSING
+    joint_max_force: List[float] = MISSING
+    tcp_up_axis: str = MISSING
+    ready_q: List[float] = MISSING
 
 
 @dataclass(frozen=True)

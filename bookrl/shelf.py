@@ -14,6 +14,9 @@ import numpy as np
 
 from bookrl.scenario import NUM_NEIGHBOURS
 
+# env.neighbours: the row's books fixed, or movable (their bodies: bookrl.sim.shelf_bodies; judged: bookrl.task.verdict)
+NEIGHBOUR_MODES = ("static", "dynamic")
+
 # One neighbour book, as the scene places it (all float64; side is -1 left of the slot, +1 right of it).
 NEIGHBOUR_DTYPE = np.dtype(
     [
