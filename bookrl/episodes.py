@@ -20,6 +20,7 @@ import time
 import numpy as np
 import torch
 
+from bookrl.command_config import EVAL_POLICIES, RELEASE_ACTIONS
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, positive_int, require
 from bookrl.insertion import METRICS
@@ -126,7 +127,6 @@ def _progress(total: int):
 # ------------------------------------------------------------------ controllers
 
 
-RELEASE_ACTIONS = ("deterministic", "sampled")  # eval.release_action
 RELEASE_NOISE_STREAM = 3  # last word of the release noise's seed (eval seed, row seed, row index, 3): not bookrl.scenario's
 
 
@@ -172,7 +172,7 @@ def controller_actor(cfg, env, data: dict | None = None):
     if policy == "random":
         gen = torch.Generator().manual_seed(int(cfg.seed))
         return (lambda td: td.set("action", torch.rand(n, ACTION_DIM, generator=gen) * 2 - 1)), None
-    require(policy == "checkpoint", f"eval.policy '{policy}' unknown; allowed: checkpoint, zero, random")
+    require(policy == "checkpoint", f"eval.policy '{policy}' unknown; allowed: {', '.join(EVAL_POLICIES)}")
     require(
         cfg.checkpoint is not None,
         f"controller '{mode}' needs checkpoint=PATH (or eval.policy=zero|random for an untrained policy)",

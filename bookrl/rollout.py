@@ -24,12 +24,10 @@ from omegaconf import DictConfig, open_dict
 
 from bookrl.analysis.labels import controller_label
 from bookrl.cli import cli_guard, hydra_output_dir, run_main
+from bookrl.command_config import ROLLOUT_FORMATS as FORMATS
 from bookrl.errors import require
 from bookrl.scenario import take
 from bookrl.task.phase import PHASE_NAMES
-
-FORMATS = ("mp4", "gif")
-
 
 # ------------------------------------------------------------------ scene extras
 

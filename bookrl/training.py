@@ -22,6 +22,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bookrl import checkpoint as ckpt
+from bookrl.command_config import LOGGER_BACKENDS, check_frames_per_batch
 from bookrl.errors import positive_int, require
 from bookrl.factory import make_env
 from bookrl.ppo import intra_op_threads, make_ppo, ppo_update
@@ -113,7 +114,7 @@ def make_logger(cfg, run_dir: Path):
         from torchrl.record.loggers import TensorboardLogger
 
         return TensorboardLogger(exp_name="tb", log_dir=str(run_dir))
-    require(backend == "wandb", f"logger '{backend}' unknown; allowed: csv, tensorboard, wandb")
+    require(backend == "wandb", f"logger '{backend}' unknown; allowed: {', '.join(LOGGER_BACKENDS)}")
     from torchrl.record.loggers import WandbLogger
 
     return WandbLogger(
@@ -231,10 +232,7 @@ def train_sizes(cfg) -> tuple[str, Sizes]:
     num_envs = positive_int(t.num_envs, "train.num_envs")
     frames_per_batch = positive_int(t.frames_per_batch, "train.frames_per_batch")
     total_frames = positive_int(t.total_frames, "train.total_frames")
-    require(
-        frames_per_batch % num_envs == 0,
-        f"train.frames_per_batch={frames_per_batch} must be a multiple of train.num_envs={num_envs}",
-    )
+    check_frames_per_batch(frames_per_batch, num_envs)
     minibatch = min(positive_int(t.minibatch_size, "train.minibatch_size"), frames_per_batch)
     return mode, Sizes(num_envs, frames_per_batch, total_frames, minibatch)
 

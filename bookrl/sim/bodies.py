@@ -8,11 +8,11 @@ import pybullet as p
 
 FAR_AWAY = (5.0, 5.0, -5.0)  # where bodies not in use wait (apart from everything, no contacts)
 UNIT_CUBE_OBJ = Path(__file__).with_name("unit_cube.obj")
-BOX_CONTACTS = ("box", "sat_hull")
 
 
 def box_shape_kwargs(half, box_contacts: str) -> dict:
-    """createCollisionShape(Array) keywords of a box of half extents `half` (env.contact.box_contacts).
+    """createCollisionShape(Array) keywords of a box of half extents `half` (env.contact.box_contacts, one of
+    bookrl.env_config.BOX_CONTACTS).
 
     box: Bullet's box primitive; box-box pairs go to its box-box detector, which makes contact points
     only once the boxes penetrate. sat_hull: the same box as a convex hull with polyhedral (SAT)
