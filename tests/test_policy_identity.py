@@ -154,3 +154,12 @@ def test_a_checkpoint_given_to_the_nominal_is_an_error():
     one_line(err)
     with pytest.raises(BookRLError, match=r"eval.policy=zero loads no policy"):
         policy_checkpoint(make_cfg("+experiment=residual", "eval.policy=zero", f"checkpoint={RESIDUAL}"))
+
+
+def test_a_protocol_refuses_a_bound_mismatch_before_its_first_run():
+    from bookrl.protocols.runs import plan_runs
+
+    cfg = make_cfg("+experiment=residual", "env.observation.book_pose=from_tcp")
+    runs = [{"controller": "nominal"}, {"controller": "residual", "checkpoints": [str(DEPLOY)]}]
+    with pytest.raises(BookRLError, match="trained with robot.name=xarm7, not panda"):
+        plan_runs(runs, "from_tcp", cfg=cfg)

@@ -429,12 +429,17 @@ def test_paired_protocol_with_drawn_slot_errors_records_them_per_condition(tmp_p
 
 def test_paired_protocol_writes_the_paired_table_that_the_report_reads(ckpt, tmp_path):
     # The default robot is the xArm7; the Panda keeps this test independent of the second embodiment.
-    out = _in_process(tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", f"protocol.residual=[{ckpt}]")
+    # trained at 60 Hz, run at the paired protocol's 20 Hz: a deliberate transfer, recorded in every summary
+    out = _in_process(
+        tmp_path, "+protocol=paired", "robot=panda", "protocol.n=1", f"protocol.residual=[{ckpt}]", "transfer=[env.control_hz]"
+    )
     assert out["n"] == 3
     paired = json.loads((tmp_path / "paired.json").read_text())
     assert paired["controller_a"] == "nominal" and paired["controller_b"] == "residual"
     assert paired["control_hz"] == 20 and paired["neighbours"] == "dynamic"
     assert paired["slot_error"] == "none" and paired["book_pose"] == "true"  # the paper's conditions, the true pose
+    residual = [s for s in paired["summaries"] if s["controller"] == "residual"]
+    assert residual and all(s["transfer"] == {"env.control_hz": {"trained": 60, "used": 20}} for s in residual)
     t = paired["table"]
     assert t["n"] == 3 and t["both_succeed"] + t["both_fail"] + t["a_only"] + t["b_only"] == 3
     assert set(paired["marginal"]) == {"loose", "medium", "tight"}

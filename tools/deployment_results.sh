@@ -40,7 +40,7 @@ for c in nominal deployment; do   # the same bank with fixed neighbours: what mo
 done
 if [ -n "$P" ]; then   # trained with the simulator's book pose: evaluated with it
     lane panda_deploy_xarm7_3mm bookrl.evaluate $X env.observation.book_pose=true checkpoint="$P" \
-        eval.bank=deploy_xarm7_3mm $EN
+        eval.bank=deploy_xarm7_3mm "transfer=[robot.name,env.control_hz]" $EN
 fi
 lane paired bookrl.protocol $X +protocol=paired protocol.slot_error=drawn protocol.shared_layout=false \
     "protocol.residual=[$D]" $PN

@@ -54,7 +54,7 @@ fi
 for k in "${!tags[@]}"; do
     controller "$k"
     lane "books_${tags[k]}"    bookrl.evaluate "${CTL[@]}" eval.bank=books_3mm "${BN[@]}"
-    lane "xarm7_${tags[k]}"    bookrl.evaluate "${CTL[@]}" eval.bank=controller_3mm eval.n="$N200" robot=xarm7
+    lane "xarm7_${tags[k]}"    bookrl.evaluate "${CTL[@]}" eval.bank=controller_3mm eval.n="$N200" robot=xarm7 "transfer=[robot.name]"
 done
 lanes_wait
 python tools/first_rows.py "$OUT/controller_comparison" "$N200" "$OUT" --prefix static200 --controllers nominal,residual

@@ -81,7 +81,7 @@ def run_bank_protocol(cfg, out_dir: Path) -> dict:
     p = cfg.protocol
     robot = robot_from_cfg(cfg.robot)
     points = select_points(p)
-    runs = plan_runs(p.runs, **ckpt.env_requirements(cfg.env))
+    runs = plan_runs(p.runs, **ckpt.env_requirements(cfg.env), cfg=cfg)
     n = None if p.get("n", None) is None else positive_int(p.n, "protocol.n")
     progress = bool(cfg.eval.progress)
     res_dir = out_dir / "results"

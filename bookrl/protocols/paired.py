@@ -66,14 +66,14 @@ def paired_tables(rows: dict, res_a: list[dict], res_b: list[dict], levels: list
     return out
 
 
-def _paired_runs(p, env) -> tuple[str, str, dict, list[dict]]:
+def _paired_runs(p, env, cfg=None) -> tuple[str, str, dict, list[dict]]:
     """(a, b, A's one run, B's runs: one per checkpoint, none when B has no checkpoint), checked against env."""
     from bookrl import checkpoint as ckpt
 
     a, b = str(p.controller_a), str(p.controller_b)
     need = ckpt.env_requirements(env)
-    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], **need)
-    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], **need)
+    runs_a = plan_runs([{"controller": a, "checkpoints": p.get(a, None)}], **need, cfg=cfg)
+    runs_b = plan_runs([{"controller": b, "checkpoints": p.get(b, None)}], **need, cfg=cfg)
     require(len(runs_a) == 1, f"paired: controller_a '{a}' needs exactly one checkpoint (protocol.{a}=[PATH])")
     return a, b, runs_a[0], runs_b
 
@@ -107,7 +107,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
     rows = paired_conditions(cfg.env, p, robot.dof)
     if p.get("n", None) is not None:  # smoke runs: the first n perturbations of every level
         rows = take(rows, np.flatnonzero(rows["perturbation"] < positive_int(p.n, "protocol.n")))
-    a, b, run_a, runs_b = _paired_runs(p, cfg.env)
+    a, b, run_a, runs_b = _paired_runs(p, cfg.env, cfg)
     progress = bool(cfg.eval.progress)
     with ScenePools() as pools:  # controller B's runs on the scenes built for A's
         res_a, wall_a = evaluate_rows(cfg, a, run_a["checkpoint"], rows, progress, pools=pools)
@@ -136,6 +136,7 @@ def run_paired(cfg, out_dir: Path) -> dict:
                 "seed": run["seed"],
                 "train_frames": run["train_frames"],
                 "wall_s": {a: round(wall_a, 2), b: round(wall_b, 2)},
+                **{k: run[k] for k in ("policy_sha256", "transfer") if run.get(k)},
             }
             t = write_paired(sub, rows, res_a, res_b, (a, b), levels, tables, meta)["table"]
             print(

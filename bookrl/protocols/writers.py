@@ -180,6 +180,7 @@ def _level_summaries(rows, res_a, res_b, names: tuple[str, str], levels, tables,
                     "ci_high": hi,
                     "failures": {m: modes.count(m) for m in sorted(set(modes))},
                     "checkpoint": meta["checkpoint"] if name == names[1] else None,
+                    **({"transfer": meta["transfer"]} if name == names[1] and meta.get("transfer") else {}),
                 }
             )
     return summaries
