@@ -278,6 +278,9 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
     ids = _chosen_ids(ro, bank, len(rows["index"]))
     sel = take(rows, np.asarray(ids))
     mode = str(cfg.controller.mode)
+    from bookrl.episodes import policy_checkpoint
+
+    policy_checkpoint(cfg)  # a checkpoint where none is loaded, or one bound to another robot or rate: before any scene
     paired = bool(ro.side_by_side) or bool(ro.keyframes)
     if paired:
         require(
