@@ -51,7 +51,7 @@ def run_main(main) -> None:
     except BookRLError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    except KeyboardInterrupt:  # a later second Ctrl-C / SIGTERM (training.StopFlag gives up at once): one line, not a traceback
+    except KeyboardInterrupt:  # a later second Ctrl-C / SIGTERM (bookrl.run_monitor.StopFlag gives up at once): one line, not a traceback
         print("interrupted: stopped at once (bookrl.train writes last.pt on the way out)", file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
 

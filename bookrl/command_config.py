@@ -33,7 +33,7 @@ EVAL_POLICIES = ("checkpoint", "zero", "random")  # eval.policy (bookrl.episodes
 RELEASE_ACTIONS = ("deterministic", "sampled")  # eval.release_action (bookrl.episodes.ReleaseNoise)
 LOSS_CRITIC_TYPES = ("l1", "l2", "smooth_l1")  # train.loss_critic_type (TorchRL's ClipPPOLoss)
 UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.ppo.update_dtype)
-LOGGER_BACKENDS = ("csv", "tensorboard", "wandb")  # logger.backend (bookrl.training.make_logger)
+LOGGER_BACKENDS = ("csv", "tensorboard", "wandb")  # logger.backend (bookrl.loggers.make_logger)
 BENCH_MODES = ("env", "train")  # bench.mode (bookrl.bench)
 ROLLOUT_FORMATS = ("mp4", "gif")  # rollout.format (bookrl.rollout)
 

@@ -188,7 +188,7 @@ def test_a_second_signal_stops_at_once_in_one_line_and_a_duplicate_does_not(caps
     import signal
 
     from bookrl.cli import EXIT_INTERRUPTED, run_main
-    from bookrl.training import DUPLICATE_SIGNAL_S, StopFlag
+    from bookrl.run_monitor import DUPLICATE_SIGNAL_S, StopFlag
 
     stop = StopFlag()
     try:
@@ -217,7 +217,7 @@ def test_a_second_signal_stops_at_once_in_one_line_and_a_duplicate_does_not(caps
     "backend, pattern", [("csv", "logs/scalars/train/success.csv"), ("tensorboard", "tb/events.out.tfevents.*")]
 )
 def test_each_logger_writes_the_scalars_into_the_run_dir(backend, pattern, tmp_path):
-    from bookrl.training import make_logger
+    from bookrl.loggers import make_logger
 
     logger = make_logger(make_cfg(f"logger={backend}"), tmp_path)
     for step in range(3):
