@@ -495,7 +495,7 @@ def test_rollout_writes_a_side_by_side_video_and_keyframes_from_a_checkpoint(ckp
 def test_rollout_writes_a_gif_of_the_nominal_controller(tmp_path):
     import imageio.v3 as iio
 
-    from bookrl.rollout import rollout
+    from bookrl.video.rollout import rollout
 
     cfg = make_cfg(
         "+experiment=nominal",
