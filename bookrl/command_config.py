@@ -1,11 +1,12 @@
 """The typed nodes of the groups the commands read: controller, eval, train, logger, bench, rollout, protocol, export.
 
 Each setting is declared once, with its range (bookrl.config_fields; MISSING: every option of the group sets the
-key). Allowed values come from the module that acts on them where it is light to import (controller modes:
-bookrl.control.fusion; the paired protocol's slot errors: bookrl.scenario). Those whose modules load torch or the
-simulator, or are commands themselves, are declared here and imported by the code that acts on them (the episode
-runner's policies and release actions, the logger factory's backends, the rollout command's formats), so that
-composing a configuration loads neither. Bank names and sizes are bookrl.bank_checks'.
+key). Allowed values come from the module that acts on them (controller modes: bookrl.control.fusion; logger
+backends: bookrl.loggers; video formats: bookrl.video.writers; the paired protocol's slot errors: bookrl.scenario).
+Those whose module loads torch or the simulator when imported, or is a command, are declared here instead, so that
+composing a configuration loads neither: the episode runner's policies and release actions (bookrl.episodes imports
+them from here), TorchRL's critic losses, the PPO update's precisions, the bench modes. Bank names and sizes are
+bookrl.bank_checks'.
 """
 
 from __future__ import annotations
@@ -27,15 +28,15 @@ from bookrl.config_fields import (
 )
 from bookrl.control.fusion import MODES
 from bookrl.errors import BookRLError
+from bookrl.loggers import LOGGER_BACKENDS
 from bookrl.scenario import PAIRED_SLOT_ERRORS
+from bookrl.video.writers import VIDEO_FORMATS
 
 EVAL_POLICIES = ("checkpoint", "zero", "random")  # eval.policy (bookrl.episodes.controller_actor)
 RELEASE_ACTIONS = ("deterministic", "sampled")  # eval.release_action (bookrl.episodes.ReleaseNoise)
 LOSS_CRITIC_TYPES = ("l1", "l2", "smooth_l1")  # train.loss_critic_type (TorchRL's ClipPPOLoss)
 UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.ppo.update_dtype)
-LOGGER_BACKENDS = ("csv", "tensorboard", "wandb")  # logger.backend (bookrl.loggers.make_logger)
 BENCH_MODES = ("env", "train")  # bench.mode (bookrl.bench)
-ROLLOUT_FORMATS = ("mp4", "gif")  # rollout.format (bookrl.rollout)
 
 
 def layer_widths(key: str, v) -> None:
@@ -151,7 +152,7 @@ class CameraConfig:
 @dataclass
 class RolloutConfig:
     ids: Any = setting(condition_ids)  # a list of condition ids (a single id is accepted too)
-    format: str = choice(ROLLOUT_FORMATS)
+    format: str = choice(VIDEO_FORMATS)
     every: int = count(1)
     width: int = count(1)
     height: int = count(1)

@@ -7,7 +7,7 @@ the helpers below, each returning a `dataclasses.field`:
     lr: float = positive()                      # > 0
     gamma: float = fraction()                   # in [0, 1]
     epochs: int = count(1)                      # an integer >= 1
-    format: str = choice(ROLLOUT_FORMATS)       # the tuple of the module that owns the allowed values
+    format: str = choice(VIDEO_FORMATS)         # the tuple of the module that owns the allowed values
     n: Optional[int] = count(1, default=None)   # a null is not checked (the type says where null is allowed)
 
 The default is MISSING unless given: every YAML option of the group sets the key (the values live in conf/ only).

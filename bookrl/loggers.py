@@ -9,8 +9,9 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from bookrl.command_config import LOGGER_BACKENDS
 from bookrl.errors import require
+
+LOGGER_BACKENDS = ("csv", "tensorboard", "wandb")  # logger.backend
 
 
 def make_logger(cfg, run_dir: Path):

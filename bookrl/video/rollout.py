@@ -9,12 +9,11 @@ import numpy as np
 from omegaconf import DictConfig
 
 from bookrl.analysis.labels import controller_label
-from bookrl.command_config import ROLLOUT_FORMATS as FORMATS
 from bookrl.errors import require
 from bookrl.scenario import take
 from bookrl.video.overlay import overlay_frames, side_by_side
 from bookrl.video.recording import record
-from bookrl.video.writers import keyframe_figure, write_video
+from bookrl.video.writers import VIDEO_FORMATS, keyframe_figure, write_video
 
 
 def _chosen_ids(ro, bank: str, total: int) -> list[int]:
@@ -31,7 +30,7 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
 
     ro = cfg.rollout
     fmt = str(ro.format)
-    require(fmt in FORMATS, f"rollout.format={fmt} unknown; allowed: {', '.join(FORMATS)}")
+    require(fmt in VIDEO_FORMATS, f"rollout.format={fmt} unknown; allowed: {', '.join(VIDEO_FORMATS)}")
     for key in ("every", "width", "height"):
         require(int(ro[key]) > 0, f"rollout.{key}={ro[key]} not allowed; must be a positive integer")
     robot = robot_from_cfg(cfg.robot)

@@ -10,6 +10,8 @@ from bookrl.analysis.labels import controller_label
 from bookrl.task.phase import PHASE_NAMES
 from bookrl.video.overlay import outcome_text
 
+VIDEO_FORMATS = ("mp4", "gif")  # rollout.format: the files write_video writes
+
 
 def write_video(path: Path, frames: list[np.ndarray], fps: float, fmt: str) -> Path:
     import imageio.v2 as imageio
