@@ -51,8 +51,8 @@ def run_main(main) -> None:
     except BookRLError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    except KeyboardInterrupt:  # a later second Ctrl-C / SIGTERM (bookrl.run_monitor.StopFlag gives up at once): one line, not a traceback
-        print("interrupted: stopped at once (bookrl.train writes last.pt on the way out)", file=sys.stderr)
+    except KeyboardInterrupt:  # Ctrl-C (in training: a second one; bookrl.run_monitor.StopFlag): one line, not a traceback
+        print("interrupted: stopped at once", file=sys.stderr)  # bookrl.train says itself where its last.pt went
         sys.exit(EXIT_INTERRUPTED)
 
 

@@ -219,6 +219,7 @@ def train_loop(run: Run, collector):
     stop = StopFlag()
     progress = Progress.starting_at(run.frames, t)
     t_collect = time.time()  # start of the next batch's collection (bench.mode=train reads perf/collect_s)
+    interrupted = False
     try:
         for i, batch in enumerate(collector):
             t_update = time.time()
@@ -239,12 +240,17 @@ def train_loop(run: Run, collector):
             if stop.stop:
                 break
             t_collect = time.time()
+    except KeyboardInterrupt:  # a second signal: given up at once, but the batches trained so far are kept
+        interrupted = True
+        raise
     finally:
         stop.restore()
         progress.close()
         collector.shutdown()
         path = run.save(run.last_path)
         run.env.close()
+        if interrupted:
+            print(f"last.pt written at {run.frames} frames: {path}", file=sys.stderr)
     return path, progress, stop.stop
 
 
