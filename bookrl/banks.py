@@ -43,7 +43,7 @@ RECIPES = {
     "easy_5mm": dict(seed=3005, n=16, clearance_mm=5.0, perturbation_scale=0.0),
     # Book variation (env.book.ranges): every condition its own book; the others use the default book.
     "books_3mm": dict(seed=3007, n=500, clearance_mm=3.0, perturbation_scale=1.0, book_random=True),
-    # The deployment conditions (issue 14, +experiment=deployment): varied books, at the training clearance and
+    # The deployment conditions (+experiment=deployment): varied books, at the training clearance and
     # at the deployment-matched 3.84 mm. The robot, the 20 Hz rate and the movable neighbours are env settings
     # of the experiment, not rows: the same rows serve every robot (their joint noise has the arm's 7 dof).
     # Their books are the ones the xArm7's gripper holds (book_hold_limit_nm = env.book.max_hold_torque_per_mu_nm,

@@ -201,7 +201,7 @@ class ResidualRuntime:
         self.control_hz = self.spec.control_hz  # the release script's step counts follow it
         self.seat_depth_m = float(m["seat_depth_m"])  # for the default book (book_size_m)
         self.default_book_depth_m = float(m["book_size_m"][0])
-        # The book pose the policy was trained with (metas written before issue 14 have none: the true pose).
+        # The book pose the policy was trained with (metas written before the key have none: the true pose).
         self.book_pose = book_pose_mode(m["observation"].get("book_pose", "true"), "policy meta observation.book_pose")
         self.reset()
 

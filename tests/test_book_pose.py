@@ -184,7 +184,7 @@ def test_nominal_seats_easy_books_with_from_tcp_and_the_released_book_stays_froz
 
 
 def test_the_deployment_experiment_trains_and_evaluates_under_the_hardware_conditions():
-    """+experiment=deployment (issue 14): xArm7, 20 Hz, movable neighbours, a new book per condition, the book
+    """+experiment=deployment: xArm7, 20 Hz, movable neighbours, a new book per condition, the book
     pose from the TCP, the forward gate, evaluated on its own frozen bank; the residual starts as the nominal."""
     from bookrl import banks
 

@@ -1,4 +1,4 @@
-"""Reliability (issue 11): every bad value is one line before work starts, nothing hangs, no worker
+"""Reliability: every bad value is one line before work starts, nothing hangs, no worker
 outlives its parent, a bad bank cache heals itself, the env API checks its inputs."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The PPO update's arithmetic: train.precision and the whole-batch minibatch (issue 12)."""
+"""The PPO update's arithmetic: train.precision and the whole-batch minibatch."""
 
 from types import SimpleNamespace
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 14's results for a deployment policy (trained with +experiment=deployment): the frozen deployment banks
+# The deployment results of a policy (trained with +experiment=deployment): the frozen deployment banks
 # for it and for the nominal (task and paper verdicts, failure modes, neighbour disturbance: the summaries; and
 # deploy_xarm7_3mm with fixed neighbours), the
 # Panda 60 Hz fixed-neighbour policy transferred (what transfer costs), the paired protocol with a shelf and a

@@ -4,7 +4,7 @@
 controller (everything that works in the perceived slot frame); success, failure classification
 and reward always use the true pose.
 
-- `true`: the simulator's book pose (what every result up to issue 14 used).
+- `true`: the simulator's book pose (what the Panda results use).
 - `from_tcp`: what the paper's hardware sees (Sec. IV-E and Limitations). The grasp transform (the
   book's pose in the TCP frame) is recorded once, at the start of the episode; while the book is
   grasped (phase 0) its pose is the measured TCP pose composed with that transform, so in-hand
@@ -42,7 +42,7 @@ def book_pose_mode(value, key: str = "env.observation.book_pose") -> str:
 
 
 def book_pose_of(env_cfg) -> str:
-    """The book-pose mode of an env config (a config without env.observation: 'true', as before issue 14)."""
+    """The book-pose mode of an env config (a config without env.observation, from before the key: 'true')."""
     return book_pose_mode((env_cfg.get("observation") or {}).get("book_pose", True))
 
 

@@ -1,5 +1,5 @@
 # @package _global_
-# A residual for the real shelf (issue 14): the xArm7 at the deployment rate, movable neighbour books,
+# A residual for the real shelf: the xArm7 at the deployment rate, movable neighbour books,
 # a different book every condition, and the book pose the hardware has (reconstructed from the measured
 # TCP through the grasp transform of the hand-off: in-hand slip is invisible to the policy).
 #   python -m bookrl.train +experiment=deployment

@@ -1,6 +1,6 @@
 # @package _global_
 # The deployment conditions of +experiment=deployment with a settled grasp and a margin over the base board's
-# front edge (issue 14; docs/results/deployment/settle.md), for the shipped deployment policy and for the policy
+# front edge (docs/results/deployment/settle.md), for the shipped deployment policy and for the policy
 # fine-tuned under these conditions (docs/results/deployment/margin_finetune.md):
 #   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=policies/deployment_margin_xarm7_ft508k.pt
 #   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=... eval.bank=deploy_xarm7_3p84mm
