@@ -72,12 +72,20 @@ def transfer_keys(cfg) -> tuple[str, ...]:
 def differences(trained: dict, used: dict, mode: str) -> list[tuple[str, object, object]]:
     """(key, trained value, used value) of every bound key the two resolved configs disagree on, in BOUND order."""
     keys = BOUND_KEYS + (BOUND_FOR_RESIDUAL if mode == "residual" else ())
-    out = [(k, _get(trained, k), _get(used, k)) for k in keys if _get(trained, k) != _get(used, k)]
+    out = [(k, _get(trained, k), _get(used, k)) for k in keys if _recorded(_get(trained, k), _get(used, k)) != _get(trained, k)]
     for k in AT_LEAST_KEYS:
         was, now = float(_get(trained, k, 0.0) or 0.0), float(_get(used, k, 0.0) or 0.0)
         if now < was:
             out.append((k, was, now))
     return out
+
+
+def _recorded(was, now):
+    """`now` restricted to what the checkpoint recorded: a key the schema gained since (in a node such as nominal)
+    is not a difference; a missing or changed recorded key is."""
+    if isinstance(was, dict) and isinstance(now, dict):
+        return {k: _recorded(v, now[k]) for k, v in was.items() if k in now}
+    return now
 
 
 def _hint(key: str, value) -> str:
