@@ -47,7 +47,7 @@ RECIPES = {
     # at the deployment-matched 3.84 mm. The robot, the 20 Hz rate and the movable neighbours are env settings
     # of the experiment, not rows: the same rows serve every robot (their joint noise has the arm's 7 dof).
     # Their books are the ones the xArm7's gripper holds (book_hold_limit_nm = env.book.max_hold_torque_per_mu_nm,
-    # docs/results/deployment/grasp_hold.md): in the unrestricted ranges 30 % of them slip out at rest.
+    # experiments/grasp/results/grasp_hold.md): in the unrestricted ranges 30 % of them slip out at rest.
     "deploy_xarm7_3mm": dict(
         seed=3008, n=500, clearance_mm=3.0, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
     ),
@@ -55,13 +55,13 @@ RECIPES = {
         seed=3009, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
     ),
     # A second draw of deploy_xarm7_3p84mm (another seed, the same recipe), added after the two above had been used to
-    # diagnose and choose the deployment rules (docs/results/deployment/release_floor.md): the check that a rule
+    # diagnose and choose the deployment rules (experiments/deployment/results/release_floor.md): the check that a rule
     # chosen on them carries over to conditions it was not chosen on.
     "deploy_xarm7_3p84mm_b": dict(
         seed=3010, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM
     ),
     # A third draw, added after _b had checked the release floor, the substep ramp and the force cap: the check for
-    # the fine-tune under the margin conditions (docs/results/deployment/margin_finetune.md), whose checkpoint was
+    # the fine-tune under the margin conditions (experiments/deployment/results/margin_finetune.md), whose checkpoint was
     # chosen on deploy_xarm7_3p84mm.
     "deploy_xarm7_3p84mm_c": dict(
         seed=3011, n=512, clearance_mm=3.84, perturbation_scale=1.0, book_random=True, book_hold_limit_nm=XARM7_HOLD_LIMIT_NM

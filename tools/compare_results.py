@@ -5,7 +5,7 @@ table and exact McNemar p, failure modes, and the physical quantities of each (m
 
 A and B are results.csv files of `bookrl.evaluate` (or of a protocol run) on the same bank; only the condition
 ids both hold are compared (--n: the first N of them). Typical uses: two controllers, two checkpoints, or one
-controller under two physics settings (docs/results/deployment/movable_window.md).
+controller under two physics settings (experiments/deployment/results/movable_window.md).
 """
 
 from __future__ import annotations

@@ -3,14 +3,14 @@
 # for it and for the nominal (task and paper verdicts, failure modes, neighbour disturbance: the summaries; and
 # deploy_xarm7_3mm with fixed neighbours), the
 # Panda 60 Hz fixed-neighbour policy transferred (what transfer costs), the paired protocol with a shelf and a
-# book per condition and drawn slot errors (docs/results/deployment/paired_regime.md), a side-by-side video of the
+# book per condition and drawn slot errors (experiments/deployment/results/paired_regime.md), a side-by-side video of the
 # first condition of deploy_xarm7_3mm that the nominal fails and the policy seats, and the report. Usage:
 #   tools/deployment_results.sh DEPLOY_CKPT [PANDA_CKPT] [OUT_DIR]
 # PANDA_CKPT defaults to policies/residual_ppo30M_s0.pt ('' = skip); OUT_DIR to outputs/deployment;
 # NUM_ENVS (default 64) sets env.num_envs, LANES (default 2) how many commands run at once (tools/lib.sh);
 # EVAL_N (a smoke run) the conditions per bank and per paired level; EXPERIMENT (default deployment, the conditions
 # the policy was trained in) the experiment every command runs under, e.g. EXPERIMENT=deployment_margin
-# (docs/results/deployment/settle.md, release_floor.md). The last line is the wall time.
+# (experiments/deployment/results/settle.md, release_floor.md). The last line is the wall time.
 set -euo pipefail
 set -f   # no globbing: overrides contain [ ]
 cd "$(dirname "$0")/.."

@@ -2,7 +2,7 @@
 
 The arm is servoed at each condition's start pose with the fingers squeezing for `seconds`; the book's largest
 displacement is its slip. A book that slips out at rest fails whatever the controller does (grasp_lost).
-experiments/grasp/grasp_hold.py runs it over a bank; docs/results/deployment/grasp_hold.md has the numbers.
+experiments/grasp/grasp_hold.py runs it over a bank; experiments/grasp/results/grasp_hold.md has the numbers.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ The rule uses only that perceived state, as a robot has it: while grasped, once 
 least `min_depth_m` deep, it releases when over the last `window_s` of control steps the fused forward command
 added up to at least `min_push_m` and the perceived leading face advanced by less than `progress_ratio` of it.
 The scripted release and the post-release push then seat the book as after any release. Measured effect:
-docs/results/deployment/stuck_release.md.
+experiments/deployment/results/stuck_release.md.
 """
 
 from __future__ import annotations

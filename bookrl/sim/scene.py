@@ -32,7 +32,7 @@ from bookrl.sim.state import StateLayout
 # Dynamic neighbours are new bodies every episode. Removing and adding bodies leaves state in the client that
 # restoreState does not undo, and an episode then depended on the episodes before it in its scene (measured:
 # row 243 of deploy_xarm7_3mm, the shipped deployment policy, seated in a fresh scene and lost after rows 59,
-# 126, 198, as in a 64-scene evaluation; docs/results/deployment/stuck_release.md). PyBullet also never frees a
+# 126, 198, as in a 64-scene evaluation; experiments/deployment/results/stuck_release.md). PyBullet also never frees a
 # collision shape once a body used it (~0.1 MB per reset). So the client is rebuilt from scratch after this many
 # resets: every one (~25 ms per build; +10 % end to end on a 48-episode nominal evaluation, docs/performance.md).
 DYNAMIC_REBUILD_EVERY_RESETS = 1

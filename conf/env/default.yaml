@@ -40,7 +40,7 @@ book:                      # target book (SPEC: 156 x 236 x 34 mm box)
   # Books the gripper can hold: a drawn book whose weight turns it about the grasp harder than this is drawn again
   # (gravity torque about the fingers / the book's friction coefficient, N m; null = every book of the ranges).
   # A parallel gripper holds a book by its rear edge through pad friction, and a heavy, slippery book with its
-  # centre far ahead of the fingers slips out at rest (experiments/grasp/grasp_hold.py; docs/results/deployment/grasp_hold.md).
+  # centre far ahead of the fingers slips out at rest (experiments/grasp/grasp_hold.py; experiments/grasp/results/grasp_hold.md).
   max_hold_torque_per_mu_nm: null
   ranges:                  # uniform per condition; common hardcovers (trade 8.25-9.5 in tall, 5.5-6.75 in wide)
     depth_m: [0.140, 0.175]      # cover width = insertion axis
@@ -61,7 +61,7 @@ shelf:
   other_gap_m: [0.0, 0.010]          # gaps between neighbours that are not the target
   neighbour_mass_kg: 0.6             # dynamic neighbours only
   movable_per_side: null             # dynamic neighbours: only this many books each side of the slot move, the rest are
-                                     # fixed (null: every book of the row moves; docs/results/deployment/movable_window.md)
+                                     # fixed (null: every book of the row moves; experiments/deployment/results/movable_window.md)
   wall_gap_m: 0.002                  # row end to side wall
   spine_radius_m: 0.004              # rounded spine edge of the neighbours at the slot side (hardcover spines)
   # Boards and side walls (bookrl/sim/shelf_bodies.py); their depth along x is the slot depth.
@@ -92,7 +92,7 @@ grasp:
   # Beyond the paper: the grasp settles for this long before the episode starts (arm held at the start joints,
   # fingers squeezing), so the episode starts with the book at rest in the hand, as on the hardware, and
   # book_pose=from_tcp records the settled grasp. 0 = the episode starts with the fingers just touching the book
-  # and the squeeze begins with its first step (every published figure). docs/results/deployment/settle.md
+  # and the squeeze begins with its first step (every published figure). experiments/deployment/results/settle.md
   settle_s: 0.0
 
 start:
@@ -167,7 +167,7 @@ control:
     # false (the paper's simulation): the servo target jumps to the new joints at each control step, and the arm
     # lunges at the start of every step (at 20 Hz, 6 substeps, most of a 1.5 mm step in its first two). true: the
     # target moves linearly over the step's substeps, as the xArm's Servo/velocity layer executes a 20 Hz target
-    # (paper, Sec. III-B). No effect on the deployment results (docs/results/deployment/substep_ramp.md)
+    # (paper, Sec. III-B). No effect on the deployment results (experiments/deployment/results/substep_ramp.md)
     substep_ramp: false
   release:                 # scripted open-retreat-reclose transition (phase 0.5), in control steps at 60 Hz
     open_s: 0.15

@@ -27,7 +27,7 @@ env:
   control:
     forward_gate: true       # no forward push past the nominal's until the book is aligned, short of the mouth: the
                              # residual's early push drives the book into the base board's edge and out of the hand
-                             # (docs/results/deployment/slip.md, forward_gate.md; false = the paper's fusion)
+                             # (experiments/deployment/results/slip.md, forward_gate.md; false = the paper's fusion)
 
 train:
   eval_bank: deploy_xarm7_3mm

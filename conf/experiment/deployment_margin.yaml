@@ -1,7 +1,7 @@
 # @package _global_
 # The deployment conditions of +experiment=deployment with a settled grasp and a margin over the base board's
-# front edge (docs/results/deployment/settle.md), for the shipped deployment policy and for the policy
-# fine-tuned under these conditions (docs/results/deployment/margin_finetune.md):
+# front edge (experiments/deployment/results/settle.md), for the shipped deployment policy and for the policy
+# fine-tuned under these conditions (experiments/deployment/results/margin_finetune.md):
 #   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=policies/deployment_margin_xarm7_ft508k.pt
 #   python -m bookrl.evaluate +experiment=deployment_margin checkpoint=... eval.bank=deploy_xarm7_3p84mm
 # What changes, and why (each measured on both deployment banks):
@@ -13,10 +13,10 @@
 # - the paper's fusion, no forward gate: with that margin the early push no longer catches the edge, and the gate
 #   kept the residual from holding the book where it learned to (it stalls 18-19 % of the conditions, short of the
 #   mouth);
-# - the stuck release (docs/results/deployment/stuck_release.md);
+# - the stuck release (experiments/deployment/results/stuck_release.md);
 # - the release floor: the policy may delay the nominal's release but not bring it before the nominal's release
 #   depth (115 mm); of the books it let go at 105-113 mm 86-88 % were seated, of those from 113 mm on 99 %
-#   (docs/results/deployment/release_floor.md; settle.md's rows were measured before it: add
+#   (experiments/deployment/results/release_floor.md; settle.md's rows were measured before it: add
 #   env.control.release_floor=false to reproduce them).
 defaults:
   - deployment
