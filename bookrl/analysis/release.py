@@ -4,7 +4,7 @@ Evaluation uses the policy's deterministic (mean) action; training samples the r
 tanh(mean + std * N(0, 1)) with the policy's learned std (bookrl.policy.release_std). Given the per-step means
 over a stall, this is the chance that a sampled release fires within a number of control steps (the fused release
 fires above bookrl.control.fusion.RELEASE_THRESHOLD: nominal + a_g for the residual, a_g for ppo_only).
-experiments/stalls/release_trace.py traces it over stalled episodes; docs/results/stalls_10M.md has the numbers.
+experiments/stalls/release_trace.py traces it over stalled episodes; experiments/stalls/results/stalls_10M.md has the numbers.
 """
 
 from __future__ import annotations

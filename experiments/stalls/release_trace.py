@@ -10,7 +10,8 @@ which the book is grasped at or past the nominal's release depth:
     tanh(mean + std * N(0, 1)) with the policy's learned std (the evaluation uses the mean);
   - perceived and true lateral error, and the fused lateral and forward commands (in per-step limits).
 Usage (the last stdout line is a JSON summary):
-  python experiments/stalls/release_trace.py policies/residual_ppo10M_s0.pt --results docs/results/stalls_10M/s0_paper_release.csv
+  python experiments/stalls/release_trace.py policies/residual_ppo10M_s0.pt \
+      --results experiments/stalls/results/stalls_10M/s0_paper_release.csv
   python experiments/stalls/release_trace.py policies/residual_ppo10M_s1.pt --first 200        (every row of the first 200)
 The book pose the robot has is the perceived one (bookrl.task.book_pose); the gates are conf/nominal/*.yaml's.
 """
