@@ -94,15 +94,21 @@ class Numbers:
     length: int
     positive: bool = False
     span: bool = False
+    hi: float | None = None  # each at most this
+    what: str | None = None  # the message's allowed part (default: from the above)
 
     def __call__(self, key: str, v) -> None:
         ok = isinstance(v, list) and len(v) == self.length and all(is_number(x) for x in v)
         if ok and self.positive:
             ok = all(x > 0 for x in v)
+        if ok and self.hi is not None:
+            ok = all(x <= self.hi for x in v)
         if ok and self.span:
             ok = 0 <= v[0] <= v[1]
+        if not ok and self.what:
+            fail(key, v, self.what)
         if not ok and self.span:
-            fail(key, v, "must be a range [low, high] with 0 <= low <= high")
+            fail(key, v, f"must be a range [low, high] with 0 {'<' if self.positive else '<='} low <= high")
         if not ok:
             fail(key, v, f"must be a list of {self.length} finite {'positive ' if self.positive else ''}numbers")
 
@@ -146,10 +152,10 @@ def choice(allowed: tuple, default=MISSING):
     return setting(OneOf(tuple(allowed)), default)
 
 
-def vector(length: int, positive: bool = False, default=MISSING):
-    return setting(Numbers(length, positive=positive), default)
+def vector(length: int, positive: bool = False, default=MISSING, hi: float | None = None, what: str | None = None):
+    return setting(Numbers(length, positive=positive, hi=hi, what=what), default)
 
 
-def pair(default=MISSING):
-    """A range [low, high] of a drawn quantity, 0 <= low <= high."""
-    return setting(Numbers(2, span=True), default)
+def pair(default=MISSING, positive: bool = False):
+    """A range [low, high] of a drawn quantity, 0 <= low <= high (positive: 0 < low, a size or a density)."""
+    return setting(Numbers(2, positive=positive, span=True), default)

@@ -30,6 +30,7 @@ from bookrl.config_fields import (
     show,
     vector,
 )
+from bookrl.control.fusion import MAX_UNIT_DEG, MAX_UNIT_M
 from bookrl.control.stuck import StuckRelease
 from bookrl.errors import BookRLError
 from bookrl.scenario import STAGES
@@ -47,10 +48,10 @@ BOX_CONTACTS = ("box", "sat_hull")
 
 @dataclass
 class BookRangesConfig:
-    depth_m: List[float] = pair()
-    height_m: List[float] = pair()
-    thickness_m: List[float] = pair()
-    density_kg_m3: List[float] = pair()
+    depth_m: List[float] = pair(positive=True)  # a drawn book has a size and a mass
+    height_m: List[float] = pair(positive=True)
+    thickness_m: List[float] = pair(positive=True)
+    density_kg_m3: List[float] = pair(positive=True)
     lateral_friction: List[float] = pair()
 
 
@@ -74,8 +75,8 @@ class ShelfConfig:
     board_top_z_m: float = finite()
     num_locations: int = count(1)
     lateral_friction: float = nonneg()
-    neighbour_thickness_m: List[float] = pair()
-    neighbour_height_m: List[float] = pair()
+    neighbour_thickness_m: List[float] = pair(positive=True)
+    neighbour_height_m: List[float] = pair(positive=True)
     neighbour_recess_m: List[float] = pair()
     other_gap_m: List[float] = pair()
     neighbour_mass_kg: float = positive()
@@ -160,10 +161,12 @@ class ReleaseCeilingConfig:
 
 @dataclass
 class ControlConfig:
-    unit_m: List[float] = vector(3, positive=True)
-    unit_deg: List[float] = vector(2, positive=True)
-    max_lead_m: float = positive()
-    max_lead_deg: float = positive()
+    unit_m: List[float] = vector(3, True, hi=MAX_UNIT_M, what=f"must be 3 per-step limits x, y, z in (0, {MAX_UNIT_M:g}] m")
+    unit_deg: List[float] = vector(
+        2, True, hi=MAX_UNIT_DEG, what=f"must be 2 per-step limits yaw, pitch in (0, {MAX_UNIT_DEG:g}] deg"
+    )
+    max_lead_m: float = number(0, MAX_UNIT_M, lo_open=True)
+    max_lead_deg: float = number(0, MAX_UNIT_DEG, lo_open=True)
     ik_damping: float = nonneg()
     start_ik_damping: float = nonneg()
     position_gain: float = positive()

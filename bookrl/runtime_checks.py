@@ -19,7 +19,15 @@ import math
 
 import numpy as np
 
-from bookrl.control.fusion import ACTION_DIM, FORWARD_GATE_RULE, FUSION_RULES, MODES, RELEASE_THRESHOLD
+from bookrl.control.fusion import (
+    ACTION_DIM,
+    FORWARD_GATE_RULE,
+    FUSION_RULES,
+    MAX_UNIT_DEG,
+    MAX_UNIT_M,
+    MODES,
+    RELEASE_THRESHOLD,
+)
 from bookrl.control.nominal import NominalGains
 from bookrl.control.release import ReleaseScript
 from bookrl.control.stuck import StuckRelease
@@ -31,7 +39,6 @@ QUAT_TOL = 1e-3  # | |q| - 1 | of an xyzw quaternion (scipy normalises it; a zer
 # the gripper opening's accepted range: 0 closed .. 1 open, with room for what the simulated xArm7 reads while its
 # gear-coupled fingers spring open and squeeze past closed (2.06 and -0.22 measured); a reading outside is a fault
 OPENING_RANGE = (-0.5, 2.5)
-MAX_UNIT_M, MAX_UNIT_DEG = 0.05, 10.0  # largest per-step limit (one action unit) and TCP lead a meta may set
 NO_BOOK = "RobotState has no book pose; book_pose true needs one"
 POSITION = "must be 3 finite numbers, shape (3,): x, y, z (m)"
 ROTATION = "must be finite, a rotation matrix of shape (3, 3) (axes as columns) or an xyzw quaternion of shape (4,)"

@@ -355,7 +355,9 @@ def test_a_policy_is_evaluated_with_the_book_pose_it_was_trained_with(exported, 
     with pytest.raises(BookRLError, match="was trained with env.observation.book_pose=from_tcp, not true"):
         resume_state(make_cfg("+experiment=residual", f"resume={path}"), tmp_path / "last.pt", "residual")
     cfg = make_cfg("+experiment=residual", f"resume={path}", "env.observation.book_pose=from_tcp")
-    assert resume_state(cfg, tmp_path / "last.pt", "residual")[0] == path
+    # with its own book pose it passes that check; this policy-only checkpoint then has nothing to resume from
+    with pytest.raises(BookRLError, match="has no critic, optim, rng, sample_counter: a policy can be evaluated from it"):
+        resume_state(cfg, tmp_path / "last.pt", "residual")
     # The command: one error line, exit code 2, no traceback (pybullet prints its build banner on import).
     res = subprocess.run(
         [

@@ -13,6 +13,9 @@ ACTION_NAMES = ("x", "y", "z", "yaw", "pitch", "release")
 MOTION_DIM = 5  # columns 0..4: motion; column RELEASE_COLUMN: the release signal
 RELEASE_COLUMN = 5
 RELEASE_THRESHOLD = 0.5  # release is requested while grasped where a_g exceeds this (SPEC)
+# The largest per-step limit (one action unit) and TCP lead a config or a policy meta may set: 5 cm and 10 deg per
+# control step, 25x and 30x the paper's units; beyond them a saturated action is a jump no arm should be sent.
+MAX_UNIT_M, MAX_UNIT_DEG = 0.05, 10.0
 FUSION_RULES = {"nominal": "nominal", "residual": "clip(nominal + policy, -1, 1)", "ppo_only": "clip(policy, -1, 1)"}
 FORWARD_GATE_RULE = "x <= nominal x while grasped, short of the mouth and outside the nominal's alignment gates"
 
