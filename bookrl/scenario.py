@@ -227,7 +227,7 @@ def paired_scenarios(
     )
     n_loc = int(env_cfg.shelf.num_locations)
     for s in locations:
-        require(0 <= s < n_loc, f"paired: location {s} not allowed; slot indices are 0..{n_loc - 1}")
+        require(0 <= s < n_loc, f"paired: location {s} not allowed; slot indices are 0 to {n_loc - 1}")
     for c in clearances_m:
         validate(c, 0.0, PAIRED_STAGE)
     rows = []

@@ -20,7 +20,10 @@ def _chosen_ids(ro, bank: str, total: int) -> list[int]:
     ids = [int(i) for i in (ro.ids if not isinstance(ro.ids, (int, str)) else [ro.ids])]
     require(len(ids) > 0, "rollout.ids is empty")
     for i in ids:
-        require(0 <= i < total, f"rollout.ids: condition {i} not in bank '{bank}' (0..{total - 1})")
+        require(
+            0 <= i < total,
+            f"rollout.ids: condition {i} not among the {total} conditions of bank '{bank}' here (ids 0 to {total - 1})",
+        )
     return ids
 
 
