@@ -162,11 +162,13 @@ def validate(cfg, explicit: set[str] | None = None, frozen_bank: bool = True) ->
     frozen_bank: the command evaluates on eval.bank / the protocol's banks (evaluate, rollout,
     protocol); train and bench sample their conditions from env.* and skip that check.
     """
-    missing = sorted(OmegaConf.missing_keys(cfg)) if OmegaConf.is_config(cfg) else []
-    if missing:
-        raise BookRLError(f"{missing[0]} has no value (???); set it in conf/ or on the command line")
-    try:
+    try:  # missing_keys, too, resolves interpolations
+        missing = sorted(OmegaConf.missing_keys(cfg)) if OmegaConf.is_config(cfg) else []
+        if missing:
+            raise BookRLError(f"{missing[0]} has no value (???); set it in conf/ or on the command line")
         data = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else dict(cfg)
+    except BookRLError:
+        raise
     except Exception as err:  # an interpolation that does not resolve, or resolves to a wrong type
         raise BookRLError(f"config does not resolve: {one_line(err)}") from None
     _check_unknown_keys(data)

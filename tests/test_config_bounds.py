@@ -34,3 +34,8 @@ def test_a_bound_past_what_is_physical_is_one_line(override, want):
 def test_the_defaults_and_the_deployment_conditions_are_within_them():
     for experiment in ("residual", "deployment", "deployment_margin"):
         validate(make_cfg(f"+experiment={experiment}"), frozen_bank=False)
+
+
+def test_an_interpolation_to_nowhere_is_one_line():
+    with pytest.raises(BookRLError, match=r"^config does not resolve: Interpolation key 'nothing.here' not found$"):
+        validate(make_cfg("+experiment=nominal", "eval.n=${nothing.here}"))
