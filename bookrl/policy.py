@@ -133,7 +133,7 @@ def deterministic(actor, release_noise=None):
     release_noise (eval.release_action=sampled): td -> (N,) standard normals, one per scene. The release column
     is then sampled as in training, tanh(mean + release_std * noise), and the motion columns stay deterministic.
     The release is a threshold on one column (a_g > 0.5, irreversible), so a mean just under it never releases
-    while the trained policy, sampling, does within a few steps (docs/results/stalls_10M.md)."""
+    while the trained policy, sampling, does within a few steps (experiments/stalls/results/stalls_10M.md)."""
     mean = mean_network(actor)
     sigma = release_std(actor) if release_noise is not None else 0.0
 
