@@ -1,6 +1,6 @@
 """Between a run's batches: the trailing episode statistics, the stop signal, and the progress bar.
 
-stats = EpisodeStats(window_frames, num_locations); stats.add(frames, batch); stats.scalars()
+stats = EpisodeStats(window_frames, num_locations); stats.add(frames, batch); stats.scalars()   # add_episodes: from arrays
 stop = StopFlag()          # SIGINT / SIGTERM: finish the batch, checkpoint, exit cleanly
 progress = Progress.starting_at(frames, cfg.train)
 """
@@ -36,11 +36,18 @@ class EpisodeStats:
         mode = nxt["failure_mode"].reshape(-1)[done].numpy()
         slot = nxt["slot_index"].reshape(-1)[done].numpy()
         length = nxt["episode_steps"].reshape(-1)[done].numpy()
-        for s, m, k, n in zip(succ, mode, slot, length):
+        return self.add_episodes(frame, succ, mode, slot, length)
+
+    def add_episodes(self, frame: int, success, mode, slot, length) -> int:
+        """Episodes finished by `frame` (equal-length arrays: success, failure-mode index, slot, steps); the window
+        then drops those older than window_frames. None finished: nothing changes (the window is not trimmed)."""
+        if len(success) == 0:
+            return 0
+        for s, m, k, n in zip(success, mode, slot, length):
             self.episodes.append((frame, bool(s), int(m), int(k), int(n)))
         while self.episodes and self.episodes[0][0] < frame - self.window:
             self.episodes.popleft()
-        return int(done.sum())
+        return len(success)
 
     def scalars(self) -> dict:
         if not self.episodes:
