@@ -68,8 +68,10 @@ def _feed(h, x) -> None:
         raise TypeError(f"a checkpoint holds tensors, arrays and plain values, not {type(x).__name__}")
 
 
-def policy_meta(mode: str, hidden, obs_clip: float, robot: str) -> dict:
-    """The checkpoint's 'meta': what evaluation and export need to rebuild and check the policy."""
+def policy_meta(mode: str, hidden, obs_clip: float, robot: str, learner: str = "torchrl", action_squash: str = "tanh") -> dict:
+    """The checkpoint's 'meta': what evaluation and export need to rebuild and check the policy. learner: the
+    train.learner that wrote it (bookrl.learners.LEARNERS); action_squash: how its mean becomes the deterministic
+    action (bookrl.policy.ACTION_SQUASHES). Checkpoints from before these keys are TorchRL's, tanh-squashed."""
     return {
         "mode": mode,
         "obs_dim": OBS_DIM,
@@ -77,7 +79,35 @@ def policy_meta(mode: str, hidden, obs_clip: float, robot: str) -> dict:
         "hidden": list(hidden),
         "obs_clip": float(obs_clip),
         "robot": robot,
+        "learner": learner,
+        "action_squash": action_squash,
     }
+
+
+def learner_of(data: dict) -> str:
+    """The train.learner that wrote a checkpoint ('torchrl' for checkpoints from before the key)."""
+    return str(data["meta"].get("learner", "torchrl"))
+
+
+def action_squash(data: dict) -> str:
+    """How a checkpoint's policy turns its mean into the deterministic action: 'tanh' (and for checkpoints from
+    before the key) or 'clip' (bookrl.policy.ACTION_SQUASHES)."""
+    from bookrl.policy import ACTION_SQUASHES
+
+    squash = str(data["meta"].get("action_squash", "tanh"))
+    require(squash in ACTION_SQUASHES, f"checkpoint meta action_squash={squash!r} unknown; allowed: {', '.join(ACTION_SQUASHES)}")
+    return squash
+
+
+def check_learner(data: dict, path, learner: str) -> None:
+    """A run continues (or starts from) a checkpoint of its own learner: the critic, optimiser and normaliser
+    state of TorchRL's PPO and of Stable-Baselines3's are not each other's (BookRLError in one line)."""
+    trained = learner_of(data)
+    require(
+        trained == learner,
+        f"checkpoint '{path}' was written by train.learner={trained}, not {learner}; "
+        f"continue it with train.learner={trained}, or start a new run",
+    )
 
 
 def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: dict, config: dict, episodes=()) -> dict:
@@ -269,12 +299,16 @@ def restore_networks(data: dict, actor, critic, obs_norm) -> None:
 
 
 def restore_policy(data: dict, action_spec):
-    """Actor (deterministic use) and a frozen normaliser with the checkpoint's own statistics."""
-    from bookrl.policy import make_actor, obs_normaliser
+    """Actor (deterministic use) and a frozen normaliser with the checkpoint's own statistics. A train.learner=sb3
+    checkpoint records its normalisation as the affine map SB3's VecNormalize applied (obs_norm "loc" and "scale":
+    mean and sqrt(var + 1e-8)), which RunningObsNorm's statistics cannot reproduce: it gets that map itself."""
+    from bookrl.policy import affine_obs_normaliser, make_actor, obs_normaliser
 
     meta = data["meta"]
     actor = make_actor(action_spec, hidden=tuple(meta["hidden"]))
     actor.load_state_dict(data["actor"])
+    if learner_of(data) == "sb3":
+        return actor, affine_obs_normaliser(data["obs_norm"]["loc"], data["obs_norm"]["scale"], float(meta["obs_clip"]))
     norm = obs_normaliser(meta["obs_clip"])
     norm.load_state_dict(data["obs_norm"])
     norm[0].freeze()
@@ -300,7 +334,7 @@ def policy_from(data: dict, env, release_noise=None):
     from bookrl.policy import deterministic
 
     actor, norm = restore_policy(data, env.action_spec)
-    return deterministic(actor, release_noise), norm
+    return deterministic(actor, release_noise, squash=action_squash(data)), norm
 
 
 def load_policy(path, cfg, env):

@@ -7,7 +7,7 @@ import math
 import torch
 from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
 from torch import nn
-from torchrl.envs.transforms import ClipTransform, Compose, VecNormV2
+from torchrl.envs.transforms import ClipTransform, Compose, ObservationNorm, VecNormV2
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
 from bookrl.control.fusion import ACTION_DIM, RELEASE_COLUMN
@@ -35,6 +35,29 @@ def obs_normaliser(clip: float = 10.0) -> Compose:
     """Running mean/std of the observation, like SB3 VecNormalize (no decay), then clip to [-clip, clip]."""
     return Compose(
         RunningObsNorm(in_keys=[OBS_KEY], decay=1.0, reduce_batch_dims=True),
+        ClipTransform(in_keys=[OBS_KEY], low=-clip, high=clip),
+    )
+
+
+class DoubleObservationNorm(ObservationNorm):
+    """TorchRL's ObservationNorm (standard_normal: (obs - loc) / scale) computed in float64 from float64 loc and
+    scale, the result rounded to the observation's dtype: what SB3's VecNormalize computes (NumPy, float64, then
+    float32). In float32 the rounding of loc alone moved a normalised feature by up to 8e-6 (a feature whose std is
+    ~2000x below its mean) and a randomly initialised policy's action by up to 1.3e-5 (measured); this way the
+    normalised observations agree to the bit."""
+
+    def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
+        return super()._apply_transform(obs.to(torch.float64)).to(obs.dtype)
+
+
+def affine_obs_normaliser(loc, scale, clip: float) -> Compose:
+    """A fixed normalisation (obs - loc) / scale in float64 (DoubleObservationNorm), then clip to [-clip, clip]:
+    the frozen form of a normaliser whose statistics are not RunningObsNorm's (a train.learner=sb3 checkpoint: SB3
+    VecNormalize's mean and sqrt(var + epsilon), bookrl.sb3.convert)."""
+    loc = torch.as_tensor(loc, dtype=torch.float64).clone()
+    scale = torch.as_tensor(scale, dtype=torch.float64).clone()
+    return Compose(
+        DoubleObservationNorm(loc=loc, scale=scale, in_keys=[OBS_KEY], standard_normal=True),
         ClipTransform(in_keys=[OBS_KEY], low=-clip, high=clip),
     )
 
@@ -106,6 +129,10 @@ POLICY_BLOCK_ROWS = 64
 
 # TorchRL's SafeTanhTransform (TanhNormal's squash) clamps tanh to +-(1 - float32 resolution).
 TANH_LIM = 1.0 - float(torch.finfo(torch.float32).resolution)
+# How a policy's Gaussian mean becomes its deterministic action (a checkpoint's meta["action_squash"]): tanh, the
+# squashed Gaussian of make_actor (TorchRL, and train.learner=sb3 with train.sb3.squash=true); clip, SB3's own
+# diagonal Gaussian with its actions clipped to [-1, 1] (train.learner=sb3, train.sb3.squash=false).
+ACTION_SQUASHES = ("tanh", "clip")
 
 
 def mean_network(actor: ProbabilisticActor) -> nn.Module:
@@ -121,7 +148,7 @@ def release_std(actor: ProbabilisticActor) -> float:
     return float(scale[0, RELEASE_COLUMN])
 
 
-def deterministic(actor, release_noise=None):
+def deterministic(actor, release_noise=None, squash: str = "tanh"):
     """td -> td with the policy's deterministic action, no gradients; a row's action is independent of the batch
     around it (POLICY_BLOCK_ROWS).
 
@@ -133,7 +160,12 @@ def deterministic(actor, release_noise=None):
     release_noise (eval.release_action=sampled): td -> (N,) standard normals, one per scene. The release column
     is then sampled as in training, tanh(mean + release_std * noise), and the motion columns stay deterministic.
     The release is a threshold on one column (a_g > 0.5, irreversible), so a mean just under it never releases
-    while the trained policy, sampling, does within a few steps (experiments/stalls/results/stalls_10M.md)."""
+    while the trained policy, sampling, does within a few steps (experiments/stalls/results/stalls_10M.md).
+
+    squash="clip" (ACTION_SQUASHES; a policy trained by SB3's own diagonal Gaussian): the mean clipped to [-1, 1],
+    what SB3's predict(deterministic=True) returns; a sampled release column is then clip(mean + std * noise)."""
+    if squash not in ACTION_SQUASHES:
+        raise ValueError(f"squash={squash!r}; allowed: {', '.join(ACTION_SQUASHES)}")
     mean = mean_network(actor)
     sigma = release_std(actor) if release_noise is not None else 0.0
 
@@ -150,6 +182,8 @@ def deterministic(actor, release_noise=None):
             if release_noise is not None:
                 noise = torch.as_tensor(release_noise(td), dtype=loc.dtype).reshape(-1)
                 loc[:, RELEASE_COLUMN] = loc[:, RELEASE_COLUMN] + sigma * noise
+        if squash == "clip":
+            return td.set("action", loc.clamp(-1.0, 1.0))
         return td.set("action", torch.tanh(loc).clamp(-TANH_LIM, TANH_LIM))
 
     return act

@@ -125,12 +125,14 @@ def _step(line: str) -> int | None:
 
 def resume_state(cfg, last_path: Path, mode: str):
     """(path, checkpoint) to continue from: cfg.resume, else the run dir's own last.pt; (None, None) if neither.
-    Checked for this controller, sizes, observation, forward gate, train.hidden, and the resume rules above."""
+    Checked for this controller, sizes, observation, forward gate, train.hidden, train.learner, and the resume rules
+    above."""
     resume = cfg.resume if cfg.resume is not None else (last_path if last_path.exists() else None)
     if resume is None:
         return None, None
     state = ckpt.load(resume)
     ckpt.check_compatible(state, resume, mode, hidden=list(cfg.train.hidden), **ckpt.env_requirements(cfg.env))
+    ckpt.check_learner(state, resume, learner_of_cfg(cfg))
     absent = [k for k in ckpt.TRAINING_KEYS if k not in state]
     if absent:
         raise BookRLError(f"checkpoint '{resume}' has no {', '.join(absent)}: a policy can be evaluated from it, not resumed")
@@ -141,7 +143,13 @@ def resume_state(cfg, last_path: Path, mode: str):
 def init_state(cfg, mode: str) -> dict:
     """The checkpoint cfg.init_from names, checked for this controller, observation and action sizes and
     train.hidden. Its book pose may differ from env.observation.book_pose: fine-tuning onto the pose the
-    hardware sees is one use (conf/experiment/deployment.yaml)."""
+    hardware sees is one use (conf/experiment/deployment.yaml). It was written by the same train.learner."""
     state = ckpt.load(cfg.init_from)
     ckpt.check_compatible(state, cfg.init_from, mode, hidden=list(cfg.train.hidden))
+    ckpt.check_learner(state, cfg.init_from, learner_of_cfg(cfg))
     return state
+
+
+def learner_of_cfg(cfg) -> str:
+    """cfg's train.learner ('torchrl' where a config has no such key)."""
+    return str(OmegaConf.select(cfg, "train.learner", default="torchrl"))

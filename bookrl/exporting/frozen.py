@@ -1,6 +1,7 @@
 """The policy as deployed: raw observation -> checkpoint's frozen normalisation -> actor mean head -> tanh
-squash, as one module that TorchScript compiles; and the library's own in-sim path on the same observations,
-which the exported module must reproduce."""
+squash (or, for a checkpoint whose meta["action_squash"] is "clip", the clip to [-1, 1] of SB3's own Gaussian), as
+one module that TorchScript compiles; and the library's own in-sim path on the same observations, which the exported
+module must reproduce."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import warnings
 import torch
 from torch import nn
 
+from bookrl.checkpoint import action_squash, learner_of
 from bookrl.control.fusion import ACTION_DIM
 from bookrl.errors import BookRLError, require
 from bookrl.policy import TANH_LIM, mean_network
@@ -32,10 +34,36 @@ class FrozenPolicy(nn.Module):
         return torch.tanh(self.net(x)).clamp(-self.tanh_lim, self.tanh_lim)
 
 
+class FrozenSB3Policy(FrozenPolicy):
+    """A train.learner=sb3 checkpoint's policy: its normalisation computed in float64 from float64 loc and scale,
+    as SB3's VecNormalize and bookrl.policy.DoubleObservationNorm compute it; its action tanh(mean) (train.sb3.
+    squash=true) or the mean clipped to [-1, 1] (false: SB3's diagonal Gaussian). A subclass, so that a TorchRL
+    policy's TorchScript stays what it was."""
+
+    def __init__(self, mean_net, loc, scale, obs_clip: float, tanh_lim: float, clip_output: bool):
+        super().__init__(mean_net, loc, scale, obs_clip, tanh_lim)
+        self.loc = loc.detach().clone().to(torch.float64)  # the buffers, in float64
+        self.scale = scale.detach().clone().to(torch.float64)
+        self.clip_output = bool(clip_output)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = ((obs.to(torch.float64) - self.loc) / self.scale).to(torch.float32).clamp(-self.obs_clip, self.obs_clip)
+        y = self.net(x)
+        if self.clip_output:
+            return y.clamp(-1.0, 1.0)
+        return torch.tanh(y).clamp(-self.tanh_lim, self.tanh_lim)
+
+
 def norm_loc_scale(vecnorm) -> tuple[torch.Tensor, torch.Tensor]:
-    """(mean, std) float32 (12,) of a restored RunningObsNorm, exactly as its `_norm` uses them (decay = 1)."""
+    """(mean, std) float32 (12,) of a restored RunningObsNorm, exactly as its `_norm` uses them (decay = 1); of an
+    ObservationNorm (a train.learner=sb3 checkpoint's affine normalisation, bookrl.policy.affine_obs_normaliser), its
+    loc and scale as it stores them."""
+    from torchrl.envs.transforms import ObservationNorm
+
     from bookrl.policy import OBS_KEY
 
+    if isinstance(vecnorm, ObservationNorm):  # as it is stored (float64 for DoubleObservationNorm)
+        return vecnorm.loc.detach().clone(), vecnorm.scale.detach().clone()
     require(float(vecnorm.decay) == 1.0, f"observation normaliser with decay {vecnorm.decay}; export supports decay = 1")
     loc = vecnorm._loc.get(OBS_KEY)
     second = vecnorm._var.get(OBS_KEY)  # VecNormV2 stores the running E[x^2] under "var"
@@ -77,7 +105,7 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
         raise BookRLError(f"checkpoint '{path}': policy does not load ({first[:160]})") from None
     vecnorm = norm[0]
     require(
-        bool(vecnorm.initialized) and vecnorm._loc is not None,
+        bool(vecnorm.initialized) and getattr(vecnorm, "_loc", True) is not None,
         f"checkpoint '{path}' has no observation statistics (normaliser never initialised)",
     )
     loc, scale = norm_loc_scale(vecnorm)
@@ -92,6 +120,9 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
         f"checkpoint '{path}': actor has layers other than Linear/ReLU; export does not support it",
     )
     clip = float(norm[1].high)
+    if learner_of(data) == "sb3":
+        clip_output = action_squash(data) == "clip"
+        return FrozenSB3Policy(nn.Sequential(*layers).eval(), loc, scale, clip, TANH_LIM, clip_output).eval()
     return FrozenPolicy(nn.Sequential(*layers).eval(), loc, scale, clip, TANH_LIM).eval()
 
 
@@ -101,11 +132,13 @@ def reference_actions(data: dict, obs: torch.Tensor) -> torch.Tensor:
     from torchrl.data import Bounded
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from bookrl.policy import OBS_KEY
+    from bookrl.policy import OBS_KEY, deterministic
 
     spec = Bounded(low=-1.0, high=1.0, shape=(obs.shape[0], 6), dtype=torch.float32)
     actor, norm = _restore(data, spec)
     td = TensorDict({OBS_KEY: obs.to(torch.float32).clone()}, batch_size=[obs.shape[0]])
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         td = norm._step(td, td)  # what TransformedEnv.step applies to "next"
+        if action_squash(data) == "clip":  # TorchRL's actor is a TanhNormal: the clip is evaluation's own path
+            return deterministic(actor, squash="clip")(td)["action"]
         return actor(td)["action"]
