@@ -94,6 +94,10 @@ class Run:
             ),
         )
 
+    def evaluate(self) -> float:
+        """The periodic evaluation of the policy as it is now (evaluate_policy)."""
+        return evaluate_policy(self.cfg, self.actor, self.env, self.logger, self.frames)
+
 
 def train_sizes(cfg) -> tuple[str, Sizes]:
     """(controller mode, batch geometry), checked before anything is built."""
@@ -171,7 +175,10 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
 
 def train(cfg: DictConfig, run_dir: Path) -> Path:
     """Train to train.total_frames (resuming from cfg.resume or the run dir's last.pt); the last checkpoint's path.
-    The run dir is locked for as long as this writes it (run_dir_lock): a second training into it stops at once."""
+    The run dir is locked for as long as this writes it (run_dir_lock): a second training into it stops at once.
+    This is train.learner=torchrl's; bookrl.learners.train runs either learner."""
+    learner = str(cfg.train.get("learner", "torchrl"))
+    require(learner == "torchrl", f"train.learner={learner}: bookrl.training trains with TorchRL; use bookrl.learners.train")
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     with run_dir_lock(run_dir):
@@ -284,7 +291,7 @@ def checkpoint_and_evaluate(run: Run, progress: Progress) -> None:
         run.save(run.last_path)
         progress.next_ckpt += int(t.checkpoint_every_frames)
     if progress.next_eval is not None and run.frames >= progress.next_eval:
-        evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
+        run.evaluate()
         progress.evaluated_at = run.frames
         progress.next_eval += int(t.eval_every_frames)
 
@@ -292,7 +299,7 @@ def checkpoint_and_evaluate(run: Run, progress: Progress) -> None:
 def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str) -> Path:
     """Final evaluation (unless stopped by a signal or just evaluated), train_summary.json, the dynamics figure."""
     if not stopped and int(run.cfg.train.eval_n) > 0 and progress.evaluated_at != run.frames:
-        evaluate_policy(run.cfg, run.actor, run.env, run.logger, run.frames)
+        run.evaluate()
     summary = {
         "frames": run.frames,
         "frames_start": progress.frames_start,  # > 0 for a resumed chunk (tools/park_run.py sums chunks)
@@ -313,22 +320,29 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str)
 
 def evaluate_policy(cfg, actor, train_env, logger, frames):
     """Deterministic policy on a small frozen bank, normalised with the current (frozen copy of the) stats."""
+    from bookrl.policy import deterministic, obs_normaliser
+
+    norm = obs_normaliser(float(cfg.train.obs_clip))
+    norm.load_state_dict(train_env.transform.state_dict())
+    norm[0].freeze()
+    return evaluate_frozen(cfg, deterministic(actor), norm, logger, frames)
+
+
+def evaluate_frozen(cfg, act, norm, logger, frames):
+    """act (td -> td with a deterministic "action") on the first train.eval_n conditions of train.eval_bank, its
+    observations normalised by the frozen transform norm; eval/success logged at step `frames`, and returned."""
     from torchrl.envs import TransformedEnv
 
     from bookrl import banks
     from bookrl.episodes import run_episodes
-    from bookrl.policy import deterministic, obs_normaliser
     from bookrl.scenario import take
 
     t = cfg.train
     rows, _ = banks.load(str(t.eval_bank), cfg.env, robot_from_cfg(cfg.robot).dof)
     rows = take(rows, slice(0, int(t.eval_n)))
-    norm = obs_normaliser(float(t.obs_clip))
-    norm.load_state_dict(train_env.transform.state_dict())
-    norm[0].freeze()
     env = TransformedEnv(make_env(cfg, num_envs=min(int(t.eval_n), EVAL_MAX_ENVS)), norm)
     try:
-        res = run_episodes(env, deterministic(actor), rows)
+        res = run_episodes(env, act, rows)
     finally:
         env.close()
     rate = float(np.mean([r["success"] for r in res]))
