@@ -5,8 +5,8 @@ key). Allowed values come from the module that acts on them (controller modes: b
 backends: bookrl.loggers; video formats: bookrl.video.writers; the paired protocol's slot errors: bookrl.scenario).
 Those whose module loads torch or the simulator when imported, or is a command, are declared here instead, so that
 composing a configuration loads neither: the episode runner's policies and release actions (bookrl.episodes imports
-them from here), TorchRL's critic losses, the PPO update's precisions, the bench modes. Bank names and sizes are
-bookrl.bank_checks'.
+them from here), TorchRL's critic losses, the PPO update's precisions, training's learners, the bench modes. Bank
+names and sizes are bookrl.bank_checks'.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ RELEASE_ACTIONS = ("deterministic", "sampled")  # eval.release_action (bookrl.ep
 LOSS_CRITIC_TYPES = ("l1", "l2", "smooth_l1")  # train.loss_critic_type (TorchRL's ClipPPOLoss)
 UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.ppo.update_dtype)
 BENCH_MODES = ("env", "train")  # bench.mode (bookrl.bench)
+LEARNERS = ("torchrl", "sb3")  # train.learner: TorchRL's PPO | Stable-Baselines3's (bookrl.learners picks)
 
 
 def layer_widths(key: str, v) -> None:
@@ -75,6 +76,13 @@ class CurriculumConfig:
 
 
 @dataclass
+class SB3Config:
+    """train.learner=sb3's own settings (the PPO ones are train.*'s)."""
+
+    squash: bool = MISSING  # false: SB3's diagonal Gaussian, actions clipped to [-1, 1]; true: tanh-squashed
+
+
+@dataclass
 class TrainConfig:
     num_envs: int = count(1)
     rollout_steps: int = count(1)
@@ -106,6 +114,8 @@ class TrainConfig:
     eval_n: int = count(0)
     torch_threads: int = count(1)
     precision: str = choice(UPDATE_PRECISIONS)
+    learner: str = choice(LEARNERS)
+    sb3: SB3Config = field(default_factory=SB3Config)
 
 
 def check_frames_per_batch(frames_per_batch: int, num_envs: int) -> None:

@@ -1,11 +1,13 @@
-"""Train the residual (or PPO-only) policy with TorchRL PPO.
+"""Train the residual (or PPO-only) policy with TorchRL PPO, or with Stable-Baselines3's (train.learner=sb3).
 
     python -m bookrl.train +experiment=residual
     python -m bookrl.train +experiment=ppo_only train=quick
     python -m bookrl.train -m +experiment=residual seed=0,1,2 hydra/launcher=joblib
+    python -m bookrl.train +experiment=residual train.learner=sb3
 
 Collector -> GAE -> replay buffer (SamplerWithoutReplacement) -> ClipPPOLoss, observation
-normalisation like SB3 VecNormalize, two-stage curriculum (bookrl.training does the work).
+normalisation like SB3 VecNormalize, two-stage curriculum (bookrl.training does the work; with
+train.learner=sb3, SB3's PPO on the same task and settings, bookrl.sb3.learner; bookrl.learners picks).
 Checkpoints go to <run dir>/checkpoints; the last line printed is the final checkpoint's path.
 """
 
@@ -17,8 +19,8 @@ import hydra
 from omegaconf import DictConfig
 
 from bookrl.cli import cli_guard, hydra_output_dir, run_main
+from bookrl.learners import train
 from bookrl.run_dir import refuse_a_busy_run_dir
-from bookrl.training import train
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")

@@ -32,3 +32,7 @@ eval_n: 64
 torch_threads: 2           # intra-op threads for the PPO update (the env uses one while collecting)
 precision: auto           # the PPO update's matrix products: fp32 | bf16 (autocast; outputs, losses and Adam stay fp32) |
                           # auto (bf16 where the CPU has AMX tiles, ~2.5x faster there; fp32 elsewhere: bf16 without them is slower)
+learner: torchrl          # the PPO implementation: torchrl (TorchRL's) | sb3 (Stable-Baselines3's, docs/training.md)
+sb3:
+  squash: false            # learner=sb3 only. false: SB3's diagonal Gaussian, actions clipped to [-1, 1] (the paper's SB3 PPO);
+                           # true: a tanh-squashed Gaussian as the torchrl learner's actor (the distribution ablation)
