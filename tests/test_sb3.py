@@ -128,6 +128,25 @@ def test_resume_continues_an_sb3_run_from_its_frame_count(sb3_run, tmp_path):
 
 
 @pytest.mark.slow
+def test_init_from_starts_a_new_sb3_run_with_the_source_networks_and_statistics(sb3_run, tmp_path):
+    """Frames count from 0; a near-zero learning rate keeps the actor and critic at the source's, and the observation
+    statistics go on from the source's."""
+    _, _, path = sb3_run
+    source = ckpt.load(path)
+    cfg = make_cfg(
+        "+experiment=residual", *SHORT, "train.lr=1e-12", "train.total_frames=128", "train.eval_n=0", f"init_from={path}"
+    )
+    tuned = ckpt.load(train(cfg, tmp_path))
+    assert tuned["frames"] == 128 and tuned["config"]["init_from"] == str(path)
+    for part in ("actor", "critic"):
+        for k, v in source[part].items():
+            assert torch.allclose(tuned[part][k], v, atol=1e-6), (part, k)
+    assert torch.any(source["actor"]["module.0.module.0.4.weight"] != 0)  # not a fresh (zero) head
+    grown = tuned["obs_norm"]["running"]["count"] - source["obs_norm"]["running"]["count"]
+    assert grown == pytest.approx(128 + 8)  # one batch and the first reset of its 8 scenes
+
+
+@pytest.mark.slow
 def test_sigterm_stops_an_sb3_run_after_its_batch_with_a_checkpoint(tmp_path):
     """The command dispatches on train.learner; SIGTERM stops between batches, writes last.pt and exits 0."""
     import signal
