@@ -9,7 +9,9 @@
 checkpoint's frozen observation normalisation (running mean / std, clip 10) is inside it, computed
 as `bookrl.policy.RunningObsNorm` computes it (variance = E[x^2] - E[x]^2 with E[x^2] clamped at
 E[x]^2, std clamped at the transform's eps), followed by the actor's mean head and the tanh squash
-of TorchRL's deterministic TanhNormal sample. `policy_meta.json` holds what a runtime needs around
+of TorchRL's deterministic TanhNormal sample. A train.learner=sb3 checkpoint's is SB3 VecNormalize's
+(obs - mean) / sqrt(var + 1e-8) in float64, then its action squash: tanh, or the clip to [-1, 1] of
+SB3's diagonal Gaussian (meta action_squash). `policy_meta.json` holds what a runtime needs around
 the network (bookrl.runtime.ResidualRuntime reads it): controller mode, observation scales and book
 pose (env.observation.book_pose), action unit sizes (= per-step limits), release threshold and
 script, control / physics rates, nominal gains, robot and the frames trained. The last printed line is the output directory.
