@@ -381,3 +381,27 @@ def test_episode_stats_from_arrays_are_those_of_a_batch_and_no_episode_trims_not
     assert b.add_episodes(500, *(np.zeros(0) for _ in range(4))) == 0 and len(b.episodes) == 2  # not trimmed
     assert b.add_episodes(500, np.array([True]), np.array([0]), np.array([0]), np.array([7])) == 1
     assert list(b.episodes) == [(500, True, 0, 0, 7)]
+
+
+def test_sb3_is_imported_only_by_bookrl_sb3_which_only_the_learner_dispatch_imports_and_only_when_called():
+    """No other module imports stable_baselines3, and bookrl.sb3 is imported inside bookrl.learners.train alone, so
+    the torchrl learner, evaluation and export never load it (TorchRL-only installs and runs are unchanged)."""
+    import ast
+
+    from tests.test_layering import REPO, import_statements, imported, module_name
+
+    offences, lazy = [], []
+    for path in sorted((REPO / "bookrl").rglob("*.py")):
+        this = module_name(path)
+        if this.startswith("bookrl.sb3"):
+            continue
+        tree = ast.parse(path.read_text())
+        top = {id(node) for node in tree.body}
+        for node in import_statements(tree):
+            names = imported(node, this)
+            if any(n.split(".")[0] == "stable_baselines3" for n in names):
+                offences.append(f"{this}:{node.lineno} imports stable_baselines3")
+            if any(n == "bookrl.sb3" or n.startswith("bookrl.sb3.") for n in names):
+                (offences if id(node) in top else lazy).append(f"{this}:{node.lineno}")
+    assert not offences, offences
+    assert [x.split(":")[0] for x in lazy] == ["bookrl.learners"]
