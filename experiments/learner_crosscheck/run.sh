@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# TorchRL's PPO against Stable-Baselines3's on this env: train=quick (3M transitions) for seeds 0-2 of each
+# learner, each run parked in runs/crosscheck_<learner>_s<seed> when it ends (a run takes about 30 min alone on
+# 2 cores, so each one fits a working session; the script skips the parked ones and can be run again), then every
+# parked run evaluated on the first 500 of controller_3mm and all 512 of deploy_3p84mm (the deployment-matched
+# bank), and compare.py's table and figure.
+#   experiments/learner_crosscheck/run.sh [LEARNERS (default "torchrl sb3")] [SEEDS (default "0 1 2")]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+LEARNERS=${1:-torchrl sb3}
+SEEDS=${2:-0 1 2}
+OUT=${OUT:-outputs/crosscheck}
+RES=${RES:-experiments/learner_crosscheck/results}
+RUNS=${RUNS:-runs}
+TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny env.num_workers=0" EVAL_N=2 RUNS=... RES=... OUT=...
+mkdir -p "$OUT" "$RES"
+for learner in $LEARNERS; do
+    for seed in $SEEDS; do
+        name=crosscheck_${learner}_s${seed}
+        if [ ! -f "$RUNS/$name/chunks.json" ]; then
+            rm -rf "$OUT/$name"
+            python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" seed="$seed" \
+                hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
+            python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
+        fi
+        for ev in "controller_3mm 500" "deploy_3p84mm 512"; do
+            set -- $ev
+            dest=$RES/${learner}_s${seed}/$1
+            [ -f "$dest/summary.json" ] && continue
+            python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name.eval" --force > /dev/null
+            python -m bookrl.evaluate +experiment=residual checkpoint="$OUT/$name.eval/checkpoints/last.pt" \
+                eval.bank="$1" eval.n="${EVAL_N:-$2}" eval.progress=false hydra.run.dir="$OUT/$name.$1" > "$OUT/$name.$1.log" 2>&1
+            mkdir -p "$dest"
+            cp "$OUT/$name.$1/summary.json" "$OUT/$name.$1/results.csv" "$dest/"
+            sed -i "s#\"$(pwd)/#\"#g" "$dest/summary.json"   # repository-relative paths
+        done
+    done
+done
+python experiments/learner_crosscheck/compare.py "$RES" "$RUNS"
