@@ -10,6 +10,10 @@
 defaults:
   - override /robot: xarm7
 
+# The hardware study runs whatever policy it is given on the xArm7 at 20 Hz: a policy trained on the Panda at 60 Hz
+# is transferred there on purpose, and every summary records it (transfer: {key: {trained, used}}; bookrl.binding).
+transfer: [robot.name, env.control_hz]
+
 env:
   control_hz: 20             # paper: real deployment evaluates the policy at 20 Hz
   neighbours: dynamic        # real books shift under contact; fixed geometry = env.neighbours=static
