@@ -72,6 +72,7 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
         np.testing.assert_array_equal(err[k][3], ref_err[k][0])
 
 
+@pytest.mark.slow
 def test_a_scene_pool_shared_by_several_tasks_gives_the_outcomes_of_a_fresh_one_and_is_built_once():
     """ScenePools (the protocols' runs): the second task runs on the first task's scenes, after its episodes,
     with the outcome a new pool gives; the tasks' close() leaves the pool open, the block's end closes it."""

@@ -111,6 +111,7 @@ def test_a_second_training_into_a_run_dir_being_written_stops_at_once_touching_n
         assert snapshot(run) == before
 
 
+@pytest.mark.slow
 def test_the_dir_of_a_killed_run_is_not_left_locked_and_its_run_resumes(trained, tmp_path):
     run = copy_run(trained, tmp_path / "run")
     with another_writer(run) as holder:
@@ -149,6 +150,7 @@ def test_park_refuses_the_parked_folder_of_another_run(trained, tmp_path, capsys
     assert snapshot(tmp_path / "runs") == before
 
 
+@pytest.mark.slow
 def test_park_leaves_the_parked_folder_as_it_was_when_it_fails_half_way(trained, tmp_path, monkeypatch):
     run = copy_run(trained, tmp_path / "run")
     dest = tmp_path / "runs" / "tiny"

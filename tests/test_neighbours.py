@@ -26,6 +26,7 @@ def neighbour_bodies(task):
     return [scene.shelf.dynamic for scene in task.pool.local.scenes]
 
 
+@pytest.mark.slow
 def test_dynamic_neighbours_are_bodies_that_stand_still_and_get_pushed():
     cfg, task = make("dynamic")
     try:
@@ -95,6 +96,7 @@ def test_dynamic_scene_rebuilt_after_many_resets_gives_the_same_episode(monkeypa
         task.close()
 
 
+@pytest.mark.slow
 def test_a_movable_window_moves_only_the_books_next_to_the_slot_and_rejects_a_zero_window():
     from bookrl.config_schema import validate
     from bookrl.errors import BookRLError

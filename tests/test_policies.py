@@ -123,6 +123,7 @@ def test_the_recorded_reference_is_the_manifest_evaluation_on_its_own_isa_and_a_
     assert recorded_path(entry, "avx2").relative_to(ROOT).as_posix() == "docs/results/policies/p/avx2/controller_3mm_16.csv"
 
 
+@pytest.mark.slow
 def test_recording_an_unknown_policy_is_one_line_error():
     import subprocess
     import sys
@@ -134,6 +135,7 @@ def test_recording_an_unknown_policy_is_one_line_error():
     assert out.stderr.strip().splitlines()[-1].startswith("error: policy 'no_such_policy' has no evaluation")
 
 
+@pytest.mark.slow
 def test_rerecording_refuses_an_unknown_policy_and_an_evaluation_of_another_bank_in_one_line(tmp_path):
     import subprocess
     import sys

@@ -69,6 +69,7 @@ def test_the_hash_does_not_depend_on_the_serialisation(tmp_path):
     assert ckpt.identity(ckpt.load(again)) == ckpt.identity(data) == ckpt.content_hash(data)
 
 
+@pytest.mark.slow
 def test_a_legacy_checkpoint_is_refused_until_sealed_and_sealing_keeps_its_values(tmp_path):
     data = ckpt.load(RESIDUAL)
     legacy = {k: v for k, v in data.items() if k != ckpt.HASH_KEY}

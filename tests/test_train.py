@@ -237,6 +237,7 @@ def test_training_dynamics_command_draws_from_run_dirs_and_rejects_a_dir_without
     assert capsys.readouterr().err.startswith("error: ")
 
 
+@pytest.mark.slow
 def test_a_run_evaluates_once_at_its_final_frame_count(tmp_path):
     """The periodic evaluation that falls on the last batch is the final one: it is not run again."""
     cfg = make_cfg("+experiment=residual", *TINY, "train.eval_every_frames=1024")
