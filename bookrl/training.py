@@ -275,6 +275,11 @@ def log_batch(run: Run, scalars: dict, diag: dict, batch, perf: dict, tps: float
     for k in TERMS:
         scalars[f"reward/{k}"] = float(nxt[f"reward_{k}"].mean())
     scalars["reward/total"] = float(nxt["reward"].mean())
+    log_with_timing(run, scalars, perf, tps)
+
+
+def log_with_timing(run, scalars: dict, perf: dict, tps: float) -> None:
+    """A batch's scalars with its timing and curriculum stage, to the run's logger at step run.frames (both learners)."""
     scalars["perf/transitions_per_s"] = tps
     for k in ("update_s", "collect_s", "collected_broad"):
         scalars[f"perf/{k}"] = perf[k]

@@ -14,6 +14,7 @@ from __future__ import annotations
 from stable_baselines3.common.logger import KVWriter
 
 from bookrl.task.reward import TERMS
+from bookrl.training import log_with_timing
 
 
 def ppo_scalars(values: dict, ent_coef: float, vf_coef: float) -> dict:
@@ -62,9 +63,4 @@ def log_batch(run, scalars: dict, rewards: dict, perf: dict, tps: float) -> None
     for k in (*TERMS, "total"):
         if k in rewards:
             scalars[f"reward/{k}"] = float(rewards[k])
-    scalars["perf/transitions_per_s"] = tps
-    for k in ("update_s", "collect_s", "collected_broad"):
-        scalars[f"perf/{k}"] = perf[k]
-    scalars["curriculum/broad"] = float(run.task.stream.stage == "broad")
-    for k, v in scalars.items():
-        run.logger.log_scalar(k, v, step=run.frames)
+    log_with_timing(run, scalars, perf, tps)
