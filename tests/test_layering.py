@@ -23,7 +23,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 # banks_command: the argparse command run as python -m bookrl.banks
-COMMANDS = ("train", "evaluate", "protocol", "report", "rollout", "bench", "export", "banks_command")
+COMMANDS = ("train", "evaluate", "protocol", "report", "rollout", "bench", "export", "banks_command", "jobs")
 CLI = "bookrl.cli"
 SCRIPTS = ("tools", "experiments")  # the supported tools and the one-off investigations
 SCANNED = ("bookrl", *SCRIPTS, "tests")

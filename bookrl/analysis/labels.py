@@ -1,7 +1,7 @@
 """Names of the evaluation protocols and the controllers, and how they are shown: one definition each.
 
 Imported by the protocol command, the report, the figures, the rollout videos and
-tools/run_protocols.sh; tests check them against conf/protocol/ and the controller modes.
+the results scripts' job lists (bookrl.joblist); tests check them against conf/protocol/ and the controller modes.
 """
 
 from __future__ import annotations
