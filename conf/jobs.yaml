@@ -23,6 +23,16 @@ hydra:
   sweeper:
     params:
       job: ${jobs.names:${plan}}
+  help:
+    template: |-
+      python -m bookrl.jobs: the commands of a job list, one Hydra job each (tools/plan_jobs.py writes a list).
+
+        python -m bookrl.jobs -m plan=OUT/jobs/jobs.yaml hydra.launcher.n_jobs=2    every job, in order, two at a time
+        python -m bookrl.jobs -m plan=OUT/jobs/jobs.yaml job=NAME,NAME              some of them
+        python -m bookrl.jobs plan=OUT/jobs/jobs.yaml job=NAME                      one, in this process
+        python -m bookrl.jobs -m plan=... hydra/launcher=submitit_slurm ...         through another Hydra launcher
+
+      Each job's log is OUT/NAME.log; the first failure stops the others and ends the run with one line, exit 1.
   callbacks:
     failures:
       _target_: bookrl.jobrunner.Failures
