@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +23,8 @@ from bookrl.robot import REPO_ROOT
 from tests.conftest import make_cfg
 
 FAST = ["env.num_workers=0", "env.num_envs=2", "env.episode_s=1.0", "eval.progress=false"]
+# the scripts' `python tools/NAME.py` finds bookrl from the repository root, however bookrl is installed
+SCRIPT_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(REPO_ROOT), os.environ.get("PYTHONPATH")) if p)}
 
 
 def run_cmd(args, timeout=180):
@@ -200,14 +204,13 @@ def test_first_rows_script_without_a_protocol_dir_is_one_line_error(tmp_path):
         text=True,
         timeout=60,
         cwd=REPO_ROOT,
+        env=SCRIPT_ENV,
     )
     assert proc.returncode == 2 and "protocol_summary.json not found" in proc.stderr and "Traceback" not in proc.stderr
 
 
 @pytest.mark.slow
 def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(ckpt, tmp_path):
-    import os
-
     proc = run_cmd(
         [
             "bookrl.train",
@@ -223,7 +226,7 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
     deploy = proc.stdout.strip().splitlines()[-1]
     out = tmp_path / "out"
     # under the margin conditions: every command runs under EXPERIMENT (the default, deployment, is the same line)
-    env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1", "EXPERIMENT": "deployment_margin"}
+    env = {**SCRIPT_ENV, "EVAL_N": "1", "NUM_ENVS": "1", "EXPERIMENT": "deployment_margin"}
     res = subprocess.run(
         ["bash", str(REPO_ROOT / "tools" / "deployment_results.sh"), deploy, ckpt, str(out)],
         capture_output=True,
@@ -264,15 +267,14 @@ def test_deployment_results_script_runs_banks_transfer_paired_video_and_report(c
 
 
 @pytest.mark.slow
-def test_run_protocols_script_runs_every_protocol_extras_and_headline_runs_in_lanes(ckpt, tmp_path):
-    import os
+def test_run_protocols_script_runs_every_protocol_extras_and_headline_runs_as_jobs_into_one_layout(ckpt, tmp_path):
     import shutil
 
     spaced = tmp_path / "a dir with spaces" / "policy.pt"  # every path reaches its command as one argument
     spaced.parent.mkdir()
     ckpt = str(shutil.copyfile(ckpt, spaced))
     out = tmp_path / "out"
-    env = {**os.environ, "EVAL_N": "1", "NUM_ENVS": "1", "HEADLINE": ckpt, "LANES": "2", "EXTRA_ARGS": "env.episode_s=1.0"}
+    env = {**SCRIPT_ENV, "EVAL_N": "1", "NUM_ENVS": "1", "HEADLINE": ckpt, "LANES": "2", "EXTRA_ARGS": "env.episode_s=1.0"}
     res = subprocess.run(
         ["bash", str(REPO_ROOT / "tools" / "run_protocols.sh"), ckpt, "", str(out)],
         capture_output=True,
@@ -292,6 +294,19 @@ def test_run_protocols_script_runs_every_protocol_extras_and_headline_runs_in_la
             assert s["n"] == 1 and s["controller"] == who.split("_")[0], (extra, who)
     headline = json.loads((out / "30M" / "controller_comparison" / "protocol_summary.json").read_text())
     assert [r["controller"] for r in headline] == ["residual"]  # no nominal again
+    # the layout the report reads: a run dir and a log per command, the first rows, and the job list
+    runs = [*PROTOCOLS, *(f"{x}_{w}" for x in ("dynamic", "books", "xarm7") for w in ("nominal", tag)), "30M"]
+    static = [f"static200_{w}" for w in ("nominal", tag)]
+    assert {p.name for p in out.iterdir()} == {*runs, *(f"{r}.log" for r in runs if r != "30M"), *static, "jobs"}
+    assert {p.name for p in (out / "30M").iterdir()} == {
+        "controller_comparison",
+        "deployment_matched",
+        "controller_comparison.log",
+        "deployment_matched.log",
+    }
+    assert {p.name for p in (out / "jobs").iterdir()} == {"jobs.yaml", "multirun.yaml"}
+    ended = {line.split(": ")[0] for line in res.stdout.splitlines() if re.match(r"\S+: \d+ s  \{", line)}
+    assert ended == {*runs[:-1], "30M/controller_comparison", "30M/deployment_matched"}  # each job's line: NAME: WALL s  {...}
 
 
 # ------------------------------------------------------------------ paired protocol
@@ -510,64 +525,3 @@ def test_rollout_writes_a_gif_of_the_nominal_controller(tmp_path):
     out = rollout(cfg, tmp_path)
     frames = iio.imread(out["videos"][0])
     assert frames.shape[1:3] == (64, 96) and frames.shape[0] >= 2
-
-
-# ------------------------------------------------------------------ the protocol scripts' lanes
-
-FAKE_COMMAND = """
-import json, os, sys, time
-args = dict(a.split("=", 1) for a in sys.argv[1:])
-with open(os.environ["LANE_LOG"], "a") as f:
-    f.write(f"start {args['name']} {time.time()} {args['env.num_workers']}\\n")
-time.sleep(0.4)
-with open(os.environ["LANE_LOG"], "a") as f:
-    f.write(f"end {args['name']} {time.time()}\\n")
-print(json.dumps({"name": args["name"]}))
-sys.exit(int(args.get("fail", "0")))
-"""
-
-
-def _lanes(tmp_path, lanes: int, fail_at: int | None = None):
-    """Five fake commands through tools/lib.sh's `lane`; (exit code, stderr, [(event, name, time, workers)])."""
-    import os
-
-    (tmp_path / "fake_command.py").write_text(FAKE_COMMAND)
-    script = (
-        f"set -euo pipefail; OUT={tmp_path / 'out'}; N=1; source {REPO_ROOT / 'tools' / 'lib.sh'}; "
-        f"for job in {' '.join(f'j{k}' for k in range(5))}; do "
-        f'extra=""; [ "$job" = "j{fail_at}" ] && extra=fail=1; lane "$job" fake_command name="$job" $extra; done; '
-        "lanes_wait; echo all-done"
-    )
-    log = tmp_path / "lanes.log"
-    env = {**os.environ, "PYTHONPATH": str(tmp_path), "LANE_LOG": str(log), "LANES": str(lanes)}
-    env.pop("WORKERS", None)
-    res = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60, env=env)
-    events = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
-    return res, events
-
-
-def _most_at_once(events) -> int:
-    running = most = 0
-    for ev in sorted(events, key=lambda e: (float(e[2]), e[0] == "start")):
-        running += 1 if ev[0] == "start" else -1
-        most = max(most, running)
-    return most
-
-
-@pytest.mark.parametrize("lanes", [1, 2])
-def test_lanes_run_every_command_at_most_LANES_at_once_each_in_one_worker_with_lanes(tmp_path, lanes):
-    res, events = _lanes(tmp_path, lanes)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip().splitlines()[-1] == "all-done"
-    starts = [e for e in events if e[0] == "start"]
-    assert sorted(e[1] for e in starts) == [f"j{k}" for k in range(5)]
-    assert _most_at_once(events) == lanes
-    assert {e[3] for e in starts} == {"1" if lanes > 1 else "2"}  # env.num_workers of each command
-
-
-def test_a_failing_lane_ends_the_script_with_its_log_and_starts_nothing_after_it(tmp_path):
-    res, events = _lanes(tmp_path, 2, fail_at=1)
-    assert res.returncode == 1 and "all-done" not in res.stdout
-    assert "error: j1 failed" in res.stderr
-    started = {e[1] for e in events if e[0] == "start"}
-    assert "j1" in started and "j4" not in started

@@ -9,6 +9,8 @@
 # PHYSICS: the overrides of the physics and verdict the policies are evaluated on (default: the soft model under the
 # paper's verdict, on which the default set was trained and the README's soft-model tables were measured; PHYSICS=
 # for the default physics and the task's verdict).
+# The commands run as tools/run_protocols.sh runs them (LANES, WORKERS, NUM_ENVS, EVAL_N, EXTRA_ARGS; LAUNCHER: a
+# cluster's Hydra launcher instead of the local lanes, docs/evaluation.md).
 # The last line is the wall time; the committed tables were made with it (README, "Measured results").
 set -euo pipefail
 cd "$(dirname "$0")/.."
