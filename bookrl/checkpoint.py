@@ -110,7 +110,7 @@ def check_learner(data: dict, path, learner: str) -> None:
     )
 
 
-def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: dict, config: dict, episodes=()) -> dict:
+def training_payload(actor, critic, optim, obs_norm, stream, frames: int, meta: dict, config: dict, episodes=()) -> dict:
     """Everything a run resumes from: networks, optimiser, normaliser statistics, progress, RNG states, and the
     episodes of the trailing statistics window (episodes: (frame, success, mode, slot, length) tuples), so a
     resumed run's rollout/* scalars continue over the same window instead of restarting from an empty one."""
@@ -121,8 +121,8 @@ def training_payload(actor, critic, optim, obs_norm, task, frames: int, meta: di
         "optim": optim.state_dict(),
         "obs_norm": obs_norm.state_dict(),
         "frames": frames,
-        "stage": task.stream.stage,
-        "sample_counter": task.stream.counter,
+        "stage": stream.stage,
+        "sample_counter": stream.counter,
         "meta": meta,
         "config": config,
         "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()},
@@ -278,14 +278,14 @@ def check_compatible(
         )
 
 
-def restore_training(data: dict, actor, critic, optim, obs_norm, task) -> int:
+def restore_training(data: dict, actor, critic, optim, obs_norm, stream) -> int:
     """Put a run back where `training_payload` left it (RNG streams included); returns its frame count.
     The curriculum stage is not restored: it follows from the frame count."""
     absent = [k for k in TRAINING_KEYS if k not in data]
     require(not absent, f"checkpoint has no {', '.join(absent)}: a policy can be evaluated from it, not resumed")
     restore_networks(data, actor, critic, obs_norm)
     optim.load_state_dict(data["optim"])
-    task.stream.counter = int(data["sample_counter"])
+    stream.counter = int(data["sample_counter"])
     torch.set_rng_state(data["rng"]["torch"])
     np.random.set_state(data["rng"]["numpy"])
     return int(data["frames"])

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
+from bookrl.collectors import COLLECTOR_BACKENDS, check_collector
 from bookrl.config_fields import (
     MISSING,
     SEED_MAX,
@@ -83,6 +84,16 @@ class SB3Config:
 
 
 @dataclass
+class CollectorConfig:
+    """Where training's transitions are collected (bookrl.collectors; docs/cluster.md)."""
+
+    backend: str = choice(COLLECTOR_BACKENDS)
+    num_collectors: int = count(1)  # collector processes (multiprocess, ray), train.num_envs / num_collectors scenes each
+    ray_address: Optional[str] = None  # ray: null = a local cluster started for the run; "auto" | "HOST:PORT" = join one
+    cpus_per_collector: float = positive()  # ray: the CPUs each collector actor requests from the cluster
+
+
+@dataclass
 class TrainConfig:
     num_envs: int = count(1)
     rollout_steps: int = count(1)
@@ -116,6 +127,7 @@ class TrainConfig:
     precision: str = choice(UPDATE_PRECISIONS)
     learner: str = choice(LEARNERS)
     sb3: SB3Config = field(default_factory=SB3Config)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
 
 
 def check_frames_per_batch(frames_per_batch: int, num_envs: int) -> None:
@@ -131,6 +143,11 @@ def batch(data: dict) -> None:
     if t["total_frames"] < fpb:
         what = f"must be at least one batch (train.frames_per_batch = {num_envs} x {steps} = {fpb})"
         fail("train.total_frames", t["total_frames"], what)
+
+
+def collectors(data: dict) -> None:
+    """train.collector against the run's sizes and learner (bookrl.collectors.check_collector)."""
+    check_collector(data["train"])
 
 
 @dataclass

@@ -46,6 +46,7 @@ from bookrl.command_config import (
     RolloutConfig,
     TrainConfig,
     batch,
+    collectors,
 )
 from bookrl.config_fields import SEED_MAX, fail, number, setting
 from bookrl.config_fields import show as _show  # noqa: F401  (bookrl.cli writes values as the checks do)
@@ -146,7 +147,7 @@ CHECK_ORDER += ("logger", "bench", "rollout", "protocol")
 RULES = {
     "env": env_config.ENV_RULES,
     "eval": (bank_checks.eval_bank,),
-    "train": (batch, bank_checks.train_eval_bank),
+    "train": (batch, collectors, bank_checks.train_eval_bank),
     "protocol": (bank_checks.protocol_banks,),
 }
 

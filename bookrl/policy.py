@@ -62,6 +62,29 @@ def affine_obs_normaliser(loc, scale, clip: float) -> Compose:
     )
 
 
+class AffineObsNorm(nn.Module):
+    """RunningObsNorm's normalisation and the clip, frozen at the statistics it was last set from, as a module in
+    front of a policy: what collector processes apply (bookrl.collectors). loc and scale are buffers, so they
+    travel with the policy's weights; set_from computes them as RunningObsNorm does (float32, the same clamp), and
+    forward is the same arithmetic, so it equals the running normaliser at those statistics. Identity until set."""
+
+    def __init__(self, clip: float, dim: int = OBS_DIM):
+        super().__init__()
+        self.clip = float(clip)
+        self.register_buffer("loc", torch.zeros(dim))
+        self.register_buffer("scale", torch.ones(dim))
+
+    @torch.no_grad()
+    def set_from(self, norm: RunningObsNorm) -> None:
+        loc, var = norm._loc[OBS_KEY], norm._var[OBS_KEY]  # decay 1: no bias correction
+        var = torch.maximum(var, loc.pow(2)) - loc.pow(2)
+        self.loc.copy_(loc)
+        self.scale.copy_(var.sqrt().clamp_min(norm.eps))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return ((obs - self.loc) / self.scale).clamp(-self.clip, self.clip)
+
+
 class MixedPrecisionMLP(MLP):
     """TorchRL's MLP whose output layer always runs in float32.
 

@@ -31,6 +31,7 @@ RESUMABLE = (
     "train.eval_every_frames",
     "train.eval_n",
     "train.torch_threads",
+    "train.collector",  # where transitions are collected: a resumed run's scenario streams continue on other rows
     "env.num_workers",
     "env.num_envs",  # the evaluation command's batch; training's is train.num_envs
     "env.visuals",

@@ -2,8 +2,9 @@
 
     path = train(cfg, run_dir)   # to cfg.train.total_frames; checkpoints in run_dir/checkpoints, the last one's path
 
-Collector -> GAE -> replay buffer (SamplerWithoutReplacement) -> ClipPPOLoss, observation
-normalisation like SB3 VecNormalize, two-stage curriculum, periodic checkpoints and evaluation.
+Collector (one in this process, or several collector processes: bookrl.collectors) -> GAE -> replay buffer
+(SamplerWithoutReplacement) -> ClipPPOLoss, observation normalisation like SB3 VecNormalize, two-stage curriculum,
+periodic checkpoints and evaluation.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bookrl import checkpoint as ckpt
+from bookrl.collectors import make_source
 from bookrl.command_config import check_frames_per_batch
 from bookrl.errors import positive_int, require
 from bookrl.factory import make_env
@@ -51,7 +53,7 @@ class Run:
     cfg: DictConfig
     run_dir: Path
     sizes: Sizes
-    env: Any  # TransformedEnv(batched env, observation normaliser)
+    source: Any  # where the transitions come from (bookrl.collectors): the env or the collectors, the obs statistics
     actor: Any
     critic: Any
     loss_module: Any
@@ -66,8 +68,12 @@ class Run:
     record: dict  # the configuration its checkpoints record (a resumed run's own: bookrl.resume.resumed_config)
 
     @property
-    def task(self):
-        return self.env.base_env.task
+    def stream(self):
+        """The scenario stream's state (its curriculum stage, its row counter)."""
+        return self.source.stream
+
+    def set_stage(self, stage: str) -> None:
+        self.source.set_stage(stage, self.frames)
 
     @property
     def last_path(self) -> Path:
@@ -85,8 +91,8 @@ class Run:
                 self.actor,
                 self.critic,
                 self.optim,
-                self.env.transform,
-                self.task,
+                self.source.obs_norm,
+                self.source.stream,
                 self.frames,
                 self.meta,
                 self.record,
@@ -96,7 +102,7 @@ class Run:
 
     def evaluate(self) -> float:
         """The periodic evaluation of the policy as it is now (evaluate_policy)."""
-        return evaluate_policy(self.cfg, self.actor, self.env, self.logger, self.frames)
+        return evaluate_policy(self.cfg, self.actor, self.source.obs_norm, self.logger, self.frames)
 
 
 def train_sizes(cfg) -> tuple[str, Sizes]:
@@ -112,40 +118,38 @@ def train_sizes(cfg) -> tuple[str, Sizes]:
     return mode, Sizes(num_envs, frames_per_batch, total_frames, minibatch)
 
 
-def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, source=None) -> Run:
-    """Normalised env, networks and PPO pieces on `base`, restored from `state` (a checkpoint) if given, else
-    with the networks and observation statistics of `source` (cfg.init_from's checkpoint) if given."""
+def build_run(cfg, run_dir: Path, source, mode: str, sizes: Sizes, state, resume, init=None) -> Run:
+    """Networks and PPO pieces on `source` (bookrl.collectors), restored from `state` (a checkpoint) if given, else
+    with the networks and observation statistics of `init` (cfg.init_from's checkpoint) if given."""
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
-    from torchrl.envs import TransformedEnv
 
-    from bookrl.policy import make_actor, make_critic, obs_normaliser
+    from bookrl.policy import make_actor, make_critic
 
     t = cfg.train
-    env = TransformedEnv(base, obs_normaliser(float(t.obs_clip)))
     actor = make_actor(
-        env.action_spec,
+        source.action_spec,
         hidden=tuple(t.hidden),
         init_std=float(t.init_std),
         init_std_release=float(t.init_std_release),
         last_layer_gain=float(t.last_layer_gain),
     )
     critic = make_critic(hidden=tuple(t.hidden))
-    env.reset()  # initialises the normaliser's statistics shapes
+    source.prepare()  # local: the env's first reset, which initialises the normaliser's statistics shapes
     # make_ppo draws no random numbers and its loss holds the networks' own parameters, so restoring
     # after it (the optimiser needs to exist) leaves the same state as restoring right after env.reset
     loss_module, gae, optim, params = make_ppo(t, actor, critic)
     frames, record = 0, OmegaConf.to_container(cfg, resolve=True)
     if state is not None:
-        frames = ckpt.restore_training(state, actor, critic, optim, env.transform, base.task)
+        frames = ckpt.restore_training(state, actor, critic, optim, source.obs_norm, source.stream)
         record = resumed_config(cfg, state, resume)
         dropped = trim_scalar_logs(run_dir / "logs", frames)
         print(f"resumed from {resume} at {frames} frames", flush=True)
         if dropped:
             print(f"logs: {dropped} scalar rows after {frames} frames dropped (logged after that checkpoint)", flush=True)
-    elif source is not None:
-        ckpt.restore_networks(source, actor, critic, env.transform)
-        print(f"initialised from {cfg.init_from} ({int(source['frames'])} frames); training starts at 0", flush=True)
+    elif init is not None:
+        ckpt.restore_networks(init, actor, critic, source.obs_norm)
+        print(f"initialised from {cfg.init_from} ({int(init['frames'])} frames); training starts at 0", flush=True)
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(sizes.frames_per_batch), sampler=SamplerWithoutReplacement(), batch_size=sizes.minibatch
     )
@@ -153,7 +157,7 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
         cfg,
         run_dir,
         sizes,
-        env,
+        source,
         actor,
         critic,
         loss_module,
@@ -169,7 +173,7 @@ def build_run(cfg, run_dir: Path, base, mode: str, sizes: Sizes, state, resume, 
     )
     if state is not None:  # checkpoints from before the key: the window starts empty
         run.stats.episodes.extend(tuple(e) for e in state.get("episode_window", ()))
-    run.task.stream.set_curriculum(stage="broad" if frames >= run.switch_frame else "narrow")
+    run.set_stage("broad" if frames >= run.switch_frame else "narrow")
     return run
 
 
@@ -186,56 +190,46 @@ def train(cfg: DictConfig, run_dir: Path) -> Path:
 
 
 def _train_locked(cfg: DictConfig, run_dir: Path) -> Path:
-    from torchrl.collectors import Collector
-
     mode, sizes = train_sizes(cfg)
     commit = source_commit()
     resume, state = resume_state(cfg, checkpoint_path(run_dir), mode)
-    source = init_state(cfg, mode) if state is None and cfg.init_from is not None else None
+    init = init_state(cfg, mode) if state is None and cfg.init_from is not None else None
     print(f"run dir: {run_dir}\ncheckpoints: {checkpoint_path(run_dir).parent}", flush=True)
     torch.manual_seed(int(cfg.seed))
     np.random.seed(int(cfg.seed))
-    # The collector does not pay for contact-fidelity metrics (a contact query per substep, ~7 % of a
-    # physics step); the periodic evaluation measures them.
-    base = make_env(cfg, num_envs=sizes.num_envs, contact_metrics=False)
+    source = make_source(cfg, sizes)
     try:  # anything failing before the training loop's own try/finally must still close the workers
-        run = build_run(cfg, run_dir, base, mode, sizes, state, resume, source)
+        run = build_run(cfg, run_dir, source, mode, sizes, state, resume, init)
         remaining = sizes.total_frames - run.frames
         if remaining <= 0:
             path = run.save(run.last_path)
-            run.env.close()
+            source.close()
             return path
-        collector = Collector(
-            run.env,
-            run.actor,
-            frames_per_batch=sizes.frames_per_batch,
-            total_frames=remaining,
-            auto_register_policy_transforms=False,
-        )
+        source.start(run.actor, remaining, run.frames)
     except BaseException:
-        base.close()
+        source.close()
         raise
-    path, progress, stopped = train_loop(run, collector)
+    path, progress, stopped = train_loop(run)
     return finish(run, progress, path, stopped, commit)
 
 
-def train_loop(run: Run, collector):
-    """Collect + update batch after batch until the collector is done or a signal asks to stop; the env is
-    closed and last.pt written on the way out, whatever happens. (last.pt, progress, stopped by a signal)"""
+def train_loop(run: Run):
+    """Collect + update batch after batch until the source is done or a signal asks to stop; last.pt is written
+    and the source closed on the way out, whatever happens. (last.pt, progress, stopped by a signal)"""
     t = run.cfg.train
     stop = StopFlag()
     progress = Progress.starting_at(run.frames, t)
     t_collect = time.time()  # start of the next batch's collection (bench.mode=train reads perf/collect_s)
     interrupted = False
     try:
-        for i, batch in enumerate(collector):
+        for i, batch in enumerate(run.source.batches()):
             t_update = time.time()
-            perf = {"collect_s": t_update - t_collect, "collected_broad": float(run.task.stream.stage == "broad")}
+            perf = {"collect_s": t_update - t_collect, "collected_broad": float(run.stream.stage == "broad")}
             run.frames += batch.numel()
             run.stats.add(run.frames, batch)
             with intra_op_threads(int(t.torch_threads)):
                 diag = ppo_update(run, batch)
-            collector.update_policy_weights_()
+            run.source.after_update()
             perf["update_s"] = time.time() - t_update
             advance_curriculum(run)
             progress.tps = (run.frames - progress.frames_start) / max(time.time() - progress.t_start, 1e-9)
@@ -253,17 +247,16 @@ def train_loop(run: Run, collector):
     finally:
         stop.restore()
         progress.close()
-        collector.shutdown()
         path = run.save(run.last_path)
-        run.env.close()
+        run.source.close()
         if interrupted:
             print(f"last.pt written at {run.frames} frames: {path}", file=sys.stderr)
     return path, progress, stop.stop
 
 
 def advance_curriculum(run: Run) -> None:
-    if run.task.stream.stage == "narrow" and run.frames >= run.switch_frame:
-        run.task.stream.set_curriculum(stage="broad")
+    if run.stream.stage == "narrow" and run.frames >= run.switch_frame:
+        run.set_stage("broad")
         print(f"\ncurriculum: broad perturbations from {run.frames} frames", file=sys.stderr)
 
 
@@ -283,7 +276,7 @@ def log_with_timing(run, scalars: dict, perf: dict, tps: float) -> None:
     scalars["perf/transitions_per_s"] = tps
     for k in ("update_s", "collect_s", "collected_broad"):
         scalars[f"perf/{k}"] = perf[k]
-    scalars["curriculum/broad"] = float(run.task.stream.stage == "broad")
+    scalars["curriculum/broad"] = float(run.stream.stage == "broad")
     for k, v in scalars.items():
         run.logger.log_scalar(k, v, step=run.frames)
 
@@ -323,12 +316,12 @@ def finish(run: Run, progress: Progress, path: Path, stopped: bool, commit: str)
     return path
 
 
-def evaluate_policy(cfg, actor, train_env, logger, frames):
-    """Deterministic policy on a small frozen bank, normalised with the current (frozen copy of the) stats."""
+def evaluate_policy(cfg, actor, obs_norm, logger, frames):
+    """Deterministic policy on a small frozen bank, normalised with a frozen copy of the statistics obs_norm holds."""
     from bookrl.policy import deterministic, obs_normaliser
 
     norm = obs_normaliser(float(cfg.train.obs_clip))
-    norm.load_state_dict(train_env.transform.state_dict())
+    norm.load_state_dict(obs_norm.state_dict())
     norm[0].freeze()
     return evaluate_frozen(cfg, deterministic(actor), norm, logger, frames)
 

@@ -142,7 +142,7 @@ def frozen_normaliser(venv, clip: float):
 def training_payload(model, venv, actor: ActorView, task, frames: int, meta: dict, record: dict, episodes=()) -> dict:
     """bookrl.checkpoint.training_payload of an SB3 run, with SB3's step and update counts ("sb3")."""
     payload = ckpt.training_payload(
-        actor, ValueView(model.policy), model.policy.optimizer, ObsNormView(venv), task, frames, meta, record, episodes
+        actor, ValueView(model.policy), model.policy.optimizer, ObsNormView(venv), task.stream, frames, meta, record, episodes
     )
     payload["sb3"] = {"num_timesteps": int(frames), "n_updates": int(model._n_updates)}
     return payload
@@ -152,7 +152,7 @@ def restore_training(data: dict, model, venv, actor: ActorView, task) -> int:
     """An SB3 run put back where training_payload left it (bookrl.checkpoint.restore_training: the RNG streams and
     the scenario counter too); returns its frame count."""
     require("sb3" in data, "checkpoint has no 'sb3' (SB3's step count): it was not written by train.learner=sb3")
-    frames = ckpt.restore_training(data, actor, ValueView(model.policy), model.policy.optimizer, ObsNormView(venv), task)
+    frames = ckpt.restore_training(data, actor, ValueView(model.policy), model.policy.optimizer, ObsNormView(venv), task.stream)
     model.num_timesteps = frames
     model._n_updates = int(data["sb3"]["n_updates"])
     return frames

@@ -62,6 +62,13 @@ class SB3Run:
         return self.venv.venv.task
 
     @property
+    def stream(self):
+        return self.task.stream
+
+    def set_stage(self, stage: str) -> None:
+        self.task.stream.set_curriculum(stage=stage)
+
+    @property
     def last_path(self) -> Path:
         return checkpoint_path(self.run_dir)
 
@@ -200,7 +207,7 @@ def train_loop(run: SB3Run):
     t_collect, interrupted, i = time.time(), False, 0
     try:
         while run.frames < run.sizes.total_frames:
-            perf = {"collected_broad": float(run.task.stream.stage == "broad")}
+            perf = {"collected_broad": float(run.stream.stage == "broad")}
             run.model.learn(run.sizes.frames_per_batch, callback=timer, reset_num_timesteps=False, log_interval=None)
             torch.set_num_threads(timer.threads_before)
             run.model.logger.dump(step=int(run.model.num_timesteps))  # SB3's train/* into run.writer

@@ -33,6 +33,12 @@ torch_threads: 2           # intra-op threads for the PPO update (the env uses o
 precision: auto           # the PPO update's matrix products: fp32 | bf16 (autocast; outputs, losses and Adam stay fp32) |
                           # auto (bf16 where the CPU has AMX tiles, ~2.5x faster there; fp32 elsewhere: bf16 without them is slower)
 learner: torchrl          # the PPO implementation: torchrl (TorchRL's) | sb3 (Stable-Baselines3's, docs/training.md)
+collector:                 # where the transitions are collected (docs/cluster.md)
+  backend: local           # local: one collector in this process | multiprocess: TorchRL's MultiSyncCollector |
+                           # ray: TorchRL's RayCollector (a local Ray cluster, or the one at ray_address)
+  num_collectors: 1        # collector processes; each owns num_envs / num_collectors scenes and env.num_workers workers
+  ray_address: null        # ray: null starts a local cluster for the run; "auto" or "HOST:PORT" joins a running one
+  cpus_per_collector: 1    # ray: CPUs each collector actor requests (its scene workers run inside that share)
 sb3:
   squash: false            # learner=sb3 only. false: SB3's diagonal Gaussian, actions clipped to [-1, 1] (the paper's SB3 PPO);
                            # true: a tanh-squashed Gaussian as the torchrl learner's actor (the distribution ablation)
