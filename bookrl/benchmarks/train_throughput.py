@@ -1,5 +1,5 @@
 """Training throughput: PPO batches at the configured train sizes through bookrl.training itself, timed from
-its CSV log per curriculum stage."""
+its CSV log per curriculum stage, with a reference configuration (bench.reference) measured alternately."""
 
 from __future__ import annotations
 
@@ -11,7 +11,32 @@ from bookrl.errors import positive_int
 
 
 def bench_train(cfg) -> dict:
-    """bench.mode=train: bench.train_batches PPO batches at the configured train sizes (the paper's by
+    """bench.mode=train: the configured training and (bench.reference non-empty) a reference configuration, measured
+    alternately bench.repeats times each in this run; each figure is the best of its repeats (the least disturbed
+    by other load), and train_ratio_vs_reference compares the two, e.g. 2 collectors against 1:
+        bench.reference=[train.collector.backend=local,train.collector.num_collectors=1,env.num_workers=2]"""
+    from bookrl.benchmarks.env_throughput import with_overrides
+
+    overrides = list(cfg.bench.reference or [])
+    repeats = positive_int(cfg.bench.repeats, "bench.repeats")
+    ref_cfg = with_overrides(cfg, overrides) if overrides else None
+    runs, ref_runs = [], []
+    for _ in range(repeats):
+        runs.append(measure_train(cfg))
+        if ref_cfg is not None:
+            print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
+            ref_runs.append(measure_train(ref_cfg))
+    out = max(runs, key=lambda r: r["train_tps"])
+    out["repeats"] = repeats
+    if ref_runs:
+        ref = max(ref_runs, key=lambda r: r["train_tps"])
+        out["reference"] = {"overrides": overrides, **ref}
+        out["train_ratio_vs_reference"] = round(out["train_tps"] / ref["train_tps"], 3)
+    return out
+
+
+def measure_train(cfg) -> dict:
+    """bench.train_batches PPO batches at the configured train sizes (the paper's by
     default: 256 x 32, 10 epochs of one 8192 minibatch) in each curriculum stage, through bookrl.training
     itself; per-batch collection and update times come from its CSV log. The first batch of each stage
     (start-up, stage switch) is left out of the rates."""
@@ -56,7 +81,9 @@ def bench_train(cfg) -> dict:
         "epochs": int(t.epochs),
         "minibatch_size": int(t.minibatch_size),
         "num_envs": int(t.num_envs),
-        "num_workers": int(cfg.env.num_workers),
+        "num_workers": int(cfg.env.num_workers),  # per collector
+        "collector_backend": str(t.collector.backend),
+        "num_collectors": int(t.collector.num_collectors),
         "torch_threads": int(t.torch_threads),
     }
     print(
