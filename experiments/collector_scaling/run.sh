@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Training on 2 collector processes against 1 collector on this machine:
+#   bench     the train benchmark of 2 collectors (multiprocess, in-process scenes each) beside 1 collector with 2
+#             scene workers, alternately in one run (bench.reference) -> results/bench_2_vs_1.json
+#   learning  train=quick, seed 0, on 2 collectors, parked in runs/collectors2_quick_s0, evaluated on the first 500
+#             of controller_3mm, against the 1-collector run of the learner cross-check (crosscheck_torchrl_s0, the
+#             same config on the local collector) -> results/learning.md (compare.py)
+#   experiments/collector_scaling/run.sh [bench|learning|all (default)]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+WHAT=${1:-all}
+RES=${RES:-experiments/collector_scaling/results}
+OUT=${OUT:-outputs/collector_scaling}
+RUNS=${RUNS:-runs}
+TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny" EVAL_N=2 RUNS=... RES=... OUT=...
+REF=${REF:-experiments/learner_crosscheck/results/torchrl_s0/controller_3mm}
+TWO=(train.collector.backend=multiprocess train.collector.num_collectors=2 env.num_workers=0)
+mkdir -p "$RES" "$OUT"
+if [ "$WHAT" != learning ]; then
+    python -m bookrl.bench bench.mode=train "${TWO[@]}" \
+        'bench.reference=[train.collector.backend=local,train.collector.num_collectors=1,env.num_workers=2]' \
+        hydra.run.dir="$OUT/bench" > "$OUT/bench.log" 2>&1
+    tail -1 "$OUT/bench.log" > "$RES/bench_2_vs_1.json"
+fi
+if [ "$WHAT" != bench ]; then
+    name=collectors2_quick_s0
+    if [ ! -f "$RUNS/$name/chunks.json" ]; then
+        rm -rf "$OUT/$name"
+        python -m bookrl.train +experiment=residual $TRAIN seed=0 "${TWO[@]}" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
+        python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
+    fi
+    dest=$RES/$name/controller_3mm
+    if [ ! -f "$dest/summary.json" ]; then
+        python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name.eval" --force > /dev/null
+        python -m bookrl.evaluate +experiment=residual checkpoint="$OUT/$name.eval/checkpoints/last.pt" \
+            eval.bank=controller_3mm eval.n="${EVAL_N:-500}" eval.progress=false hydra.run.dir="$OUT/$name.eval_run" \
+            > "$OUT/$name.evaluate.log" 2>&1
+        mkdir -p "$dest"
+        cp "$OUT/$name.eval_run/summary.json" "$OUT/$name.eval_run/results.csv" "$dest/"
+        sed -i "s#\"$(pwd)/#\"#g" "$dest/summary.json"   # repository-relative paths
+    fi
+    python experiments/collector_scaling/compare.py "$dest" "$REF" "$RES"
+fi
