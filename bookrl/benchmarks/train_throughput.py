@@ -14,7 +14,7 @@ def bench_train(cfg) -> dict:
     """bench.mode=train: the configured training and (bench.reference non-empty) a reference configuration, measured
     alternately bench.repeats times each in this run; each figure is the best of its repeats (the least disturbed
     by other load), and train_ratio_vs_reference compares the two, e.g. 2 collectors against 1:
-        bench.reference=[train.collector.backend=local,train.collector.num_collectors=1,env.num_workers=2]"""
+        'bench.reference=["train.collector.backend=local","train.collector.num_collectors=1","env.num_workers=2"]'"""
     from bookrl.benchmarks.env_throughput import with_overrides
 
     overrides = list(cfg.bench.reference or [])

@@ -18,7 +18,7 @@ TWO=(train.collector.backend=multiprocess train.collector.num_collectors=2 env.n
 mkdir -p "$RES" "$OUT"
 if [ "$WHAT" != learning ]; then
     python -m bookrl.bench bench.mode=train "${TWO[@]}" \
-        'bench.reference=[train.collector.backend=local,train.collector.num_collectors=1,env.num_workers=2]' \
+        'bench.reference=["train.collector.backend=local","train.collector.num_collectors=1","env.num_workers=2"]' \
         hydra.run.dir="$OUT/bench" > "$OUT/bench.log" 2>&1
     tail -1 "$OUT/bench.log" > "$RES/bench_2_vs_1.json"
 fi
