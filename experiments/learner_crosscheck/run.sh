@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # TorchRL's PPO against Stable-Baselines3's on this env: train=quick (3M transitions) for seeds 0-2 of each
 # learner, each run parked in runs/crosscheck_<learner>_s<seed> when it ends (a run takes about 30 min alone on
-# 2 cores, so each one fits a working session; the script skips the parked ones and can be run again), then every
+# 2 cores; the script skips the runs parked at their budget, resumes one parked part-way, and can be run again), then every
 # parked run evaluated on the first 500 of controller_3mm and all 512 of deploy_3p84mm (the deployment-matched
 # bank), and compare.py's table and figure.
 #   experiments/learner_crosscheck/run.sh [LEARNERS (default "torchrl sb3")] [SEEDS (default "0 1 2")]
@@ -14,13 +14,20 @@ RES=${RES:-experiments/learner_crosscheck/results}
 RUNS=${RUNS:-runs}
 TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny env.num_workers=0" EVAL_N=2 RUNS=... RES=... OUT=...
 mkdir -p "$OUT" "$RES"
+TOTAL=$(python -c "from bookrl.config import compose_config as c; print(c(['+experiment=residual', *'$TRAIN'.split()]).train.total_frames)")
+parked_frames() {   # the frame count a parked run reached (0: not parked)
+    [ -f "$1/chunks.json" ] || { echo 0; return; }
+    python -c "import json, sys; print(json.load(open(sys.argv[1]))['chunks'][-1]['frames'])" "$1/chunks.json"
+}
 for learner in $LEARNERS; do
     for seed in $SEEDS; do
         name=crosscheck_${learner}_s${seed}
-        if [ ! -f "$RUNS/$name/chunks.json" ]; then
+        done_frames=$(parked_frames "$RUNS/$name")
+        if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
             rm -rf "$OUT/$name"
+            [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
             python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" seed="$seed" \
-                hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
+                hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
             python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
         fi
         for ev in "controller_3mm 500" "deploy_3p84mm 512"; do
