@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 import sys
 
@@ -179,7 +180,10 @@ class RemoteSource:
 
         address = self.cfg.train.collector.ray_address
         if address is None:
-            init = {"num_cpus": os.cpu_count(), "include_dashboard": False, "object_store_memory": RAY_LOCAL_OBJECT_STORE}
+            # at least the CPUs the collectors request: Ray would otherwise wait for ever to place the last ones
+            c = self.cfg.train.collector
+            cpus = max(os.cpu_count() or 1, math.ceil(int(c.num_collectors) * float(c.cpus_per_collector)))
+            init = {"num_cpus": cpus, "include_dashboard": False, "object_store_memory": RAY_LOCAL_OBJECT_STORE}
         else:
             init = {"address": str(address)}
         if not ray.is_initialized():
