@@ -17,15 +17,7 @@ def bench(cfg) -> dict:
     """The configured model and (bench.reference non-empty) a reference configuration, measured
     alternately bench.repeats times each in this run; each figure is the best of its repeats (the
     least disturbed by other load), so both raw bounds and their ratio come from one run."""
-    overrides = list(cfg.bench.reference or [])
-    repeats = positive_int(cfg.bench.repeats, "bench.repeats")
-    ref_cfg = with_overrides(cfg, overrides) if overrides else None
-    runs, ref_runs = [], []
-    for _ in range(repeats):
-        runs.append(measure(cfg))
-        if ref_cfg is not None:
-            print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
-            ref_runs.append(measure(ref_cfg))
+    runs, ref_runs, overrides, repeats = alternately(cfg, measure)
     best = lambda rs, key: max(r[key] for r in rs)  # noqa: E731
     out = max(runs, key=lambda r: r["env_tps"])
     out["raw_bound_tps"] = best(runs, "raw_bound_tps")
@@ -41,6 +33,21 @@ def bench(cfg) -> dict:
         out["raw_bound_ratio_vs_reference"] = round(out["raw_bound_tps"] / ref["raw_bound_tps"], 3)
         out["env_ratio_vs_reference"] = round(out["env_tps"] / ref["env_tps"], 3)
     return out
+
+
+def alternately(cfg, measure_fn):
+    """measure_fn(cfg) and, with bench.reference, measure_fn of the reference configuration, alternately
+    bench.repeats times each: (runs, reference runs, the reference's overrides, repeats)."""
+    overrides = list(cfg.bench.reference or [])
+    repeats = positive_int(cfg.bench.repeats, "bench.repeats")
+    ref_cfg = with_overrides(cfg, overrides) if overrides else None
+    runs, ref_runs = [], []
+    for _ in range(repeats):
+        runs.append(measure_fn(cfg))
+        if ref_cfg is not None:
+            print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
+            ref_runs.append(measure_fn(ref_cfg))
+    return runs, ref_runs, overrides, repeats
 
 
 def with_overrides(cfg, overrides):

@@ -15,17 +15,9 @@ def bench_train(cfg) -> dict:
     alternately bench.repeats times each in this run; each figure is the best of its repeats (the least disturbed
     by other load), and train_ratio_vs_reference compares the two, e.g. 2 collectors against 1:
         'bench.reference=["train.collector.backend=local","train.collector.num_collectors=1","env.num_workers=2"]'"""
-    from bookrl.benchmarks.env_throughput import with_overrides
+    from bookrl.benchmarks.env_throughput import alternately
 
-    overrides = list(cfg.bench.reference or [])
-    repeats = positive_int(cfg.bench.repeats, "bench.repeats")
-    ref_cfg = with_overrides(cfg, overrides) if overrides else None
-    runs, ref_runs = [], []
-    for _ in range(repeats):
-        runs.append(measure_train(cfg))
-        if ref_cfg is not None:
-            print(f"reference configuration: {' '.join(overrides)}", file=sys.stderr)
-            ref_runs.append(measure_train(ref_cfg))
+    runs, ref_runs, overrides, repeats = alternately(cfg, measure_train)
     out = max(runs, key=lambda r: r["train_tps"])
     out["repeats"] = repeats
     if ref_runs:
