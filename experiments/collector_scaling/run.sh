@@ -2,9 +2,9 @@
 # Training on 2 collector processes against 1 collector on this machine:
 #   bench     the train benchmark of 2 collectors (multiprocess, in-process scenes each) beside 1 collector with 2
 #             scene workers, alternately in one run (bench.reference) -> results/bench_2_vs_1.json
-#   learning  train=quick, seed 0, on 2 collectors, parked in runs/collectors2_quick_s0, evaluated on the first 500
-#             of controller_3mm, against the 1-collector run of the learner cross-check (crosscheck_torchrl_s0, the
-#             same config on the local collector) -> results/learning.md (compare.py)
+#   learning  train=quick, seeds SEEDS (default 0 1 2), on 2 collectors, parked in runs/collectors2_quick_s<seed>,
+#             evaluated on the first 500 of controller_3mm, against the 1-collector runs of the learner cross-check
+#             (crosscheck_torchrl_s<seed>, the same config on the local collector) -> results/learning.md (compare.py)
 #   experiments/collector_scaling/run.sh [bench|learning|all (default)]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -13,7 +13,8 @@ RES=${RES:-experiments/collector_scaling/results}
 OUT=${OUT:-outputs/collector_scaling}
 RUNS=${RUNS:-runs}
 TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny" EVAL_N=2 RUNS=... RES=... OUT=...
-REF=${REF:-experiments/learner_crosscheck/results/torchrl_s0/controller_3mm}
+REF=${REF:-experiments/learner_crosscheck/results}   # the cross-check's 1-collector runs: torchrl_s<seed>/controller_3mm
+SEEDS=${SEEDS:-0 1 2}
 TWO=(train.collector.backend=multiprocess train.collector.num_collectors=2 env.num_workers=0)
 mkdir -p "$RES" "$OUT"
 if [ "$WHAT" != learning ]; then
@@ -22,11 +23,11 @@ if [ "$WHAT" != learning ]; then
         hydra.run.dir="$OUT/bench" > "$OUT/bench.log" 2>&1
     tail -1 "$OUT/bench.log" > "$RES/bench_2_vs_1.json"
 fi
-if [ "$WHAT" != bench ]; then
-    name=collectors2_quick_s0
+for seed in $([ "$WHAT" != bench ] && echo $SEEDS); do
+    name=collectors2_quick_s$seed
     if [ ! -f "$RUNS/$name/chunks.json" ]; then
         rm -rf "$OUT/$name"
-        python -m bookrl.train +experiment=residual $TRAIN seed=0 "${TWO[@]}" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
+        python -m bookrl.train +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
         python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
     fi
     dest=$RES/$name/controller_3mm
@@ -39,5 +40,5 @@ if [ "$WHAT" != bench ]; then
         cp "$OUT/$name.eval_run/summary.json" "$OUT/$name.eval_run/results.csv" "$dest/"
         sed -i "s#\"$(pwd)/#\"#g" "$dest/summary.json"   # repository-relative paths
     fi
-    python experiments/collector_scaling/compare.py "$dest" "$REF" "$RES"
-fi
+done
+[ "$WHAT" = bench ] || python experiments/collector_scaling/compare.py "$RES" "$REF"
