@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from bookrl.config import CONF_DIR, compose_config
-from bookrl.errors import BookRLError
+from bookrl.errors import BookRLError, first_line
 
 GROUPS = ("robot", "env", "nominal", "controller", "eval", "train", "logger", "experiment", "protocol")
 
@@ -157,7 +157,7 @@ def _parse(overrides):
     try:
         return OverridesParser.create().parse_overrides(list(overrides))
     except Exception as err:  # noqa: BLE001  (OverrideParseException)
-        raise BookRLError(f"cannot parse the overrides: {_first_line(err)}") from None
+        raise BookRLError(f"cannot parse the overrides: {first_line(err)}") from None
 
 
 def _value_overrides(overrides):
@@ -202,11 +202,6 @@ def _node(cfg, key):
     return node
 
 
-def _first_line(err) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
-
-
 _TYPE_WORDS = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false", "String": "a string"}
 
 
@@ -224,12 +219,12 @@ def composition_message(err) -> str:
         if m:
             want = _TYPE_WORDS.get(m.group(1), "true or false" if m.group(1) == "bool" else m.group(1))
             return f"{full_key}={_show(cause.value)} not allowed; must be {want}"
-        return f"{full_key}={_show(cause.value)} not allowed; {_first_line(msg)}"
+        return f"{full_key}={_show(cause.value)} not allowed; {first_line(msg)}"
     if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and full_key:
         from bookrl.config_schema import unknown_key_message
 
         return unknown_key_message(full_key)
-    return _first_line(err)
+    return first_line(err)
 
 
 def _show(value) -> str:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import signal
 import threading
 
+from bookrl.errors import first_line
+
 ROW_STRIDE = 2**48  # scenario rows per collector: collector j draws rows j * ROW_STRIDE + k of the run's seed
 RAY_LOCAL_OBJECT_STORE = 256 * 2**20  # bytes: a batch is a few MB; Ray's default (30 % of RAM) can exceed /dev/shm
 
@@ -92,9 +94,10 @@ class CollectorWatchdog:
         signal.signal(self.SIGNAL, self.previous)
 
 
-def first_line(err: BaseException) -> str:
-    text = str(err).strip().splitlines()
-    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
+def described(err: BaseException) -> str:
+    """An error from a collector as its type and first line: "CollectorDied: collector process ... ended ..."."""
+    line, name = first_line(err), type(err).__name__
+    return line if line == name else f"{name}: {line}"
 
 
 def make_multiprocess(cfg, factories, policy, frames_per_batch: int, total: int):

@@ -35,7 +35,7 @@ from bookrl.collector_processes import (
     RAY_LOCAL_OBJECT_STORE,
     CollectorWatchdog,
     SceneFactory,
-    first_line,
+    described,
     make_multiprocess,
     make_ray,
 )
@@ -154,6 +154,7 @@ class RemoteSource:
         self.stream = RemoteStream(stage=str(cfg.env.curriculum_stage))
         self.collector = self.policy = self.front = self.watchdog = None
         self.warmup = self.ray_owned = False
+        self._rebuild = None  # the frame count at which set_stage asked for new collectors
 
     def prepare(self) -> None:
         pass
@@ -178,10 +179,10 @@ class RemoteSource:
         outlives the collectors of the curriculum restart; RayCollector leaves a cluster it did not start running)."""
         import ray
 
-        address = self.cfg.train.collector.ray_address
+        c = self.cfg.train.collector
+        address = c.ray_address
         if address is None:
             # at least the CPUs the collectors request: Ray would otherwise wait for ever to place the last ones
-            c = self.cfg.train.collector
             cpus = max(os.cpu_count() or 1, math.ceil(int(c.num_collectors) * float(c.cpus_per_collector)))
             init = {"num_cpus": cpus, "include_dashboard": False, "object_store_memory": RAY_LOCAL_OBJECT_STORE}
         else:
@@ -190,7 +191,7 @@ class RemoteSource:
             try:
                 ray.init(**init, log_to_driver=False)
             except Exception as err:
-                raise BookRLError(f"train.collector.ray_address={address}: Ray did not start: {first_line(err)}") from None
+                raise BookRLError(f"train.collector.ray_address={address}: Ray did not start: {described(err)}") from None
             self.ray_owned = True
 
     def _build(self, total: int, frames: int) -> None:
@@ -206,9 +207,7 @@ class RemoteSource:
                 self.cfg, factories, self.policy, self.sizes.frames_per_batch, total
             )
         except Exception as err:  # a collector that could not start (a bad ray_address, a crash while building)
-            raise BookRLError(
-                f"train.collector.backend={self.backend}: the collectors did not start: {first_line(err)}"
-            ) from None
+            raise BookRLError(f"train.collector.backend={self.backend}: the collectors did not start: {described(err)}") from None
         if self.backend == "multiprocess":
             self.watchdog = CollectorWatchdog(self.collector.procs)
 
@@ -257,14 +256,12 @@ class RemoteSource:
             raise
         except Exception as err:
             raise BookRLError(
-                f"train.collector.backend={self.backend}: a collector failed ({first_line(err)}); the last "
+                f"train.collector.backend={self.backend}: a collector failed ({described(err)}); the last "
                 "checkpoint is intact: run the same command again to resume from it"
             ) from None
         finally:
             if self.watchdog is not None:
                 self.watchdog.disarm()
-
-    _rebuild = None  # the frame count at which set_stage asked for new collectors
 
     def _update_stats(self, raw) -> None:
         from tensordict import TensorDict

@@ -52,7 +52,7 @@ from bookrl.config_fields import SEED_MAX, fail, number, setting
 from bookrl.config_fields import show as _show  # noqa: F401  (bookrl.cli writes values as the checks do)
 from bookrl.control.nominal import NominalConfig
 from bookrl.env_config import EnvConfig
-from bookrl.errors import BookRLError
+from bookrl.errors import BookRLError, first_line
 from bookrl.robot import RobotConfig
 
 SCHEMA_NAME = "bookrl_schema"
@@ -171,7 +171,7 @@ def validate(cfg, explicit: set[str] | None = None, frozen_bank: bool = True) ->
     except BookRLError:
         raise
     except Exception as err:  # an interpolation that does not resolve, or resolves to a wrong type
-        raise BookRLError(f"config does not resolve: {one_line(err)}") from None
+        raise BookRLError(f"config does not resolve: {first_line(err)}") from None
     _check_unknown_keys(data)
     for name in CHECK_ORDER:
         if data.get(name) is None and name in ("rollout", "protocol"):
@@ -223,8 +223,3 @@ def unknown_key_message(full_key: str) -> str:
     if near:
         return f"unknown key '{full_key}'; did you mean '{where}{near[0]}'?"
     return f"unknown key '{full_key}'" + (f"; keys of {parent or 'the config'}: {', '.join(known)}" if known else "")
-
-
-def one_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__

@@ -10,6 +10,12 @@ class BookRLError(ValueError):
     """A configuration or input error a user can fix; printed as one line."""
 
 
+def first_line(err) -> str:
+    """The first line of an error's message (a library's may run to pages), or its type's name if it has none."""
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
 def require(condition: bool, message: str) -> None:
     if not condition:
         raise BookRLError(message)

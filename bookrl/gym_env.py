@@ -27,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from bookrl.config import CONF_DIR, compose_config
 from bookrl.control.fusion import ACTION_DIM
-from bookrl.errors import BookRLError, require
+from bookrl.errors import BookRLError, first_line, require
 from bookrl.task.observation import OBS_DIM
 from bookrl.task.success import FAILURE_MODES
 
@@ -80,8 +80,7 @@ def gym_config(num_envs: int, overrides=(), **kwargs):
     except BookRLError:
         raise
     except Exception as err:  # noqa: BLE001  (Hydra / OmegaConf composition errors -> one line)
-        lines = [line for line in str(err).strip().splitlines() if line.strip()]
-        raise BookRLError(f"cannot compose the config: {lines[0] if lines else type(err).__name__}") from None
+        raise BookRLError(f"cannot compose the config: {first_line(err)}") from None
     validate(cfg, explicit={_key(o) for o in args}, frozen_bank=bank is not None)
     return cfg, bank
 

@@ -92,7 +92,7 @@ class Run:
                 self.critic,
                 self.optim,
                 self.source.obs_norm,
-                self.source.stream,
+                self.stream,
                 self.frames,
                 self.meta,
                 self.record,

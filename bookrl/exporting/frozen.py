@@ -13,7 +13,7 @@ from torch import nn
 
 from bookrl.checkpoint import action_squash, learner_of
 from bookrl.control.fusion import ACTION_DIM
-from bookrl.errors import BookRLError, require
+from bookrl.errors import BookRLError, first_line, require
 from bookrl.policy import TANH_LIM, mean_network
 from bookrl.task.observation import OBS_DIM
 
@@ -101,8 +101,7 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
     try:
         actor, norm = _restore(data, spec)
     except (RuntimeError, KeyError, TypeError, ValueError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise BookRLError(f"checkpoint '{path}': policy does not load ({first[:160]})") from None
+        raise BookRLError(f"checkpoint '{path}': policy does not load ({first_line(err)[:160]})") from None
     vecnorm = norm[0]
     require(
         bool(vecnorm.initialized) and getattr(vecnorm, "_loc", True) is not None,

@@ -66,7 +66,7 @@ class SB3Run:
         return self.task.stream
 
     def set_stage(self, stage: str) -> None:
-        self.task.stream.set_curriculum(stage=stage)
+        self.stream.set_curriculum(stage=stage)
 
     @property
     def last_path(self) -> Path:
