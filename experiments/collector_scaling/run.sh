@@ -2,9 +2,10 @@
 # Training on 2 collector processes against 1 collector on this machine:
 #   bench     the train benchmark of 2 collectors (multiprocess, in-process scenes each) beside 1 collector with 2
 #             scene workers, alternately in one run (bench.reference) -> results/bench_2_vs_1.json
-#   learning  train=quick, seeds SEEDS (default 0 1 2), on 2 collectors, parked in runs/collectors2_quick_s<seed>,
-#             evaluated on the first 500 of controller_3mm, against the 1-collector runs of the learner cross-check
-#             (crosscheck_torchrl_s<seed>, the same config on the local collector) -> results/learning.md (compare.py)
+#   learning  train=quick, seeds SEEDS (default 0 1 2), on 2 collectors, parked in runs/collectors2_quick_s<seed>
+#             (a run parked part-way is resumed), evaluated on the first 500 of controller_3mm, against the
+#             1-collector runs of the learner cross-check (crosscheck_torchrl_s<seed>, the same config on the local
+#             collector) -> results/learning.md (compare.py)
 #   experiments/collector_scaling/run.sh [bench|learning|all (default)]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -23,11 +24,18 @@ if [ "$WHAT" != learning ]; then
         hydra.run.dir="$OUT/bench" > "$OUT/bench.log" 2>&1
     tail -1 "$OUT/bench.log" > "$RES/bench_2_vs_1.json"
 fi
+TOTAL=$(python -c "from bookrl.config import compose_config as c; print(c(['+experiment=residual', *'$TRAIN'.split()]).train.total_frames)")
+parked_frames() {   # the frame count a parked run reached (0: not parked)
+    [ -f "$1/chunks.json" ] || { echo 0; return; }
+    python -c "import json, sys; print(json.load(open(sys.argv[1]))['chunks'][-1]['frames'])" "$1/chunks.json"
+}
 for seed in $([ "$WHAT" != bench ] && echo $SEEDS); do
     name=collectors2_quick_s$seed
-    if [ ! -f "$RUNS/$name/chunks.json" ]; then
+    done_frames=$(parked_frames "$RUNS/$name")
+    if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
         rm -rf "$OUT/$name"
-        python -m bookrl.train +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" hydra.run.dir="$OUT/$name" > "$OUT/$name.log" 2>&1
+        [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
+        python -m bookrl.train +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
         python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
     fi
     dest=$RES/$name/controller_3mm
