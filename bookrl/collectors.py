@@ -78,13 +78,14 @@ class LocalSource:
         from torchrl.envs import TransformedEnv
 
         from bookrl.factory import make_env
-        from bookrl.policy import obs_normaliser
+        from bookrl.policy import obs_normaliser, stats_dtype
 
         self.sizes = sizes
         # The collector does not pay for contact-fidelity metrics (a contact query per substep, ~7 % of a
         # physics step); the periodic evaluation measures them.
         base = make_env(cfg, num_envs=sizes.num_envs, contact_metrics=False)
-        self.env = TransformedEnv(base, obs_normaliser(float(cfg.train.obs_clip)))
+        norm = obs_normaliser(float(cfg.train.obs_clip), stats_dtype(cfg.train.obs_stats_dtype))
+        self.env = TransformedEnv(base, norm)
         self.collector = None
 
     @property
@@ -145,12 +146,13 @@ class RemoteSource:
         from torchrl.data import Bounded
 
         from bookrl.control.fusion import ACTION_DIM
-        from bookrl.policy import obs_normaliser
+        from bookrl.policy import obs_normaliser, stats_dtype
 
         self.cfg, self.sizes, self.backend = cfg, sizes, backend
         self.num_collectors = int(cfg.train.collector.num_collectors)
         self.action_spec = Bounded(-1.0, 1.0, shape=(sizes.num_envs, ACTION_DIM), dtype=torch.float32)
-        self.obs_norm = obs_normaliser(float(cfg.train.obs_clip))  # the statistics (checkpointed as local's)
+        # the statistics (checkpointed as local's)
+        self.obs_norm = obs_normaliser(float(cfg.train.obs_clip), stats_dtype(cfg.train.obs_stats_dtype))
         self.stream = RemoteStream(stage=str(cfg.env.curriculum_stage))
         self.collector = self.policy = self.front = self.watchdog = None
         self.warmup = self.ray_owned = False
@@ -164,7 +166,8 @@ class RemoteSource:
 
         from bookrl.policy import OBS_KEY, AffineObsNorm
 
-        self.front = AffineObsNorm(float(self.cfg.train.obs_clip))
+        # in the statistics' dtype: the configured one, or a resumed run's own
+        self.front = AffineObsNorm(float(self.cfg.train.obs_clip), dtype=self.obs_norm[0].dtype_in_use)
         self.warmup = self.obs_norm[0]._loc is None  # a run from scratch: no statistics yet
         if not self.warmup:
             self.front.set_from(self.obs_norm[0])

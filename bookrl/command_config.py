@@ -39,6 +39,7 @@ LOSS_CRITIC_TYPES = ("l1", "l2", "smooth_l1")  # train.loss_critic_type (TorchRL
 UPDATE_PRECISIONS = ("auto", "fp32", "bf16")  # train.precision (bookrl.ppo.update_dtype)
 BENCH_MODES = ("env", "train")  # bench.mode (bookrl.bench)
 LEARNERS = ("torchrl", "sb3")  # train.learner: TorchRL's PPO | Stable-Baselines3's (bookrl.learners picks)
+OBS_STATS_DTYPES = ("float32", "float64")  # train.obs_stats_dtype (bookrl.policy.obs_normaliser)
 
 
 def layer_widths(key: str, v) -> None:
@@ -116,6 +117,7 @@ class TrainConfig:
     init_std_release: float = positive()
     last_layer_gain: float = nonneg()
     obs_clip: float = positive()
+    obs_stats_dtype: str = choice(OBS_STATS_DTYPES)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     trailing_frames: int = count(1)
     log_every_batches: int = count(1)

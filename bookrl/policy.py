@@ -11,6 +11,7 @@ from torchrl.envs.transforms import ClipTransform, Compose, ObservationNorm, Vec
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
 from bookrl.control.fusion import ACTION_DIM, RELEASE_COLUMN
+from bookrl.errors import BookRLError
 from bookrl.task.observation import OBS_DIM
 
 OBS_KEY = "observation"
@@ -18,23 +19,78 @@ HIDDEN = (256, 256)  # SPEC hidden layers of both networks
 
 
 class RunningObsNorm(VecNormV2):
-    """TorchRL's VecNormV2 with the variance clamped at zero before its square root.
+    """TorchRL's VecNormV2 with the variance clamped at zero before its square root, and its statistics kept in
+    stats_dtype.
 
-    torchrl 0.14.1 computes var = E[x^2] - E[x]^2 in float32; for a near-constant feature with mean
-    ~1 (the spine direction, cos(yaw) ~ 1) this cancels to a tiny negative number and the
-    normalised observation becomes NaN (seen 13 steps into the first rollout). Only the clamp is
-    ours; the statistics and their state dict are the library's. Valid for decay = 1 (SB3-like).
+    The clamp: torchrl 0.14.1 computes var = E[x^2] - E[x]^2; for a near-constant feature with mean ~1 (the spine
+    direction, cos(yaw) ~ 1) this cancels to a tiny negative number in float32 and the normalised observation
+    becomes NaN (seen 13 steps into the first rollout).
+
+    The dtype: the statistics are running means, moved towards each batch's mean by weight batch/count. In
+    float32 an increment below half an ulp of the mean is rounded away, so late in a run a feature near 1 stops
+    moving, and its variance (1e-8 for spine_x under the nominal controller, below float32's resolution of E[x^2]
+    there) is never resolved: float32 training runs ended with spine_x's std at 0, normalised by the 1e-4 floor,
+    where float64 statistics give 0.02 (measured; tests/test_obs_norm.py). float64 is what SB3's VecNormalize
+    keeps. The update and the normalisation compute in the statistics' dtype and the normalised observation is
+    cast back to the observation's; statistics loaded from a checkpoint keep their own dtype, so a float32
+    checkpoint normalises as it always did. Only the clamp and the dtype are ours; the statistics, their update
+    and their state dict are the library's. Valid for decay = 1 (SB3-like).
     """
+
+    def __init__(self, *args, stats_dtype: torch.dtype = torch.float32, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.stats_dtype = stats_dtype
+
+    @property
+    def dtype_in_use(self) -> torch.dtype:
+        """The statistics' dtype: stats_dtype until statistics exist, then theirs (a loaded checkpoint's)."""
+        return self.stats_dtype if self._loc is None else self._loc.get(OBS_KEY).dtype
+
+    @torch.no_grad()
+    def cast_stats(self, dtype: torch.dtype) -> None:
+        """The statistics in dtype from here on (a run started from another run's: train.init_from)."""
+        self.stats_dtype = dtype
+        if self._loc is not None:
+            self._loc, self._var = self._loc.to(dtype), self._var.to(dtype)
+
+    def _maybe_stateful_init(self, data):
+        fresh = self._loc is None
+        super()._maybe_stateful_init(data)
+        if fresh and self._loc is not None:
+            self._loc = self._loc.to(self.stats_dtype)
+            self._var = self._var.to(self.stats_dtype)
+
+    def _stateful_update(self, data):
+        dtype = self.dtype_in_use
+        return super()._stateful_update(data.apply(lambda x: x.to(dtype)))
 
     def _norm(self, data, loc, var, count):
         var = var.apply(lambda v, m: torch.maximum(v, m.pow(2)), loc)
-        return super()._norm(data, loc, var, count)
+        dtype = loc.get(OBS_KEY).dtype
+        out = super()._norm(data.apply(lambda x: x.to(dtype)), loc, var, count)
+        return out.apply(lambda y, x: y.to(x.dtype), data)
 
 
-def obs_normaliser(clip: float = 10.0) -> Compose:
-    """Running mean/std of the observation, like SB3 VecNormalize (no decay), then clip to [-clip, clip]."""
+def stats_dtype(name: str) -> torch.dtype:
+    """train.obs_stats_dtype (bookrl.command_config.OBS_STATS_DTYPES) as a torch dtype."""
+    return {"float32": torch.float32, "float64": torch.float64}[str(name)]
+
+
+def check_stats_dtype(norm: RunningObsNorm, configured: str, path) -> None:
+    """A resumed run goes on in its statistics' own dtype: train.obs_stats_dtype must name it."""
+    have = str(norm.dtype_in_use).removeprefix("torch.")
+    if have != configured:
+        raise BookRLError(
+            f"train.obs_stats_dtype={configured} not allowed for this resume: checkpoint '{path}' holds {have} "
+            f"observation statistics; resume with train.obs_stats_dtype={have}, or start a new run (init_from converts)"
+        )
+
+
+def obs_normaliser(clip: float = 10.0, dtype: torch.dtype = torch.float32) -> Compose:
+    """Running mean/std of the observation, like SB3 VecNormalize (no decay), then clip to [-clip, clip]. dtype: the
+    statistics' (train.obs_stats_dtype; a checkpoint's statistics bring their own when loaded)."""
     return Compose(
-        RunningObsNorm(in_keys=[OBS_KEY], decay=1.0, reduce_batch_dims=True),
+        RunningObsNorm(in_keys=[OBS_KEY], decay=1.0, reduce_batch_dims=True, stats_dtype=dtype),
         ClipTransform(in_keys=[OBS_KEY], low=-clip, high=clip),
     )
 
@@ -64,25 +120,28 @@ def affine_obs_normaliser(loc, scale, clip: float) -> Compose:
 
 class AffineObsNorm(nn.Module):
     """RunningObsNorm's normalisation and the clip, frozen at the statistics it was last set from, as a module in
-    front of a policy: what collector processes apply (bookrl.collectors). loc and scale are buffers, so they
-    travel with the policy's weights; set_from computes them as RunningObsNorm does (float32, the same clamp), and
-    forward is the same arithmetic, so it equals the running normaliser at those statistics. Identity until set."""
+    front of a policy: what collector processes apply (bookrl.collectors). loc and scale are buffers in the
+    statistics' dtype (fixed at construction: the collector processes share them), so they travel with the
+    policy's weights; set_from computes them as RunningObsNorm does (the same dtype, the same clamp), and forward is
+    the same arithmetic, so it equals the running normaliser at those statistics. Identity until set."""
 
-    def __init__(self, clip: float, dim: int = OBS_DIM):
+    def __init__(self, clip: float, dim: int = OBS_DIM, dtype: torch.dtype = torch.float32):
         super().__init__()
         self.clip = float(clip)
-        self.register_buffer("loc", torch.zeros(dim))
-        self.register_buffer("scale", torch.ones(dim))
+        self.register_buffer("loc", torch.zeros(dim, dtype=dtype))
+        self.register_buffer("scale", torch.ones(dim, dtype=dtype))
 
     @torch.no_grad()
     def set_from(self, norm: RunningObsNorm) -> None:
         loc, var = norm._loc[OBS_KEY], norm._var[OBS_KEY]  # decay 1: no bias correction
+        if loc.dtype != self.loc.dtype:
+            raise ValueError(f"statistics in {loc.dtype}, this front holds {self.loc.dtype}")
         var = torch.maximum(var, loc.pow(2)) - loc.pow(2)
         self.loc.copy_(loc)
         self.scale.copy_(var.sqrt().clamp_min(norm.eps))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return ((obs - self.loc) / self.scale).clamp(-self.clip, self.clip)
+        return ((obs.to(self.loc.dtype) - self.loc) / self.scale).to(obs.dtype).clamp(-self.clip, self.clip)
 
 
 class MixedPrecisionMLP(MLP):

@@ -124,7 +124,7 @@ def build_run(cfg, run_dir: Path, source, mode: str, sizes: Sizes, state, resume
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
 
-    from bookrl.policy import make_actor, make_critic
+    from bookrl.policy import check_stats_dtype, make_actor, make_critic, stats_dtype
 
     t = cfg.train
     actor = make_actor(
@@ -143,12 +143,14 @@ def build_run(cfg, run_dir: Path, source, mode: str, sizes: Sizes, state, resume
     if state is not None:
         frames = ckpt.restore_training(state, actor, critic, optim, source.obs_norm, source.stream)
         record = resumed_config(cfg, state, resume)
+        check_stats_dtype(source.obs_norm[0], str(t.obs_stats_dtype), resume)
         dropped = trim_scalar_logs(run_dir / "logs", frames)
         print(f"resumed from {resume} at {frames} frames", flush=True)
         if dropped:
             print(f"logs: {dropped} scalar rows after {frames} frames dropped (logged after that checkpoint)", flush=True)
     elif init is not None:
         ckpt.restore_networks(init, actor, critic, source.obs_norm)
+        source.obs_norm[0].cast_stats(stats_dtype(t.obs_stats_dtype))  # a new run: its own dtype from here on
         print(f"initialised from {cfg.init_from} ({int(init['frames'])} frames); training starts at 0", flush=True)
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(sizes.frames_per_batch), sampler=SamplerWithoutReplacement(), batch_size=sizes.minibatch

@@ -52,26 +52,28 @@ def test_the_command_refuses_an_unknown_backend_before_building_anything(capsys)
         validate(make_cfg(*TINY, "train.collector.backend=slurm"))
 
 
-def test_the_collectors_normalisation_equals_the_running_normaliser_at_the_same_statistics():
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_the_collectors_normalisation_equals_the_running_normaliser_at_the_same_statistics(dtype):
     from tensordict import TensorDict
 
     from bookrl.policy import OBS_KEY, AffineObsNorm, obs_normaliser
 
     gen = torch.Generator().manual_seed(0)
-    norm = obs_normaliser(10.0)
+    norm = obs_normaliser(10.0, dtype)
     loc = torch.tensor([1.0, -2.0, 0.0, 3.0, 0.5, 1e3, -1.0, 0.0, 2.0, 0.1, 1.0, 7.0])
     spread = torch.tensor([1.0, 0.1, 2.0, 1e-4, 1.0, 50.0, 0.3, 1.0, 1.0, 1.0, 1e-6, 5.0])
     for _ in range(5):  # statistics from five batches of 64, as five collected batches would update them
         x = loc + spread * torch.randn(64, 12, generator=gen)
         td = TensorDict({OBS_KEY: x}, batch_size=[64])
         norm._step(td, td.clone())
-    front = AffineObsNorm(10.0)
+    front = AffineObsNorm(10.0, dtype=dtype)
     front.set_from(norm[0])
     norm[0].freeze()
     x = loc + 20 * spread * torch.randn(256, 12, generator=gen)  # includes values the clip cuts
     td = TensorDict({OBS_KEY: x}, batch_size=[256])
     expected = norm._step(td.clone(), td.clone())[OBS_KEY]
     assert torch.equal(front(x), expected)
+    assert front(x).dtype == expected.dtype == torch.float32
     assert front(x).abs().max() == 10.0
 
 

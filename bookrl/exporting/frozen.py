@@ -34,11 +34,12 @@ class FrozenPolicy(nn.Module):
         return torch.tanh(self.net(x)).clamp(-self.tanh_lim, self.tanh_lim)
 
 
-class FrozenSB3Policy(FrozenPolicy):
-    """A train.learner=sb3 checkpoint's policy: its normalisation computed in float64 from float64 loc and scale,
-    as SB3's VecNormalize and bookrl.policy.DoubleObservationNorm compute it; its action tanh(mean) (train.sb3.
-    squash=true) or the mean clipped to [-1, 1] (false: SB3's diagonal Gaussian). A subclass, so that a TorchRL
-    policy's TorchScript stays what it was."""
+class FrozenFloat64Policy(FrozenPolicy):
+    """A policy whose normalisation is computed in float64 from float64 loc and scale: a train.learner=sb3
+    checkpoint's (as SB3's VecNormalize and bookrl.policy.DoubleObservationNorm compute it), or a TorchRL one with
+    float64 statistics (train.obs_stats_dtype=float64, as bookrl.policy.RunningObsNorm computes it); its action
+    tanh(mean), or, for an sb3 checkpoint with train.sb3.squash=false (SB3's diagonal Gaussian), the mean clipped
+    to [-1, 1]. A subclass, so that a float32 TorchRL policy's TorchScript stays what it was."""
 
     def __init__(self, mean_net, loc, scale, obs_clip: float, tanh_lim: float, clip_output: bool):
         super().__init__(mean_net, loc, scale, obs_clip, tanh_lim)
@@ -55,9 +56,9 @@ class FrozenSB3Policy(FrozenPolicy):
 
 
 def norm_loc_scale(vecnorm) -> tuple[torch.Tensor, torch.Tensor]:
-    """(mean, std) float32 (12,) of a restored RunningObsNorm, exactly as its `_norm` uses them (decay = 1); of an
-    ObservationNorm (a train.learner=sb3 checkpoint's affine normalisation, bookrl.policy.affine_obs_normaliser), its
-    loc and scale as it stores them."""
+    """(mean, std) (12,) of a restored RunningObsNorm, in its statistics' dtype, exactly as its `_norm` uses them
+    (decay = 1); of an ObservationNorm (a train.learner=sb3 checkpoint's affine normalisation,
+    bookrl.policy.affine_obs_normaliser), its loc and scale as it stores them."""
     from torchrl.envs.transforms import ObservationNorm
 
     from bookrl.policy import OBS_KEY
@@ -119,9 +120,9 @@ def frozen_policy(data: dict, path="checkpoint") -> FrozenPolicy:
         f"checkpoint '{path}': actor has layers other than Linear/ReLU; export does not support it",
     )
     clip = float(norm[1].high)
-    if learner_of(data) == "sb3":
+    if learner_of(data) == "sb3" or loc.dtype == torch.float64:
         clip_output = action_squash(data) == "clip"
-        return FrozenSB3Policy(nn.Sequential(*layers).eval(), loc, scale, clip, TANH_LIM, clip_output).eval()
+        return FrozenFloat64Policy(nn.Sequential(*layers).eval(), loc, scale, clip, TANH_LIM, clip_output).eval()
     return FrozenPolicy(nn.Sequential(*layers).eval(), loc, scale, clip, TANH_LIM).eval()
 
 

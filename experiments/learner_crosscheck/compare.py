@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from collections import defaultdict
 from pathlib import Path
 
@@ -45,14 +46,22 @@ def table(data: dict) -> list[str]:
     return lines
 
 
+def labels(data: dict) -> list[str]:
+    """The learners (and ablation variants, <learner>_<variant>) present, torchrl and sb3 first."""
+    found = {learner for learner, _ in data}
+    return [x for x in ("torchrl", "sb3") if x in found] + sorted(found - {"torchrl", "sb3"})
+
+
 def welch(data: dict) -> list[str]:
-    lines = ["", "| bank | difference of means (torchrl - sb3), points | Welch t | p |", "|---|---|---|---|"]
+    lines = ["", "| bank | difference of means, points | Welch t | p |", "|---|---|---|---|"]
+    others = [x for x in labels(data) if x != "torchrl"]
     for bank in sorted({b for _, b in data}):
         a = [r["success_rate"] for r in data.get(("torchrl", bank), [])]
-        b = [r["success_rate"] for r in data.get(("sb3", bank), [])]
-        if len(a) > 1 and len(b) > 1:
-            t, p = stats.ttest_ind(a, b, equal_var=False)
-            lines.append(f"| {bank} | {100 * (np.mean(a) - np.mean(b)):+.2f} | {t:.2f} | {p:.3f} |")
+        for other in others:
+            b = [r["success_rate"] for r in data.get((other, bank), [])]
+            if len(a) > 1 and len(b) > 1:
+                t, p = stats.ttest_ind(a, b, equal_var=False)
+                lines.append(f"| {bank} | torchrl - {other}: {100 * (np.mean(a) - np.mean(b)):+.2f} | {t:.2f} | {p:.3f} |")
     return lines
 
 
@@ -68,11 +77,11 @@ def failures(data: dict) -> list[str]:
     return lines
 
 
-def throughput(runs_dir: Path) -> list[str]:
+def throughput(runs_dir: Path, names) -> list[str]:
     """Each run's transitions per second over its chunks (tools/park_run.py's chunks.json): the runs are trained one
     after the other by run.sh, so on an otherwise idle machine these are side by side."""
     lines = ["", "| learner | runs | transitions / s (mean +- SD over runs) |", "|---|---|---|"]
-    for learner in ("torchrl", "sb3"):
+    for learner in names:
         tps = []
         for run in sorted(runs_dir.glob(f"crosscheck_{learner}_s*")):
             rec = json.loads((run / "chunks.json").read_text())
@@ -83,7 +92,7 @@ def throughput(runs_dir: Path) -> list[str]:
     return lines
 
 
-def curves(runs_dir: Path, out: Path) -> None:
+def curves(runs_dir: Path, out: Path, names) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -91,7 +100,7 @@ def curves(runs_dir: Path, out: Path) -> None:
 
     grid = np.linspace(0, 3.0e6, 61)
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for learner, colour in (("torchrl", "tab:blue"), ("sb3", "tab:orange")):
+    for learner, colour in zip(names, ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")):
         ys = []
         for run in sorted(runs_dir.glob(f"crosscheck_{learner}_s*")):
             f = run / "logs" / "scalars" / "rollout" / "success_trailing.csv"
@@ -100,7 +109,9 @@ def curves(runs_dir: Path, out: Path) -> None:
                 ys.append(np.interp(grid, xy[:, 0], xy[:, 1], left=np.nan))
         if ys:
             y = np.asarray(ys)
-            m, sd = np.nanmean(y, 0), (np.nanstd(y, 0, ddof=1) if len(ys) > 1 else np.zeros(len(grid)))
+            with warnings.catch_warnings():  # grid points before a run's first log are NaN: they stay NaN, silently
+                warnings.simplefilter("ignore", RuntimeWarning)
+                m, sd = np.nanmean(y, 0), (np.nanstd(y, 0, ddof=1) if len(ys) > 1 else np.zeros(len(grid)))
             ax.plot(grid / 1e6, m, color=colour, label=f"{learner} ({len(ys)} seeds)")
             ax.fill_between(grid / 1e6, m - sd, m + sd, color=colour, alpha=0.2)
     ax.set_xlabel("transitions (M)")
@@ -115,9 +126,10 @@ def main(argv=None) -> int:
     results, runs_dir = (Path(a) for a in (sys.argv[1:] if argv is None else argv))
     data = load(results)
     md = ["# TorchRL's PPO against SB3's, train=quick (3M transitions), mean +- sample SD over seeds", ""]
-    md += table(data) + welch(data) + failures(data) + throughput(runs_dir)
+    names = labels(data)
+    md += table(data) + welch(data) + failures(data) + throughput(runs_dir, names)
     (results / "comparison.md").write_text("\n".join(md) + "\n")
-    curves(runs_dir, results / "learning_curves.png")
+    curves(runs_dir, results / "learning_curves.png", names)
     print("\n".join(md))
     return 0
 

@@ -5,6 +5,8 @@
 # parked run evaluated on the first 500 of controller_3mm and all 512 of deploy_3p84mm (the deployment-matched
 # bank), and compare.py's table and figure.
 #   experiments/learner_crosscheck/run.sh [LEARNERS (default "torchrl sb3")] [SEEDS (default "0 1 2")]
+# An ablation: VARIANT=NAME EXTRA="OVERRIDES" trains <learner>_NAME with those overrides added, e.g.
+#   VARIANT=f64 EXTRA=train.obs_stats_dtype=float64 experiments/learner_crosscheck/run.sh torchrl
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 LEARNERS=${1:-torchrl sb3}
@@ -21,18 +23,19 @@ parked_frames() {   # the frame count a parked run reached (0: not parked)
 }
 for learner in $LEARNERS; do
     for seed in $SEEDS; do
-        name=crosscheck_${learner}_s${seed}
+        label=${learner}${VARIANT:+_$VARIANT}
+        name=crosscheck_${label}_s${seed}
         done_frames=$(parked_frames "$RUNS/$name")
         if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
             rm -rf "$OUT/$name"
             [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
-            python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" seed="$seed" \
+            python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" ${EXTRA:-} seed="$seed" \
                 hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
             python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
         fi
         for ev in "controller_3mm 500" "deploy_3p84mm 512"; do
             set -- $ev
-            dest=$RES/${learner}_s${seed}/$1
+            dest=$RES/${label}_s${seed}/$1
             [ -f "$dest/summary.json" ] && continue
             python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name.eval" --force > /dev/null
             python -m bookrl.evaluate +experiment=residual checkpoint="$OUT/$name.eval/checkpoints/last.pt" \
