@@ -1,0 +1,6 @@
+- +experiment=residual
+- train=quick
+- seed=1
+- train.collector.backend=multiprocess
+- train.collector.num_collectors=2
+- env.num_workers=0

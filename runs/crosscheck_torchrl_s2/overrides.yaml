@@ -1,0 +1,4 @@
+- +experiment=residual
+- train=quick
+- train.learner=torchrl
+- seed=2
