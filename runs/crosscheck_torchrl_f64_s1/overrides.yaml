@@ -1,0 +1,5 @@
+- +experiment=residual
+- train=quick
+- train.learner=torchrl
+- train.obs_stats_dtype=float64
+- seed=1
