@@ -27,11 +27,11 @@ class RunningObsNorm(VecNormV2):
     becomes NaN (seen 13 steps into the first rollout).
 
     The dtype: the statistics are running means, moved towards each batch's mean by weight batch/count. In
-    float32 an increment below half an ulp of the mean is rounded away, so late in a run a feature near 1 stops
-    moving, and its variance (1e-8 for spine_x under the nominal controller, below float32's resolution of E[x^2]
-    there) is never resolved: float32 training runs ended with spine_x's std at 0, normalised by the 1e-4 floor,
-    where float64 statistics give 0.02 (measured; tests/test_obs_norm.py). float64 is what SB3's VecNormalize
-    keeps. The update and the normalisation compute in the statistics' dtype and the normalised observation is
+    float32 an increment below half an ulp of the mean is rounded away, so late in a run a feature near 1 follows
+    its data erratically: float32 trainings ended with spine_x's std anywhere from 0 (then floored at 1e-4) to
+    0.023, and on a stream of its shape float32 statistics came out 45 % off where float64 ones are exact
+    (tests/test_obs_norm.py). float64 is what SB3's VecNormalize keeps.
+    The update and the normalisation compute in the statistics' dtype and the normalised observation is
     cast back to the observation's; statistics loaded from a checkpoint keep their own dtype, so a float32
     checkpoint normalises as it always did. Only the clamp and the dtype are ours; the statistics, their update
     and their state dict are the library's. Valid for decay = 1 (SB3-like).

@@ -21,9 +21,10 @@ init_std: 0.3              # initial exploration std in action units (state inde
 init_std_release: 0.1      # release dim: release (a_g > 0.5) is irreversible, 0.3 released at random
 last_layer_gain: 0.0       # residual starts exactly at zero (= nominal); gradients still flow
 obs_clip: 10.0
-obs_stats_dtype: float32   # the observation statistics' running means: float32 | float64 (SB3's VecNormalize keeps
-                           # float64). In float32 a batch's increment below half an ulp of the mean is lost, so a
-                           # near-constant feature's variance is not resolved (docs/training.md, "Observation statistics")
+obs_stats_dtype: float32   # learner=torchrl: the observation statistics' running means, float32 | float64
+                           # (learner=sb3 always has VecNormalize's float64). In float32 a step's increment below
+                           # half an ulp of the mean is lost, so a near-constant feature's variance is not resolved
+                           # (docs/training.md, "Observation statistics")
 curriculum:
   switch_frac: 0.5         # narrow start perturbations until this fraction of the run, then broad
 trailing_frames: 1_000_000 # window of the logged rollout success (the paper: last 1M transitions)
