@@ -6,7 +6,9 @@ sample SD and Welch's t-test between the configurations; the benchmark's figures
     python experiments/collector_scaling/compare.py RESULTS_DIR REF_RESULTS_DIR   -> RESULTS_DIR/learning.md
 
 RESULTS_DIR/collectors2_quick_s<seed>/<bank> and REF_RESULTS_DIR/torchrl_s<seed>/<bank> are bookrl.evaluate outputs
-(summary.json, results.csv) on the same bank rows (REF: the learner cross-check's 1-collector TorchRL runs).
+(summary.json, results.csv) on the same bank rows (REF: the learner cross-check's 1-collector TorchRL runs). A
+variant (run.sh's VARIANT), collectors2_quick_<variant>_s<seed> against torchrl_<variant>_s<seed>, gets a section of
+its own.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ def outcomes(run: Path) -> dict[int, bool]:
 def seeds(root: Path, prefix: str) -> dict[int, dict[int, bool]]:
     out = {}
     for d in sorted(root.glob(f"{prefix}_s*")):
-        if (d / BANK / "results.csv").is_file():
+        if d.name.rpartition("_s")[0] == prefix and (d / BANK / "results.csv").is_file():
             out[int(d.name.rpartition("_s")[2])] = outcomes(d / BANK)
     return out
 
@@ -102,18 +104,24 @@ def bench(results: Path) -> list[str]:
     ]
 
 
+def variants(results: Path) -> list[str]:
+    """'' (the recorded float32 runs) first, then every VARIANT run.sh trained (collectors2_quick_<variant>_s<seed>)."""
+    found = {d.name.rpartition("_s")[0].removeprefix("collectors2_quick") for d in results.glob("collectors2_quick*_s*")}
+    return sorted(found, key=lambda v: (v != "", v))
+
+
 def main(results: Path, ref: Path) -> str:
-    two, one = seeds(results, "collectors2_quick"), seeds(ref, "torchrl")
     lines = [
         "# 2 collectors against 1: the learning check",
         "",
         f"train=quick; the first 500 conditions of {BANK}, task verdict; the same training seed on both sides of a row",
         "(the scenario streams differ: collector j draws its own rows of the seed).",
-        "",
-        *per_seed(two, one),
-        *over_seeds(two, one),
-        *bench(results),
     ]
+    for v in variants(results):
+        two, one = seeds(results, f"collectors2_quick{v}"), seeds(ref, f"torchrl{v}")
+        title = "float32 observation statistics (both sides)" if v == "" else f"variant {v.lstrip('_')} (both sides)"
+        lines += ["", f"## {title}", "", *per_seed(two, one), *over_seeds(two, one)]
+    lines += bench(results)
     text = "\n".join(lines) + "\n"
     (results / "learning.md").write_text(text)
     return text

@@ -7,6 +7,10 @@
 #             1-collector runs of the learner cross-check (crosscheck_torchrl_s<seed>, the same config on the local
 #             collector) -> results/learning.md (compare.py)
 #   experiments/collector_scaling/run.sh [bench|learning|all (default)]
+# A variant: VARIANT=NAME EXTRA="OVERRIDES" trains runs/collectors2_quick_<NAME>_s<seed> with those overrides added,
+# against the cross-check's variant of the same name (torchrl_<NAME>_s<seed>), e.g.
+#   VARIANT=f64 EXTRA=train.obs_stats_dtype=float64 SEEDS=0 experiments/collector_scaling/run.sh learning
+# Without one, both sides keep the float32 observation statistics the recorded runs used.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 WHAT=${1:-all}
@@ -17,6 +21,7 @@ TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny" EVAL_N=2 RUNS=.
 REF=${REF:-experiments/learner_crosscheck/results}   # the cross-check's 1-collector runs: torchrl_s<seed>/controller_3mm
 SEEDS=${SEEDS:-0 1 2}
 TWO=(train.collector.backend=multiprocess train.collector.num_collectors=2 env.num_workers=0)
+BASE=train.obs_stats_dtype=float32   # as the recorded runs of both sides were trained; EXTRA comes after and wins
 mkdir -p "$RES" "$OUT"
 if [ "$WHAT" != learning ]; then
     python -m bookrl.bench bench.mode=train "${TWO[@]}" \
@@ -30,12 +35,12 @@ parked_frames() {   # the frame count a parked run reached (0: not parked)
     python -c "import json, sys; print(json.load(open(sys.argv[1]))['chunks'][-1]['frames'])" "$1/chunks.json"
 }
 for seed in $([ "$WHAT" != bench ] && echo $SEEDS); do
-    name=collectors2_quick_s$seed
+    name=collectors2_quick${VARIANT:+_$VARIANT}_s$seed
     done_frames=$(parked_frames "$RUNS/$name")
     if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
         rm -rf "$OUT/$name"
         [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
-        python -m bookrl.train +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
+        python -m bookrl.train +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" $BASE ${EXTRA:-} hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
         python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
     fi
     dest=$RES/$name/controller_3mm

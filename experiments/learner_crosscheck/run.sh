@@ -7,6 +7,7 @@
 #   experiments/learner_crosscheck/run.sh [LEARNERS (default "torchrl sb3")] [SEEDS (default "0 1 2")]
 # An ablation: VARIANT=NAME EXTRA="OVERRIDES" trains <learner>_NAME with those overrides added, e.g.
 #   VARIANT=f64 EXTRA=train.obs_stats_dtype=float64 experiments/learner_crosscheck/run.sh torchrl
+# Without one, torchrl keeps the float32 observation statistics its recorded runs used (sb3 is float64 either way).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 LEARNERS=${1:-torchrl sb3}
@@ -15,6 +16,7 @@ OUT=${OUT:-outputs/crosscheck}
 RES=${RES:-experiments/learner_crosscheck/results}
 RUNS=${RUNS:-runs}
 TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny env.num_workers=0" EVAL_N=2 RUNS=... RES=... OUT=...
+BASE=train.obs_stats_dtype=float32   # as the recorded torchrl runs were trained; EXTRA comes after and wins
 mkdir -p "$OUT" "$RES"
 TOTAL=$(python -c "from bookrl.config import compose_config as c; print(c(['+experiment=residual', *'$TRAIN'.split()]).train.total_frames)")
 parked_frames() {   # the frame count a parked run reached (0: not parked)
@@ -29,7 +31,7 @@ for learner in $LEARNERS; do
         if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
             rm -rf "$OUT/$name"
             [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
-            python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" ${EXTRA:-} seed="$seed" \
+            python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" $BASE ${EXTRA:-} seed="$seed" \
                 hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
             python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
         fi
