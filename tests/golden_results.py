@@ -26,7 +26,16 @@ PHYSICS = {"stiff": [], "soft": ["env=soft", "env.success.max_overlap_mm=null"]}
 EVAL = [f"eval.bank={BANK}", f"eval.n={N}", "eval.progress=false", "env.num_envs=16", "env.num_workers=2"]
 # fp32: the golden residual was captured before train.precision existed (bf16 is an intentional change of the
 # update's arithmetic, checked by its own test and by a train=quick run: docs/performance.md)
-TRAIN = ["+experiment=residual", "train=tiny", "train.torch_threads=1", "train.precision=fp32", "seed=0"]
+# float32 statistics: likewise captured before float64 became train.obs_stats_dtype's default (float64 statistics are
+# checked by tests/test_obs_norm.py and by the learner cross-check's ablation, experiments/learner_crosscheck)
+TRAIN = [
+    "+experiment=residual",
+    "train=tiny",
+    "train.torch_threads=1",
+    "train.precision=fp32",
+    "train.obs_stats_dtype=float32",
+    "seed=0",
+]
 
 
 def golden_dir(physics: str) -> Path:

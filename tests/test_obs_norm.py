@@ -103,19 +103,21 @@ def test_the_exported_policy_normalises_as_the_checkpoints_statistics_do(dtype):
 
 
 @pytest.mark.slow
-def test_a_float64_run_checkpoints_float64_statistics_and_resumes_only_in_them(tmp_path):
+def test_a_default_run_checkpoints_float64_statistics_and_resumes_only_in_them(tmp_path):
     from bookrl import checkpoint as ckpt
     from bookrl.training import train
     from tests.conftest import make_cfg
 
     tiny = ["+experiment=residual", "train=tiny", "env.num_workers=0", "logger=csv"]
-    path = train(make_cfg(*tiny, "train.obs_stats_dtype=float64"), tmp_path / "a")
+    path = train(make_cfg(*tiny), tmp_path / "a")  # the default: float64
     stats = ckpt.load(path)["obs_norm"]["transforms.0._extra_state"]
     assert stats["loc.-|-.observation"].dtype == stats["var.-|-.observation"].dtype == torch.float64
     with pytest.raises(BookRLError, match=r"train.obs_stats_dtype=float32"):  # the run's record says float64
-        train(make_cfg(*tiny, "train.total_frames=2048", f"resume={path}"), tmp_path / "b")
+        train(make_cfg(*tiny, "train.total_frames=2048", "train.obs_stats_dtype=float32", f"resume={path}"), tmp_path / "b")
     resumed = train(make_cfg(*tiny, "train.total_frames=2048", "train.obs_stats_dtype=float64", f"resume={path}"), tmp_path / "c")
     assert ckpt.load(resumed)["obs_norm"]["transforms.0._extra_state"]["loc.-|-.observation"].dtype == torch.float64
     # init_from: a float32 run started from the float64 one goes on in float32
-    started = train(make_cfg(*tiny, f"init_from={path}", "train.total_frames=256"), tmp_path / "d")
+    started = train(
+        make_cfg(*tiny, f"init_from={path}", "train.total_frames=256", "train.obs_stats_dtype=float32"), tmp_path / "d"
+    )
     assert ckpt.load(started)["obs_norm"]["transforms.0._extra_state"]["loc.-|-.observation"].dtype == torch.float32

@@ -21,9 +21,10 @@ init_std: 0.3              # initial exploration std in action units (state inde
 init_std_release: 0.1      # release dim: release (a_g > 0.5) is irreversible, 0.3 released at random
 last_layer_gain: 0.0       # residual starts exactly at zero (= nominal); gradients still flow
 obs_clip: 10.0
-obs_stats_dtype: float32   # learner=torchrl: the observation statistics' running means, float32 | float64
+obs_stats_dtype: float64   # learner=torchrl: the observation statistics' running means, float64 | float32
                            # (learner=sb3 always has VecNormalize's float64). In float32 a step's increment below
-                           # half an ulp of the mean is lost, so a near-constant feature's variance is not resolved
+                           # half an ulp of the mean is lost, so a near-constant feature's variance is not resolved;
+                           # the shipped policies trained before this default keep their float32 statistics
                            # (docs/training.md, "Observation statistics")
 curriculum:
   switch_frac: 0.5         # narrow start perturbations until this fraction of the run, then broad
