@@ -345,3 +345,54 @@ def test_every_update_runs_on_train_torch_threads_also_after_a_periodic_evaluati
     cfg = make_cfg("+experiment=residual", *TINY, "train.eval_every_frames=256", "train.torch_threads=2")
     train(cfg, tmp_path)
     assert [n for _, n in seen] == [2] * 8 and seen[-1][0] == 1024  # 8 batches of 128, evaluations at 256, 512, ...
+
+
+def test_a_chunk_of_a_run_parked_at_its_budget_trains_nothing_and_a_busy_run_dir_is_refused(tmp_path, capsys):
+    import json
+
+    from tools import park_run
+
+    dest = tmp_path / "runs" / "done"
+    dest.mkdir(parents=True)
+    (dest / "chunks.json").write_text(json.dumps({"chunks": [{"frames_start": 0, "frames": 1024}]}))
+    overrides = ["+experiment=residual", *TINY]
+    assert park_run.main(["train", str(dest), str(tmp_path / "run"), *overrides]) == 0
+    assert "nothing to train" in capsys.readouterr().out and not (tmp_path / "run").exists()
+    busy = tmp_path / "busy"
+    (busy / "logs").mkdir(parents=True)
+    with pytest.raises(SystemExit) as exit_:
+        park_run.cli_guard(park_run.main)(["train", str(tmp_path / "runs" / "new"), str(busy), *overrides])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"run dir {busy} exists and is not empty" in err
+
+
+@pytest.mark.slow
+def test_a_stopped_chunk_is_parked_part_way_with_exit_3_and_the_next_chunk_finishes_the_run(tmp_path):
+    """park_run.py train: SIGTERM is passed on, the training checkpoints, the run is parked short of its budget and
+    the command exits 3; run again into a new run dir, it resumes from the parked checkpoint to the budget (exit 0)."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    dest, run1 = tmp_path / "runs" / "chunked", tmp_path / "run1"
+    cmd = [sys.executable, "tools/park_run.py", "train", str(dest)]
+    overrides = ["+experiment=residual", *TINY, "train.total_frames=8192"]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    first = subprocess.Popen([*cmd, str(run1), *overrides], cwd=root, env=env)
+    deadline = time.monotonic() + 600
+    while not (run1 / "checkpoints" / "frames_000000256.pt").exists():
+        assert first.poll() is None and time.monotonic() < deadline, "the first chunk ended before it was stopped"
+        time.sleep(0.2)
+    first.send_signal(signal.SIGTERM)
+    assert first.wait(timeout=600) == 3
+    chunks = json.loads((dest / "chunks.json").read_text())["chunks"]
+    assert len(chunks) == 1 and 256 <= chunks[0]["frames"] < 8192
+    second = subprocess.run([*cmd, str(tmp_path / "run2"), *overrides], cwd=root, env=env, timeout=900)
+    assert second.returncode == 0
+    chunks = json.loads((dest / "chunks.json").read_text())["chunks"]
+    assert [c["frames_start"] for c in chunks] == [0, chunks[0]["frames"]] and chunks[-1]["frames"] == 8192

@@ -4,6 +4,7 @@
     python tools/park_run.py park RUN_DIR runs/NAME --keep 507904 753664   # and periodic checkpoints to evaluate
     python tools/park_run.py unpark runs/NAME RUN_DIR    # in a fresh clone; prints the command that resumes
     python tools/park_run.py share runs/NAME policies/SHIPPED.pt   # its last.pt is that shipped policy: keep one copy
+    python tools/park_run.py train runs/NAME RUN_DIR OVERRIDE...   # train or resume runs/NAME to its budget, park it
 
 A paper-scale run (30M transitions, ~3 h here) does not fit in one session, and nothing may depend on
 files outside git. `park` copies what resuming needs into runs/NAME (committed): the resumable
@@ -22,6 +23,13 @@ empty unless --force (which replaces its checkpoints/last.pt and logs/). Both re
 writing (its lock, bookrl.run_dir.run_dir_lock). `share` replaces a parked run's last.pt by a reference in
 chunks.json to the shipped policy that holds the same bytes (git keeps no checkpoint twice); unpark, a continued
 park and tools/ship_policy.py read it there.
+
+`train` is one chunk of a run that spans sessions: runs/NAME parked at the budget of its overrides
+(train.total_frames) is left as it is; parked part-way, it is unparked into RUN_DIR (new or empty) and resumed; not
+parked, it starts. `python -m bookrl.train OVERRIDE... hydra.run.dir=RUN_DIR` trains, and whatever it reached is
+parked. SIGINT or SIGTERM to this command is passed on to the training, which checkpoints after its batch; the run
+is parked and the exit code is 3 (EXIT_PART_WAY), as whenever the run ends short of its budget, so a script that
+evaluates a run after this command stops before evaluating a part-way one.
 """
 
 from __future__ import annotations
@@ -43,6 +51,7 @@ from bookrl.manifest import MAX_FILE_BYTES
 from bookrl.run_dir import source_commit
 
 ROOT = Path(__file__).resolve().parents[1]
+EXIT_PART_WAY = 3  # train: the run is parked short of its budget (stopped, or the session ended); run train again
 SHARED_KEY = "last_is_shipped"  # chunks.json: the run's last.pt is this shipped policy (repository-relative path)
 
 
@@ -258,6 +267,48 @@ def unpark(src: Path, run_dir: Path, force: bool = False) -> list[str]:
     return cmd
 
 
+def parked_frames(dest: Path) -> int:
+    """The frame count runs/NAME is parked at (0: nothing parked there)."""
+    chunks = Path(dest) / "chunks.json"
+    return int(json.loads(chunks.read_text())["chunks"][-1]["frames"]) if chunks.is_file() else 0
+
+
+def train_chunk(dest: Path, run_dir: Path, overrides: list[str]) -> int:
+    """Train runs/NAME (dest) towards its budget in run_dir and park it: 0 once it is parked at its budget,
+    EXIT_PART_WAY when it is parked short of it."""
+    import signal
+    import subprocess
+
+    from bookrl.config import compose_config
+
+    dest, run_dir = Path(dest), Path(run_dir)
+    total = int(compose_config(overrides).train.total_frames)  # also refuses bad overrides before anything runs
+    done = parked_frames(dest)
+    if done >= total:
+        print(f"{dest} is parked at {done} frames, its budget ({total}): nothing to train")
+        return 0
+    require(_is_empty(run_dir), f"run dir {run_dir} exists and is not empty; train a chunk into a new or empty one")
+    if done:
+        unpark(dest, run_dir)
+    # a child process, not bookrl.train in this one: the chunk is the user's command itself (Hydra's run dir and
+    # logging, the training's own stop signal), and this process stays free to pass signals on and park after it
+    child = subprocess.Popen([sys.executable, "-m", "bookrl.train", *overrides, f"hydra.run.dir={run_dir}"])
+    forward = lambda signum, frame: child.send_signal(signum)  # noqa: E731
+    previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = child.wait()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    require(code == 0, f"bookrl.train exited with code {code}; {dest} is unchanged, {run_dir} keeps what the run wrote")
+    park(run_dir, dest)
+    reached = parked_frames(dest)
+    if reached < total:
+        print(f"{dest} is parked part-way, at {reached} of {total} frames; run this command again to resume it")
+        return EXIT_PART_WAY
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="what", required=True)
@@ -272,7 +323,13 @@ def main(argv=None) -> int:
     s = sub.add_parser("share", help="runs/NAME's last.pt -> a reference to the shipped policy with its bytes")
     s.add_argument("dest", type=Path)
     s.add_argument("policy", type=Path)
+    t = sub.add_parser("train", help="train or resume runs/NAME to its budget in a run dir, then park it")
+    t.add_argument("dest", type=Path)
+    t.add_argument("run_dir", type=Path)
+    t.add_argument("overrides", nargs="+", help="bookrl.train's overrides (without hydra.run.dir)")
     args = ap.parse_args(argv)
+    if args.what == "train":
+        return train_chunk(args.dest, args.run_dir, args.overrides)
     if args.what == "park":
         park(args.run_dir, args.dest, args.keep)
     elif args.what == "share":

@@ -29,20 +29,11 @@ if [ "$WHAT" != learning ]; then
         hydra.run.dir="$OUT/bench" > "$OUT/bench.log" 2>&1
     tail -1 "$OUT/bench.log" > "$RES/bench_2_vs_1.json"
 fi
-TOTAL=$(python -c "from bookrl.config import compose_config as c; print(c(['+experiment=residual', *'$TRAIN'.split()]).train.total_frames)")
-parked_frames() {   # the frame count a parked run reached (0: not parked)
-    [ -f "$1/chunks.json" ] || { echo 0; return; }
-    python -c "import json, sys; print(json.load(open(sys.argv[1]))['chunks'][-1]['frames'])" "$1/chunks.json"
-}
 for seed in $([ "$WHAT" != bench ] && echo $SEEDS); do
     name=collectors2_quick${VARIANT:+_$VARIANT}_s$seed
-    done_frames=$(parked_frames "$RUNS/$name")
-    if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
-        rm -rf "$OUT/$name"
-        [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
-        python -m bookrl.train +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" $BASE ${EXTRA:-} hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
-        python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
-    fi
+    rm -rf "$OUT/$name"   # one chunk: trains, resumes or skips runs/NAME; parked short of its budget, it exits 3
+    python tools/park_run.py train "$RUNS/$name" "$OUT/$name" +experiment=residual $TRAIN seed="$seed" "${TWO[@]}" \
+        $BASE ${EXTRA:-} >> "$OUT/$name.log" 2>&1
     dest=$RES/$name/controller_3mm
     if [ ! -f "$dest/summary.json" ]; then
         python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name.eval" --force > /dev/null

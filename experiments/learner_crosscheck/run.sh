@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # TorchRL's PPO against Stable-Baselines3's on this env: train=quick (3M transitions) for seeds 0-2 of each
 # learner, each run parked in runs/crosscheck_<learner>_s<seed> when it ends (a run takes about 30 min alone on
-# 2 cores; the script skips the runs parked at their budget, resumes one parked part-way, and can be run again), then every
+# 2 cores; tools/park_run.py train skips the runs parked at their budget and resumes one parked part-way, so the
+# script can be run again; SIGTERM to it parks the running one and stops the script), then every
 # parked run evaluated on the first 500 of controller_3mm and all 512 of deploy_3p84mm (the deployment-matched
 # bank), and compare.py's table and figure.
 #   experiments/learner_crosscheck/run.sh [LEARNERS (default "torchrl sb3")] [SEEDS (default "0 1 2")]
@@ -16,25 +17,17 @@ OUT=${OUT:-outputs/crosscheck}
 RES=${RES:-experiments/learner_crosscheck/results}
 RUNS=${RUNS:-runs}
 TRAIN=${TRAIN:-train=quick}   # a smoke test: TRAIN="train=tiny env.num_workers=0" EVAL_N=2 RUNS=... RES=... OUT=...
-BASE=train.obs_stats_dtype=float32   # as the recorded torchrl runs were trained; EXTRA comes after and wins
+BASE=train.obs_stats_dtype=float32   # torchrl: as its recorded runs were trained; EXTRA comes after and wins
 mkdir -p "$OUT" "$RES"
-TOTAL=$(python -c "from bookrl.config import compose_config as c; print(c(['+experiment=residual', *'$TRAIN'.split()]).train.total_frames)")
-parked_frames() {   # the frame count a parked run reached (0: not parked)
-    [ -f "$1/chunks.json" ] || { echo 0; return; }
-    python -c "import json, sys; print(json.load(open(sys.argv[1]))['chunks'][-1]['frames'])" "$1/chunks.json"
-}
 for learner in $LEARNERS; do
     for seed in $SEEDS; do
         label=${learner}${VARIANT:+_$VARIANT}
         name=crosscheck_${label}_s${seed}
-        done_frames=$(parked_frames "$RUNS/$name")
-        if [ "$done_frames" -lt "$TOTAL" ]; then   # not run, or parked part-way (a session ended): resume it
-            rm -rf "$OUT/$name"
-            [ "$done_frames" -gt 0 ] && python tools/park_run.py unpark "$RUNS/$name" "$OUT/$name" > /dev/null
-            python -m bookrl.train +experiment=residual $TRAIN train.learner="$learner" $BASE ${EXTRA:-} seed="$seed" \
-                hydra.run.dir="$OUT/$name" >> "$OUT/$name.log" 2>&1
-            python tools/park_run.py park "$OUT/$name" "$RUNS/$name"
-        fi
+        base=""
+        if [ "$learner" = torchrl ]; then base=$BASE; fi   # sb3's VecNormalize is float64 whatever the setting
+        rm -rf "$OUT/$name"   # one chunk: trains, resumes or skips runs/NAME; parked short of its budget, it exits 3
+        python tools/park_run.py train "$RUNS/$name" "$OUT/$name" +experiment=residual $TRAIN train.learner="$learner" \
+            $base ${EXTRA:-} seed="$seed" >> "$OUT/$name.log" 2>&1
         for ev in "controller_3mm 500" "deploy_3p84mm 512"; do
             set -- $ev
             dest=$RES/${label}_s${seed}/$1
