@@ -1,2 +1,0 @@
-- +experiment=residual
-- seed=0
