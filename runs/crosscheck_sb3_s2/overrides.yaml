@@ -1,0 +1,4 @@
+- +experiment=residual
+- train=quick
+- train.learner=sb3
+- seed=2
