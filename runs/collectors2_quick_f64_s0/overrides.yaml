@@ -1,0 +1,8 @@
+- +experiment=residual
+- train=quick
+- seed=0
+- train.collector.backend=multiprocess
+- train.collector.num_collectors=2
+- env.num_workers=0
+- train.obs_stats_dtype=float32
+- train.obs_stats_dtype=float64
