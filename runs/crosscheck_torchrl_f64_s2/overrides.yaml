@@ -1,0 +1,6 @@
+- +experiment=residual
+- train=quick
+- train.learner=torchrl
+- train.obs_stats_dtype=float32
+- train.obs_stats_dtype=float64
+- seed=2
