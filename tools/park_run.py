@@ -55,6 +55,12 @@ EXIT_PART_WAY = 3  # train: the run is parked short of its budget (stopped, or t
 SHARED_KEY = "last_is_shipped"  # chunks.json: the run's last.pt is this shipped policy (repository-relative path)
 
 
+def _chunks(dest: Path) -> list[dict]:
+    """runs/NAME's chunk records, oldest first ([]: nothing parked there)."""
+    path = Path(dest) / "chunks.json"
+    return json.loads(path.read_text())["chunks"] if path.is_file() else []
+
+
 def parked_last(dest: Path) -> Path:
     """A parked run's resumable checkpoint: its last.pt, or the shipped policy its chunks.json names as that file."""
     chunks = Path(dest) / "chunks.json"
@@ -197,8 +203,7 @@ def park(run_dir: Path, dest: Path, keep=()) -> dict:
         for path in kept:  # all checked before anything is copied
             _parkable(path)
         frames = int(data["frames"])
-        chunks_path = dest / "chunks.json"
-        chunks = json.loads(chunks_path.read_text())["chunks"] if chunks_path.is_file() else []
+        chunks = _chunks(dest)
         require(
             not chunks or frames > chunks[-1]["frames"],
             f"last.pt is at {frames} frames; {dest} already holds {chunks[-1]['frames'] if chunks else 0}: nothing new to park",
@@ -269,8 +274,8 @@ def unpark(src: Path, run_dir: Path, force: bool = False) -> list[str]:
 
 def parked_frames(dest: Path) -> int:
     """The frame count runs/NAME is parked at (0: nothing parked there)."""
-    chunks = Path(dest) / "chunks.json"
-    return int(json.loads(chunks.read_text())["chunks"][-1]["frames"]) if chunks.is_file() else 0
+    chunks = _chunks(dest)
+    return int(chunks[-1]["frames"]) if chunks else 0
 
 
 def train_chunk(dest: Path, run_dir: Path, overrides: list[str]) -> int:
@@ -301,8 +306,7 @@ def train_chunk(dest: Path, run_dir: Path, overrides: list[str]) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     require(code == 0, f"bookrl.train exited with code {code}; {dest} is unchanged, {run_dir} keeps what the run wrote")
-    park(run_dir, dest)
-    reached = parked_frames(dest)
+    reached = int(park(run_dir, dest)["frames"])
     if reached < total:
         print(f"{dest} is parked part-way, at {reached} of {total} frames; run this command again to resume it")
         return EXIT_PART_WAY
