@@ -166,12 +166,8 @@ def test_the_xarm7_gripper_holds_books_under_the_limit_at_rest_and_loses_books_f
     _xarm7_hold(SOFT)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured: on the stiff default physics the xArm7 loses even books under its hold limit at rest "
-    "(0.7-9 m of slip in 1.5 s); the hold limit of the frozen deployment banks was set on the soft model",
-)
 def test_the_xarm7_gripper_holds_books_under_the_limit_at_rest_on_the_default_physics():
+    # the arm servoed under the default drive's torque caps, as in an episode
     _xarm7_hold(())
 
 

@@ -72,6 +72,26 @@ def test_same_bank_row_gives_same_outcome_in_any_scene_worker_and_after_other_ep
         np.testing.assert_array_equal(err[k][3], ref_err[k][0])
 
 
+def test_a_pool_whose_drive_has_a_wrench_limit_refuses_a_step_without_the_servo_caps():
+    """Without caps the workers would read zeros: an arm with no force, which falls with the book (a hold test once
+    measured that as the grasp). The soft model's drive has no limit and steps without them."""
+    from bookrl.control.release import GRIP_HOLD
+    from bookrl.errors import BookRLError
+
+    for physics, capped in (((), True), (("env=soft",), False)):
+        task = make_task(make_cfg("+experiment=residual", *physics, "env.num_workers=0"), num_envs=1)
+        try:
+            task.reset()
+            q, grip = task.state[:, task.L.q], np.full(1, GRIP_HOLD)
+            if capped:
+                with pytest.raises(BookRLError, match="wrench_limit"):
+                    task.pool.step(q, grip, task.n_sub)
+            else:
+                task.pool.step(q, grip, task.n_sub)
+        finally:
+            task.close()
+
+
 @pytest.mark.slow
 def test_a_scene_pool_shared_by_several_tasks_gives_the_outcomes_of_a_fresh_one_and_is_built_once():
     """ScenePools (the protocols' runs): the second task runs on the first task's scenes, after its episodes,

@@ -99,6 +99,7 @@ class ScenePool:
         self.n = int(num_envs)
         self.dof = robot.dof
         self.layout = StateLayout(self.dof)
+        self.capped = env_cfg["control"]["drive"]["wrench_limit"] is not None  # step() needs the servo's caps
         fields = _fields(self.dof)
         w = min(int(num_workers), self.n)
         self.num_workers = w
@@ -181,6 +182,11 @@ class ScenePool:
         self.a["active"][:] = active
 
     def step(self, q_cmd, grip_cmd, n_substeps: int, tau_max=None) -> np.ndarray:
+        if self.capped and tau_max is None:  # the workers would read caps of zero: an arm with no force
+            raise BookRLError(
+                "ScenePool.step without tau_max: env.control.drive.wrench_limit is set, so the servo needs its torque "
+                "caps (bookrl.control.drive.servo_torque_caps)"
+            )
         self.a["q_cmd"][:] = q_cmd
         self.a["grip_cmd"][:] = grip_cmd
         if tau_max is not None:

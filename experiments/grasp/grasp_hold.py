@@ -53,7 +53,8 @@ def summary(a, robot: str, score, held, slip, mass, modes: dict) -> list[str]:
     out = [
         f"{a.bank}, first {a.n}, {robot}, {a.seconds:g} s at rest: {int(slipped.sum())} slip >= {HELD_MAX_SLIP_MM:g} mm "
         f"({int((mm > 30).sum())} > 30 mm); slip median / p90 {np.median(mm):.2f} / {np.percentile(mm, 90):.2f} mm",
-        f"held iff m g lever / mu <= {thr:.3f} N m classifies {acc:.1%}; largest held {score[held].max():.3f} N m",
+        f"held iff m g lever / mu <= {thr:.3f} N m classifies {acc:.1%}; "
+        + (f"largest held {score[held].max():.3f} N m" if held.any() else "no book held"),
     ]
     if slipped.any():
         out.append(
