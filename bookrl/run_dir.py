@@ -76,13 +76,20 @@ def refuse_a_busy_run_dir(argv) -> None:
                     pass
 
 
-def source_commit() -> str:
-    """The commit of the code that runs (short hash, '-dirty' with uncommitted changes to tracked files), or
-    'unknown' outside a git checkout: recorded in train_summary.json when the run starts."""
-    here = Path(__file__).resolve().parent
+# Trained artefacts, not code: a run parked into runs/ (or a policy shipped) between two chunks of a training leaves
+# the code as it was, and the next chunk's commit is not marked dirty for it.
+ARTEFACT_DIRS = ("runs", "policies")
+
+
+def source_commit(here: Path | None = None) -> str:
+    """The commit of the code that runs (short hash, '-dirty' with uncommitted changes to tracked files outside
+    ARTEFACT_DIRS), or 'unknown' outside a git checkout: recorded in train_summary.json when the run starts.
+    here: a folder of the checkout (default: this package's)."""
+    here = Path(__file__).resolve().parent if here is None else Path(here)
+    code = ["--", ":(top)", *(f":(top,exclude){d}" for d in ARTEFACT_DIRS)]
     try:
         head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "-uno"], capture_output=True, text=True)
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "-uno", *code], capture_output=True, text=True)
     except OSError:
         return "unknown"
     if head.returncode != 0:

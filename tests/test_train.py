@@ -396,3 +396,28 @@ def test_a_stopped_chunk_is_parked_part_way_with_exit_3_and_the_next_chunk_finis
     assert second.returncode == 0
     chunks = json.loads((dest / "chunks.json").read_text())["chunks"]
     assert [c["frames_start"] for c in chunks] == [0, chunks[0]["frames"]] and chunks[-1]["frames"] == 8192
+
+
+def test_the_recorded_commit_is_dirty_for_changed_code_and_not_for_runs_or_policies(tmp_path):
+    """A run parked into runs/ between two chunks (or a policy shipped) leaves the code as it was."""
+    import subprocess
+
+    from bookrl.run_dir import source_commit
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    for name in ("code.py", "runs/r/chunks.json", "policies/p.json"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("0\n")
+    git("init", "-q")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "c")
+    clean = source_commit(tmp_path / "runs")
+    assert clean != "unknown" and not clean.endswith("-dirty")
+    (tmp_path / "runs/r/chunks.json").write_text("1\n")
+    (tmp_path / "policies/p.json").write_text("1\n")
+    (tmp_path / "new.py").write_text("untracked\n")
+    assert source_commit(tmp_path / "runs") == clean
+    (tmp_path / "code.py").write_text("1\n")
+    assert source_commit(tmp_path / "runs") == clean + "-dirty"
