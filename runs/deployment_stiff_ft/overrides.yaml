@@ -1,0 +1,5 @@
+- +experiment=deployment
+- train=finetune
+- init_from=policies/residual_stiff_ft2M_s2.pt
+- train.total_frames=2000000
+- seed=0
