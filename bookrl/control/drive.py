@@ -9,6 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 
+def has_torque_caps(drive) -> bool:
+    """Whether the servo runs under per-step torque caps (env.control.drive.wrench_limit set): the scene pool then
+    needs them with every step, and its workers read them."""
+    return drive["wrench_limit"] is not None
+
+
 def servo_torque_caps(J: np.ndarray, drive) -> np.ndarray | None:
     """(N, dof) caps for the Jacobians J (N, 6, dof), or None for the robot's vendor limits.
 
@@ -16,6 +22,6 @@ def servo_torque_caps(J: np.ndarray, drive) -> np.ndarray | None:
     every task axis at once. A conservative (loose) bound: the arm can push at least w along each
     axis, and not much more than a few times w.
     """
-    if drive.wrench_limit is None:
+    if not has_torque_caps(drive):
         return None
     return np.einsum("nij,i->nj", np.abs(J), np.asarray(drive.wrench_limit, float)) + float(drive.torque_floor_nm)

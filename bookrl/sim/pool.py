@@ -21,6 +21,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from bookrl.control.drive import has_torque_caps
 from bookrl.errors import BookRLError
 from bookrl.robot import RobotSpec
 from bookrl.sim.setup import SceneSetups, setup_fields, write_setups
@@ -99,7 +100,7 @@ class ScenePool:
         self.n = int(num_envs)
         self.dof = robot.dof
         self.layout = StateLayout(self.dof)
-        self.capped = env_cfg["control"]["drive"]["wrench_limit"] is not None  # step() needs the servo's caps
+        self.capped = has_torque_caps(env_cfg["control"]["drive"])  # step() needs the servo's caps
         fields = _fields(self.dof)
         w = min(int(num_workers), self.n)
         self.num_workers = w

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from bookrl.control.drive import has_torque_caps
 from bookrl.sim.scene import BookScene
 from bookrl.sim.setup import read_setup
 
@@ -31,7 +32,7 @@ class SceneGroup:
         self.a = arrays
         self.scenes = [BookScene(robot, env_cfg) for _ in range(lo, hi)]
         # servo torque caps travel per step only when the drive has a wrench limit (InsertionTask computes them)
-        self.capped = env_cfg["control"]["drive"]["wrench_limit"] is not None
+        self.capped = has_torque_caps(env_cfg["control"]["drive"])
 
     def reset(self):
         a = self.a
