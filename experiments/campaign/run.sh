@@ -2,8 +2,9 @@
 # The paper's table at its budget: residual seeds 0, 1, 2 and ppo_only seed 0 at train=ppo (30M transitions each),
 # on the default physics, verdict and training configuration. A run is longer than a working session, so each is
 # trained in chunks (tools/park_run.py train): parked in runs/<experiment>_stiff30M_s<seed> (the name it is shipped
-# under), resumed from there by the next invocation, skipped once parked at its budget. SIGTERM to the script stops the running chunk after its
-# batch, parks it and stops the script (exit 3); commit runs/ and run the script again in the next session.
+# under), resumed from there by the next invocation, skipped once parked at its budget. SIGTERM to the script stops
+# the running chunk after its batch, parks it and stops the script (exit 3); commit runs/ and run the script again in
+# the next session.
 #   experiments/campaign/run.sh [JOBS (default "residual:0 residual:1 residual:2 ppo_only:0")]
 # A smoke test: TRAIN="train=tiny env.num_workers=0" RUNS=... OUT=... experiments/campaign/run.sh residual:0
 set -euo pipefail
