@@ -1,0 +1,3 @@
+- +experiment=residual
+- train=ppo
+- seed=1
